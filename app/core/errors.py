@@ -1,0 +1,48 @@
+"""Exceptions of the numeric core.
+
+They know nothing of HTTP: the API layer maps them to status codes in one table. Every error
+about bad input is also a ``ValueError`` so plain callers can catch it the usual way.
+"""
+
+__all__ = [
+    "CoreError",
+    "EmptyTarget",
+    "InvalidArray",
+    "InvalidFlow",
+    "InvalidInput",
+    "InvalidSpacing",
+    "InvalidSpeed",
+    "TargetInObstacle",
+]
+
+
+class CoreError(Exception):
+    """Base class of every error raised by ``app.core``."""
+
+
+class InvalidInput(CoreError, ValueError):
+    """An argument cannot be used as given; the message says which and why."""
+
+
+class InvalidArray(InvalidInput):
+    """An array has the wrong shape, dtype or dimensionality."""
+
+
+class InvalidFlow(InvalidInput):
+    """A flow field is unusable (NaN, infinite, wrong shape)."""
+
+
+class InvalidSpeed(InvalidInput):
+    """A speed is not a finite positive number of metres per second."""
+
+
+class InvalidSpacing(InvalidInput):
+    """A grid spacing is not a finite positive number of metres."""
+
+
+class EmptyTarget(InvalidInput):
+    """The target set has no cell, so no time to reach it exists."""
+
+
+class TargetInObstacle(InvalidInput):
+    """Target and obstacle share cells, which makes the problem ill-posed."""
