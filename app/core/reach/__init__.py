@@ -71,9 +71,7 @@ def min_time_to_reach(
         Seconds; ``0`` inside the target, ``inf`` where the target cannot be reached (or not
         within ``horizon``) and inside obstacles.
     """
-    problem = ReachProblem.build(
-        target, u, v, speed, spacing, obstacle=obstacle, horizon=horizon
-    )
+    problem = ReachProblem.build(target, u, v, speed, spacing, obstacle=obstacle, horizon=horizon)
     if method == "fast":
         if scheme is not None:
             raise InvalidInput("scheme applies to method='levelset' only")

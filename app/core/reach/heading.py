@@ -9,7 +9,9 @@ from app.core.reach.problem import parse_spacing
 __all__ = ["optimal_heading"]
 
 
-def optimal_heading(V: np.ndarray, spacing: float | tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+def optimal_heading(
+    V: np.ndarray, spacing: float | tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray]:
     """Unit vector of the optimal control ``a* = −ā ∇V / |∇V|`` (paper eq. 8).
 
     The gradient uses central differences where both neighbours are finite and one-sided
@@ -34,7 +36,7 @@ def optimal_heading(V: np.ndarray, spacing: float | tuple[float, float]) -> tupl
     gy = _axis_gradient(V, 0, dy)
     gx = _axis_gradient(V, 1, dx)
     norm = np.hypot(gx, gy)
-    defined = np.isfinite(V) & (norm > 0)
+    defined = np.isfinite(V) & (V > 0) & (norm > 0)
     with np.errstate(invalid="ignore", divide="ignore"):
         hx = np.where(defined, -gx / norm, np.nan)
         hy = np.where(defined, -gy / norm, np.nan)

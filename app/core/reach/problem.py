@@ -106,7 +106,9 @@ class ReachProblem:
             try:
                 horizon = float(horizon)
             except (TypeError, ValueError):
-                raise InvalidInput(f"horizon must be a number of seconds, got {horizon!r}") from None
+                raise InvalidInput(
+                    f"horizon must be a number of seconds, got {horizon!r}"
+                ) from None
             if not horizon > 0:
                 raise InvalidInput(f"horizon must be > 0 s, got {horizon}")
         target_sdf = _set_distance(target, "target", shape, dx, dy)
@@ -166,7 +168,9 @@ def parse_spacing(spacing: float | tuple[float, float]) -> tuple[float, float]:
         d = _positive_finite(spacing, "spacing", InvalidSpacing, "m")
         return d, d
     if np.ndim(spacing) != 1 or len(spacing) != 2:
-        raise InvalidSpacing(f"spacing must be a number or a pair (dx, dy) in metres, got {spacing!r}")
+        raise InvalidSpacing(
+            f"spacing must be a number or a pair (dx, dy) in metres, got {spacing!r}"
+        )
     return (
         _positive_finite(spacing[0], "spacing dx", InvalidSpacing, "m"),
         _positive_finite(spacing[1], "spacing dy", InvalidSpacing, "m"),
