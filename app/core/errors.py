@@ -12,6 +12,7 @@ __all__ = [
     "InvalidInput",
     "InvalidSpacing",
     "InvalidSpeed",
+    "PolicyFormatError",
     "TargetInObstacle",
 ]
 
@@ -46,3 +47,8 @@ class EmptyTarget(InvalidInput):
 
 class TargetInObstacle(InvalidInput):
     """Target and obstacle share cells, which makes the problem ill-posed."""
+
+
+class PolicyFormatError(CoreError, ValueError):
+    """Bytes are not a valid policy file: wrong magic or version, truncated, corrupted
+    (CRC mismatch), oversized or inconsistent; the message names the field and offset."""
