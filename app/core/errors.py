@@ -7,13 +7,17 @@ about bad input is also a ``ValueError`` so plain callers can catch it the usual
 __all__ = [
     "CoreError",
     "EmptyTarget",
+    "FlowFileTooLarge",
+    "FlowNotCovered",
     "InvalidArray",
     "InvalidFlow",
+    "InvalidFlowUnits",
     "InvalidInput",
     "InvalidSpacing",
     "InvalidSpeed",
     "PolicyFormatError",
     "TargetInObstacle",
+    "UnreadableFlowFile",
 ]
 
 
@@ -31,6 +35,22 @@ class InvalidArray(InvalidInput):
 
 class InvalidFlow(InvalidInput):
     """A flow field is unusable (NaN, infinite, wrong shape)."""
+
+
+class FlowNotCovered(InvalidFlow):
+    """Imported flow data leave water cells without a value (outside the data, or missing)."""
+
+
+class InvalidFlowUnits(InvalidFlow):
+    """A current's units are missing or are not a speed the importer converts (m/s, cm/s)."""
+
+
+class UnreadableFlowFile(InvalidFlow):
+    """A flow file is corrupt, of an unknown layout, or lacks the variables or columns needed."""
+
+
+class FlowFileTooLarge(InvalidFlow):
+    """A flow file, or the array it declares, exceeds the size limit given to the importer."""
 
 
 class InvalidSpeed(InvalidInput):
