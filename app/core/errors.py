@@ -9,9 +9,12 @@ __all__ = [
     "EmptyTarget",
     "FlowFileTooLarge",
     "FlowNotCovered",
+    "GridTooLarge",
     "InvalidArray",
     "InvalidFlow",
     "InvalidFlowUnits",
+    "InvalidGeometry",
+    "InvalidGrid",
     "InvalidInput",
     "InvalidSpacing",
     "InvalidSpeed",
@@ -59,6 +62,19 @@ class InvalidSpeed(InvalidInput):
 
 class InvalidSpacing(InvalidInput):
     """A grid spacing is not a finite positive number of metres."""
+
+
+class InvalidGrid(InvalidInput):
+    """Grid parameters are unusable: unknown or non-metric CRS, non-finite origin, too few cells."""
+
+
+class GridTooLarge(InvalidGrid):
+    """The requested grid has more cells than the limit it was asked to respect."""
+
+
+class InvalidGeometry(InvalidInput):
+    """Mission geometry is unusable (malformed GeoJSON, invalid polygon, unknown or duplicate
+    region label, empty set); the message names the region and the problem."""
 
 
 class EmptyTarget(InvalidInput):
