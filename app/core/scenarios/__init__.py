@@ -1,0 +1,15 @@
+"""Missions shipped with driftnav, as plain data (GeoJSON in lon/lat plus parameters)."""
+
+from app.core.scenarios.demo import DEMO, Scenario
+
+__all__ = ["DEMO", "Scenario", "get_scenario"]
+
+SCENARIOS = {DEMO.name: DEMO}
+
+
+def get_scenario(name: str) -> Scenario:
+    """The scenario called ``name``; a ``KeyError`` lists the known ones."""
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise KeyError(f"unknown scenario {name!r}; known: {sorted(SCENARIOS)}") from None

@@ -1,0 +1,172 @@
+"""The demo mission: a schematic two-branch fork at the Walnut Grove junction.
+
+Laid out like Fig. 4 of the paper around 38.24 N, 121.52 W: the Sacramento River arrives from
+the north and splits into the main (west, Sacramento) branch, which takes most of the
+discharge, and the side (east, Georgiana Slough) branch. Regions, in the paper's roles:
+
+- ``R1`` banks: land plus a shallow band along every bank (always an obstacle);
+- ``R6`` mid-channel target upstream of the split (a target for both path choices);
+- ``R3`` the west lane centre, continuing down the main branch;
+- ``R5`` the east lane centre, continuing down the side branch;
+- ``R2`` a band across the mouth of the main branch; ``R4`` one across the side branch.
+
+Path choices as in section III.C: *main* (west) ``T_shore = R1 ∪ R4 ∪ R5``,
+``T_center = R6 ∪ R3``; *side* (east) ``T_shore = R1 ∪ R2 ∪ R3``, ``T_center = R6 ∪ R5``.
+The geometry is built in local metres about the junction and published in WGS84 lon/lat, the
+way an operator's drawing would arrive.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+from pyproj import Transformer
+from shapely.geometry import LineString, Polygon, box, mapping
+
+__all__ = ["DEMO", "Scenario"]
+
+JUNCTION_LONLAT = (-121.52, 38.24)
+UTM_EPSG = 32610
+
+# Channel centrelines in local metres (x east, y north) from the junction, and widths.
+UPSTREAM = ((0.0, 1100.0), (0.0, 0.0))
+MAIN = ((0.0, 0.0), (-560.0, -930.0))
+SIDE = ((0.0, 0.0), (540.0, -900.0))
+CENTRELINES = {"upstream": UPSTREAM, "main": MAIN, "side": SIDE}
+WIDTH = {"upstream": 180.0, "main": 160.0, "side": 110.0}
+DOMAIN = (-600.0, -700.0, 600.0, 850.0)  # xmin, ymin, xmax, ymax of the modelled reach
+BANK_BAND = 8.0  # shallow water along the banks counted as shore, m
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete mission description: geometry (GeoJSON, lon/lat) and parameters (SI)."""
+
+    name: str
+    title: str
+    water: dict[str, Any]
+    regions: dict[str, Any]
+    path_choices: dict[str, dict[str, list[str]]]
+    branches: dict[str, dict[str, Any]]
+    launch: dict[str, Any]
+    flow: dict[str, float]
+    tidal_windows: list[dict[str, Any]]
+    resolution: float
+    padding: float
+    a_max: float
+    b_max: float
+    a_push: float
+    center_threshold: float = 8.0
+    shore_threshold: float = 300.0
+    assignments: dict[str, int] = field(default_factory=dict)
+
+
+def _along(line: tuple[tuple[float, float], ...], start: float, end: float) -> LineString:
+    """The piece of a straight centreline between two distances from its first point."""
+    (x0, y0), (x1, y1) = line
+    length = np.hypot(x1 - x0, y1 - y0)
+    ux, uy = (x1 - x0) / length, (y1 - y0) / length
+    return LineString([(x0 + ux * start, y0 + uy * start), (x0 + ux * end, y0 + uy * end)])
+
+
+def _lane(upstream_x: float, branch: tuple, half_width: float) -> Polygon:
+    """A lane centre: down the approach at ``upstream_x``, then along a branch centreline."""
+    lane = LineString(
+        [(upstream_x, 360.0), (upstream_x, 40.0), *_along(branch, 220.0, 1400.0).coords]
+    )
+    return lane.buffer(half_width, cap_style="flat", join_style="round")
+
+
+def _mouth_band(branch: tuple, start: float, end: float, width: float) -> Polygon:
+    return _along(branch, start, end).buffer(width / 2, cap_style="flat")
+
+
+def _build_local() -> tuple[Polygon, dict[str, Any], dict[str, Polygon], LineString]:
+    domain = box(*DOMAIN)
+
+    def channels(inset: float) -> Polygon:
+        # Centrelines run past the domain, so clipping leaves straight open boundaries.
+        pieces = [LineString(c).buffer(WIDTH[k] / 2 - inset) for k, c in CENTRELINES.items()]
+        return shapely.union_all(pieces).intersection(domain)
+
+    water = channels(0.0)
+    regions = {
+        "R1": domain.difference(channels(BANK_BAND)),
+        "R2": _mouth_band(MAIN, 150.0, 200.0, WIDTH["main"] + 60.0),
+        "R3": _lane(-45.0, MAIN, 18.0),
+        "R4": _mouth_band(SIDE, 140.0, 190.0, WIDTH["side"] + 60.0),
+        "R5": _lane(45.0, SIDE, 15.0),
+        "R6": LineString([(0.0, 820.0), (0.0, 420.0)]).buffer(22.0, cap_style="flat"),
+    }
+    regions = {k: shapely.normalize(g.intersection(domain)) for k, g in regions.items()}
+    branches = {
+        "main": _along(MAIN, 350.0, 1400.0)
+        .buffer(WIDTH["main"], cap_style="flat")
+        .intersection(water),
+        "side": _along(SIDE, 350.0, 1400.0)
+        .buffer(WIDTH["side"], cap_style="flat")
+        .intersection(water),
+    }
+    launch = LineString([(-60.0, 800.0), (60.0, 800.0)])
+    return water, regions, branches, launch
+
+
+def _to_lonlat(geom):
+    centre = Transformer.from_crs(4326, UTM_EPSG, always_xy=True).transform(*JUNCTION_LONLAT)
+    back = Transformer.from_crs(UTM_EPSG, 4326, always_xy=True)
+
+    def project(coords: np.ndarray) -> np.ndarray:
+        lon, lat = back.transform(coords[:, 0] + centre[0], coords[:, 1] + centre[1])
+        return np.round(np.column_stack([lon, lat]), 7)
+
+    return mapping(shapely.transform(geom, project))
+
+
+def _feature(geom, **properties) -> dict[str, Any]:
+    return {"type": "Feature", "properties": properties, "geometry": _to_lonlat(geom)}
+
+
+def _demo() -> Scenario:
+    water, regions, branches, launch = _build_local()
+    roles = {
+        "R1": "banks",
+        "R2": "main-branch mouth",
+        "R3": "west lane / main branch centre",
+        "R4": "side-branch mouth",
+        "R5": "east lane / side branch centre",
+        "R6": "mid-channel upstream",
+    }
+    return Scenario(
+        name="demo",
+        title="Walnut Grove fork (schematic): Sacramento River and Georgiana Slough",
+        water=_feature(water, label="water"),
+        regions={
+            "type": "FeatureCollection",
+            "features": [_feature(g, label=k, role=roles[k]) for k, g in regions.items()],
+        },
+        path_choices={
+            "main": {"shore": ["R1", "R4", "R5"], "center": ["R6", "R3"]},
+            "side": {"shore": ["R1", "R2", "R3"], "center": ["R6", "R5"]},
+        },
+        branches={k: _feature(g, label=k) for k, g in branches.items()},
+        launch=_feature(launch, label="launch line"),
+        # Depth-averaged discharge per metre of depth (m²/s): ~0.55 m/s across the 180 m
+        # approach; the main branch takes 70 %.
+        flow={"discharge": 100.0, "main_fraction": 0.7, "tidal_amplitude": 0.0},
+        tidal_windows=[
+            {"name": "ebb", "start_s": 0.0, "end_s": 6 * 3600.0, "phase": 0.0},
+            {"name": "late-ebb", "start_s": 6 * 3600.0, "end_s": 12 * 3600.0, "phase": 0.1},
+        ],
+        resolution=4.0,
+        padding=20.0,
+        a_max=0.45,
+        b_max=0.1,
+        a_push=0.1,
+        assignments={"main": 20, "side": 10},
+    )
+
+
+DEMO = _demo()

@@ -1,0 +1,50 @@
+"""The shipped demo scenario is well formed and laid out as Fig. 4 of the paper."""
+
+import pytest
+import shapely
+from shapely.geometry import shape
+
+from app.core.scenarios import DEMO, get_scenario
+
+
+def regions():
+    return {f["properties"]["label"]: shape(f["geometry"]) for f in DEMO.regions["features"]}
+
+
+def test_regions_are_valid_polygons_near_walnut_grove():
+    for label, geom in regions().items():
+        assert geom.is_valid, label
+        lon, lat = geom.centroid.x, geom.centroid.y
+        assert abs(lon - -121.52) < 0.01 and abs(lat - 38.24) < 0.01, label
+    assert sorted(regions()) == ["R1", "R2", "R3", "R4", "R5", "R6"]
+
+
+def test_path_choices_are_the_papers():
+    assert DEMO.path_choices["main"] == {"shore": ["R1", "R4", "R5"], "center": ["R6", "R3"]}
+    assert DEMO.path_choices["side"] == {"shore": ["R1", "R2", "R3"], "center": ["R6", "R5"]}
+
+
+def test_targets_lie_in_water_and_avoid_their_own_obstacles():
+    water = shape(DEMO.water["geometry"])
+    r = regions()
+    for choice in DEMO.path_choices.values():
+        center = shapely.union_all([r[k] for k in choice["center"]])
+        shore = shapely.union_all([r[k] for k in choice["shore"]])
+        assert center.difference(water).area < 1e-6 * center.area
+        assert center.intersection(shore).area < 0.02 * center.area
+
+
+def test_main_branch_is_west_and_wider():
+    main, side = (shape(DEMO.branches[k]["geometry"]) for k in ("main", "side"))
+    assert main.centroid.x < side.centroid.x
+    assert DEMO.flow["main_fraction"] > 0.5
+    assert DEMO.assignments == {"main": 20, "side": 10}
+
+
+def test_speeds_allow_a_center_solve():
+    assert DEMO.a_max > DEMO.b_max > 0 and DEMO.a_push > 0
+
+
+def test_unknown_scenario_lists_known_ones():
+    with pytest.raises(KeyError, match="demo"):
+        get_scenario("nowhere")
