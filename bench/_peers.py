@@ -43,7 +43,7 @@ def hj_mttr(case: DiskCase, scheme: str, horizon: float) -> np.ndarray:
 
     The tube ``V(x, −t)`` starts at the target signed distance and is negative where the target
     can be reached within ``t``; the MTTR of a cell is the first zero crossing of ``V`` over a
-    time array one cell-crossing apart, interpolated linearly between frames. Frames are
+    time array about one cell-crossing apart, interpolated linearly between frames. Frames are
     advanced with ``hj.step`` and crossings folded in as they come, so memory holds two frames
     (``hj.solve`` would keep them all). The grid's state is ``(y, x)`` so its arrays are indexed
     ``[row, col]`` like ours. WENO5 uses TVD-RK3 (the library's ``"very_high"`` accuracy),
@@ -86,8 +86,13 @@ def hj_mttr(case: DiskCase, scheme: str, horizon: float) -> np.ndarray:
     wx, wy = case.current
     dynamics = Drift((wy, wx), case.speed)
 
-    frame = case.dx / (case.speed + float(np.hypot(wx, wy)))
-    times = np.linspace(0.0, -horizon, int(np.ceil(horizon / frame)) + 1)
+    # Frames a whole number of the solver's own time steps apart (its CFL bound for these
+    # dynamics: CFL / Σ_i (|w_i| + s) / Δ_i), about one cell-crossing time, so frame boundaries
+    # cost no extra sub-steps; the 1e-4 keeps float32 round-off from adding a tiny one.
+    cfl_step = settings.CFL_number * case.dx / (abs(wx) + abs(wy) + 2 * case.speed)
+    crossing = case.dx / (case.speed + float(np.hypot(wx, wy)))
+    frame = max(1, int(crossing / cfl_step)) * cfl_step * (1 - 1e-4)
+    times = -frame * np.arange(int(np.ceil(horizon / frame)) + 1)
     previous = np.asarray(case.target_sdf, dtype=np.float64)
     T = np.where(previous <= 0.0, 0.0, np.inf)
     values = jnp.asarray(case.target_sdf, dtype=jnp.float32)
