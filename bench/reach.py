@@ -160,6 +160,14 @@ def _run(spec: dict, timeout: float) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def _ratio(ours: float, peer: float) -> str:
+    if not peer > 0:
+        return f"{'—':>7}"
+    x = ours / peer
+    text = f"{x:.1e}" if x >= 1000 or x < 0.01 else f"{x:.3g}"
+    return f"{text:>7}"
+
+
 def _label(r: dict) -> str:
     return r["method"] + (" ±1" if r["target"] == "pm1" else "")
 
@@ -201,9 +209,9 @@ def _ratios(results: list[dict]) -> list[str]:
         "",
         "ratios ours/peer: time (warm, or first call where a side has no warm run), "
         "memory (first call), MAE",
-        f"{'size':>5} {'case':<6} {'ours':<15}" + "".join(f" | {p:^20}" for p in peers),
+        f"{'size':>5} {'case':<6} {'ours':<15}" + "".join(f" | {p:^23}" for p in peers),
         f"{'':>5} {'':<6} {'':<15}"
-        + " | {:>6} {:>6} {:>6}".format("time", "mem", "MAE") * len(peers),
+        + " | {:>7} {:>7} {:>7}".format("time", "mem", "MAE") * len(peers),
     ]
     for (size, case, method), ours in ok.items():
         if method not in OURS:
@@ -212,13 +220,14 @@ def _ratios(results: list[dict]) -> list[str]:
         for p in peers:
             peer = ok.get((size, case, p))
             if peer is None:
-                cells.append(f" | {'':>20}")
+                cells.append(f" | {'':>23}")
                 continue
-            t_ours = ours["warm_s"] or ours["first_s"]
-            t_peer = peer["warm_s"] or peer["first_s"]
+            t_ours, t_peer = (
+                r["first_s"] if r["warm_s"] is None else r["warm_s"] for r in (ours, peer)
+            )
             cells.append(
-                f" | {_num(t_ours / t_peer, 6)} {_num(ours['mem_mib'] / peer['mem_mib'], 6)} "
-                f"{_num(ours['mae_s'] / peer['mae_s'], 6)}"
+                f" | {_ratio(t_ours, t_peer)} {_ratio(ours['mem_mib'], peer['mem_mib'])} "
+                f"{_ratio(ours['mae_s'], peer['mae_s'])}"
             )
         if any(c.strip(" |") for c in cells):
             lines.append(f"{size:>5} {case:<6} {method:<15}" + "".join(cells))
