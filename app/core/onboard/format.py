@@ -302,11 +302,8 @@ def decode_time(code: int) -> float:
 
 
 def _raw_length(tag: bytes, cells: int) -> int:
-    if tag in _TIME_TAGS:
-        return 2 * cells
-    if tag == b"HEAD":
-        return 2 * cells
-    return (cells + 7) // 8
+    """Uncompressed payload size: 2 bytes per cell, or one bit per cell for SAFE."""
+    return (cells + 7) // 8 if tag == b"SAFE" else 2 * cells
 
 
 def _codes_from_le(raw: bytes) -> array:
