@@ -408,6 +408,8 @@ class MissionGeometry:
         if shapely.get_type_id(self.water) not in _POLYGON_TYPE_IDS or self.water.is_empty:
             raise InvalidGeometry("the water outline must be a non-empty Polygon or MultiPolygon")
         _require_valid(self.water, "the water outline")
+        if not isinstance(self.regions, Mapping):
+            raise InvalidGeometry("regions must be a mapping of label to Polygon or MultiPolygon")
         for label, geom in self.regions.items():
             if not isinstance(label, str) or shapely.get_type_id(geom) not in _POLYGON_TYPE_IDS:
                 raise InvalidGeometry(f"region {label!r} must be a Polygon or MultiPolygon")
@@ -541,6 +543,8 @@ def rasterize(geom: shapely.Geometry, grid: Grid) -> np.ndarray:
     -------
     ndarray of bool, shape (ny, nx)
         True inside or on the boundary, so that ``mask == (signed_distance(geom) <= 0)``.
+
+    ``geom`` is prepared in place (shapely caches a spatial index on it; its shape is unchanged).
     """
     if geom.is_empty:
         return np.zeros(grid.shape, dtype=bool)
