@@ -164,6 +164,12 @@ def test_floating_island_splits_a_symmetric_channel_in_half():
         (dict(water=np.zeros((9, 9), dtype=bool)), errors.InvalidArray, "no water"),
         (dict(water=np.ones((9, 9), dtype=bool), banks={}), errors.InvalidFlow, "no land"),
         (dict(banks={(0, 0): 0.0}), errors.InvalidFlow, r"missing the land piece .*row 7"),
+        (dict(banks={(0, 0): 0.5, (8, 0): 0.5}), errors.InvalidFlow, "has the fraction 0.5"),
+        (
+            dict(water=np.pad(np.ones((5, 5), bool), 2), banks={(0, 0): 0}),
+            errors.InvalidFlow,
+            "no edge",
+        ),
         (dict(banks={(0, 0): 0.0, (8, 0): 1.0, (4, 4): 0.5}), errors.InvalidFlow, "is water"),
         (dict(banks={(0, 0): 0.0, (0, 5): 1.0}), errors.InvalidFlow, "same land piece"),
         (dict(banks={(0, 0): 0.0, (9, 0): 1.0}), errors.InvalidFlow, "outside"),

@@ -127,9 +127,10 @@ def stream_function_flow(
 
     Notes
     -----
-    Where water meets the domain edge (inflow or outflow), ψ varies linearly with the distance
-    along the edge between the two bank values on either side, i.e. the current crosses the
-    edge uniformly.
+    Water enters and leaves only where it touches the edge of the array: give the mask of the
+    modelled reach, cut where the channel continues, not one padded with land all round.
+    There ψ varies linearly with the distance along the edge between the bank values on
+    either side, i.e. the current crosses the edge uniformly.
 
     Raises
     ------
@@ -137,7 +138,8 @@ def stream_function_flow(
         ``water`` is not a 2-D boolean array of at least 3 × 3 cells with some water.
     InvalidFlow
         ``banks`` names a water cell, a cell off the grid, one piece twice, or misses a land
-        piece that touches the domain edge; no land touches the edge; a number is not finite.
+        piece that touches the domain edge; no land or no water touches the edge, or all the
+        edge banks have one fraction (nothing could flow); a number is not finite.
     """
     water = _water_mask(water)
     dx, dy = parse_spacing(spacing)
@@ -152,6 +154,19 @@ def stream_function_flow(
         raise InvalidFlow(
             "every land piece touching the domain edge needs a bank fraction; missing the "
             + ", ".join(_piece_name(labels, k) for k in missing)
+        )
+    if not (water[0].any() or water[-1].any() or water[:, 0].any() or water[:, -1].any()):
+        raise InvalidFlow(
+            "water touches no edge of the grid, so no discharge can enter or leave; crop the "
+            "mask to the modelled reach so that the channel's inflow and outflow ends reach "
+            "the edge"
+        )
+    edge_fractions = fraction[on_edge[on_edge > 0]]
+    if edge_fractions.size and np.ptp(edge_fractions) == 0:
+        raise InvalidFlow(
+            f"every bank touching the grid edge has the fraction {edge_fractions[0]:g}, so no "
+            "discharge crosses the edge; the banks on either side of the inflow need different "
+            "fractions (e.g. 0 and 1)"
         )
     psi, fixed = _boundary_values(corner_label, fraction * q, ring)
     return StreamFlow.from_psi(_solve(psi, fixed, corner_label, dx, dy), dx, dy)

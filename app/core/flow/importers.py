@@ -1,0 +1,554 @@
+"""Read currents from model output files onto the water cells of the mission grid.
+
+Three layouts are understood:
+
+* CSV points with a header: ``lon,lat,u,v`` (WGS84 degrees) or ``x,y,u,v`` (metres of the
+  grid's CRS, or of ``epsg``); ``u``, ``v`` in m/s along east/north (lon/lat) or along the
+  CRS's x/y axes. Scattered points are interpolated linearly on their Delaunay triangulation.
+* CF NetCDF rasters: velocity variables found by ``standard_name``
+  (``eastward_sea_water_velocity`` / ``northward_sea_water_velocity``, or the ``sea_water_x/y``
+  and barotropic variants) or by the names ``u``/``v``; coordinates lon/lat or projected x/y
+  with a ``grid_mapping``; 1-D axes are interpolated bilinearly, 2-D (curvilinear) coordinates
+  as scattered points.
+* Unstructured UGRID / SCHISM node files: values on mesh nodes (``mesh``/``location``
+  attributes and the mesh's ``node_coordinates``, or SCHISM's ``SCHISM_hgrid_node_x/y`` and
+  ``depthAverageVelX/Y``), interpolated on the Delaunay triangulation of the nodes (which may
+  bridge concave coasts; such triangles fall on land cells of a matching mask).
+
+Units must be m/s or cm/s (converted); anything else is rejected. Every water cell must get a
+finite current: missing coverage is an error naming how much is missing and where.
+
+Backend choice: xarray reads NetCDF4/HDF5 files through h5netcdf, pure Python over h5py's
+wheels (no netCDF-C library to build or ship), and classic NetCDF3 files through scipy, already
+a dependency. The file's signature picks the engine, so the result does not depend on which
+other backends happen to be installed.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from pyproj import CRS
+from pyproj.exceptions import CRSError
+
+from app.core.errors import (
+    FlowFileTooLarge,
+    InvalidFlow,
+    InvalidFlowUnits,
+    InvalidInput,
+    UnreadableFlowFile,
+)
+from app.core.flow.regrid import MAX_SPEED, as_crs, regrid_points, regrid_raster
+from app.core.grid import Grid
+
+if TYPE_CHECKING:
+    import xarray as xr
+
+__all__ = ["DEFAULT_MAX_BYTES", "read_csv_flow", "read_netcdf_flow"]
+
+DEFAULT_MAX_BYTES = 256 * 2**20
+"""Default size limit of a flow file, and of the u and v arrays it decodes to, bytes."""
+
+_LONLAT = CRS.from_epsg(4326)
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+_NETCDF3_SIGNATURE = b"CDF"
+
+# (u, v) standard names, most specific first; "eastward" components are along true east/north.
+_STANDARD_NAMES = (
+    ("eastward_sea_water_velocity", "northward_sea_water_velocity"),
+    ("barotropic_eastward_sea_water_velocity", "barotropic_northward_sea_water_velocity"),
+    ("sea_water_x_velocity", "sea_water_y_velocity"),
+    ("barotropic_sea_water_x_velocity", "barotropic_sea_water_y_velocity"),
+)
+_VARIABLE_NAMES = (("u", "v"), ("depthaveragevelx", "depthaveragevely"))
+_SPEED_UNITS = {"m/s": 1.0, "ms-1": 1.0, "cm/s": 0.01, "cms-1": 0.01}
+_GEOGRAPHIC_UNITS = {"degrees_east", "degree_east", "degrees_e", "degree_e", "degreese"}
+_GEOGRAPHIC_UNITS_Y = {"degrees_north", "degree_north", "degrees_n", "degree_n", "degreesn"}
+
+
+def read_csv_flow(
+    path: str | os.PathLike[str],
+    grid: Grid,
+    water: np.ndarray,
+    *,
+    epsg: int | None = None,
+    max_bytes: int = DEFAULT_MAX_BYTES,
+    max_speed: float = MAX_SPEED,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Current at scattered points from a CSV file, regridded onto the water cells.
+
+    Parameters
+    ----------
+    path : str or path-like
+        UTF-8 CSV with a header naming ``lon,lat,u,v`` or ``x,y,u,v`` (any order, any case,
+        other columns ignored); one point per line; ``u``, ``v`` in m/s.
+    grid : Grid
+        Mission grid.
+    water : ndarray of bool, shape (ny, nx)
+        Cells that need a current.
+    epsg : int, optional
+        CRS of ``x,y`` columns; the grid's CRS by default. Not allowed with ``lon,lat``.
+    max_bytes : int
+        Largest accepted file size, bytes.
+    max_speed : float
+        Largest speed accepted in a water cell, m/s (larger means a fill value or bad units).
+
+    Returns
+    -------
+    u, v : ndarray of float64, shape (ny, nx)
+        Current along the grid's x (east) and y (north) axes, m/s; 0 on land.
+
+    Raises
+    ------
+    FlowFileTooLarge, UnreadableFlowFile, FlowNotCovered, InvalidFlow
+        Naming the line, column or cells at fault.
+    """
+    path = Path(path)
+    columns = _read_csv(path, _read_limited(path, max_bytes))
+    if "lon" in columns:
+        if epsg is not None:
+            raise InvalidInput("epsg applies to x,y columns; lon,lat are always WGS84 degrees")
+        x, y, crs = columns["lon"], columns["lat"], _LONLAT
+    else:
+        x, y = columns["x"], columns["y"]
+        crs = as_crs(grid.epsg if epsg is None else epsg)
+    return regrid_points(
+        grid, water, x, y, columns["u"], columns["v"], crs=crs, max_speed=max_speed
+    )
+
+
+def read_netcdf_flow(
+    path: str | os.PathLike[str],
+    grid: Grid,
+    water: np.ndarray,
+    *,
+    variables: tuple[str, str] | None = None,
+    time: datetime | np.datetime64 | str | None = None,
+    time_index: int | None = None,
+    epsg: int | None = None,
+    max_bytes: int = DEFAULT_MAX_BYTES,
+    max_speed: float = MAX_SPEED,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Current from a CF NetCDF raster or a UGRID/SCHISM node file, regridded onto the water.
+
+    Parameters
+    ----------
+    path : str or path-like
+        NetCDF4/HDF5 or classic NetCDF3 file.
+    grid : Grid
+        Mission grid.
+    water : ndarray of bool, shape (ny, nx)
+        Cells that need a current.
+    variables : (str, str), optional
+        Names of the u and v variables, when the file has several candidates.
+    time : datetime, numpy.datetime64 or ISO 8601 str, optional
+        Pick the time step nearest to this instant (naive times are UTC); it must lie within
+        the file's time range.
+    time_index : int, optional
+        Pick this time step instead. A file with several steps needs ``time`` or
+        ``time_index``; a file without a time dimension takes neither.
+    epsg : int, optional
+        CRS of the coordinates, overriding the file's ``grid_mapping``; needed for projected
+        x/y coordinates without one.
+    max_bytes : int
+        Largest accepted file size, and largest decoded size of the chosen u and v, bytes.
+    max_speed : float
+        Largest speed accepted in a water cell, m/s.
+
+    Returns
+    -------
+    u, v : ndarray of float64, shape (ny, nx)
+        Current along the grid's x (east) and y (north) axes, m/s; 0 on land.
+
+    Raises
+    ------
+    FlowFileTooLarge, UnreadableFlowFile, InvalidFlowUnits, FlowNotCovered, InvalidFlow
+        Naming the variable, dimension or cells at fault.
+    """
+    path = Path(path)
+    size = _file_size(path, max_bytes)
+    with _open_netcdf(path, size) as ds:
+        u_da, v_da = _velocity_variables(ds, variables)
+        u_da = _select_time(u_da, time, time_index)
+        v_da = _select_time(v_da, time, time_index)
+        if u_da.dims != v_da.dims:
+            raise UnreadableFlowFile(
+                f"{u_da.name} has dimensions {u_da.dims} but {v_da.name} has {v_da.dims}"
+            )
+        decoded = 2 * 8 * u_da.size
+        if decoded > max_bytes:
+            raise FlowFileTooLarge(
+                f"{u_da.name} and {v_da.name} decode to {decoded:,} bytes, more than the "
+                f"limit of {max_bytes:,}; crop the file to the mission area"
+            )
+        x_da, y_da, geographic = _coordinates(ds, u_da)
+        crs = _coordinate_crs(ds, u_da, x_da, geographic, epsg)
+        eastward = "eastward" in str(u_da.attrs.get("standard_name", ""))
+        frame = _LONLAT if eastward else crs
+        u_factor, v_factor = _speed_factor(u_da), _speed_factor(v_da)
+        u, v = _load(u_da, path) * u_factor, _load(v_da, path) * v_factor
+        if x_da.ndim == 1 and u.ndim == 2:
+            if x_da.dims[0] == u_da.dims[0]:
+                u, v = u.T, v.T
+            return regrid_raster(
+                grid, water, _load(x_da, path), _load(y_da, path), u, v,
+                crs=crs, frame=frame, max_speed=max_speed,
+            )  # fmt: skip
+        x = _load(x_da.broadcast_like(u_da).transpose(*u_da.dims), path)
+        y = _load(y_da.broadcast_like(u_da).transpose(*u_da.dims), path)
+        return regrid_points(grid, water, x, y, u, v, crs=crs, frame=frame, max_speed=max_speed)
+
+
+def _file_size(path: Path, max_bytes: int) -> int:
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise UnreadableFlowFile(
+            f"flow file {path.name!r} cannot be read: {exc.strerror}"
+        ) from None
+    if size > max_bytes:
+        raise FlowFileTooLarge(
+            f"flow file {path.name!r} has {size:,} bytes, more than the limit of {max_bytes:,}"
+        )
+    return size
+
+
+def _read_limited(path: Path, max_bytes: int) -> bytes:
+    _file_size(path, max_bytes)
+    with path.open("rb") as f:
+        data = f.read(max_bytes + 1)  # the file may have grown since stat
+    if len(data) > max_bytes:
+        raise FlowFileTooLarge(f"flow file {path.name!r} exceeds the limit of {max_bytes:,} bytes")
+    return data
+
+
+def _read_csv(path: Path, data: bytes) -> dict[str, np.ndarray]:
+    """The ``lon,lat`` or ``x,y`` and ``u,v`` columns of a CSV file as float arrays."""
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise UnreadableFlowFile(f"{path.name!r} is not UTF-8 text (byte {exc.start})") from None
+    rows = csv.reader(io.StringIO(text, newline=""))
+    try:
+        header = next((row for row in rows if any(cell.strip() for cell in row)), None)
+        if header is None:
+            raise UnreadableFlowFile(f"{path.name!r} is empty: expected a header lon,lat,u,v")
+        names = [cell.strip().lower() for cell in header]
+        index = _csv_columns(path, names)
+        values: list[list[float]] = [[] for _ in index]
+        for row in rows:
+            if not any(cell.strip() for cell in row):
+                continue
+            line = rows.line_num
+            if len(row) != len(names):
+                raise UnreadableFlowFile(
+                    f"{path.name!r} line {line} has {len(row)} fields but the header has "
+                    f"{len(names)}"
+                )
+            for out, (name, k) in zip(values, index.items(), strict=True):
+                out.append(_csv_number(path, line, name, row[k]))
+    except csv.Error as exc:
+        raise UnreadableFlowFile(f"{path.name!r} is not valid CSV: {exc}") from None
+    return {name: np.array(column) for name, column in zip(index, values, strict=True)}
+
+
+def _csv_columns(path: Path, names: list[str]) -> dict[str, int]:
+    duplicated = sorted({n for n in names if names.count(n) > 1})
+    if duplicated:
+        raise UnreadableFlowFile(f"{path.name!r} repeats the column(s) {', '.join(duplicated)}")
+    has_lonlat, has_xy = {"lon", "lat"} <= set(names), {"x", "y"} <= set(names)
+    if has_lonlat and has_xy:
+        raise UnreadableFlowFile(f"{path.name!r} has both lon,lat and x,y columns; keep one pair")
+    position = ("lon", "lat") if has_lonlat else ("x", "y")
+    wanted = (*position, "u", "v")
+    missing = [n for n in wanted if n not in names]
+    if missing or not (has_lonlat or has_xy):
+        raise UnreadableFlowFile(
+            f"{path.name!r} lacks the column(s) {', '.join(missing)}; the header must name "
+            f"lon,lat,u,v or x,y,u,v (it has {','.join(names)})"
+        )
+    return {n: names.index(n) for n in wanted}
+
+
+def _csv_number(path: Path, line: int, name: str, cell: str) -> float:
+    try:
+        value = float(cell)
+    except ValueError:
+        raise UnreadableFlowFile(
+            f"{path.name!r} line {line}, column {name}: {cell.strip()[:40]!r} is not a number"
+        ) from None
+    if not np.isfinite(value):
+        raise UnreadableFlowFile(f"{path.name!r} line {line}, column {name}: {value} is not finite")
+    return value
+
+
+def _open_netcdf(path: Path, size: int) -> xr.Dataset:
+    # xarray (and pandas under it) is imported here, not at module level, so that importing
+    # app.core stays light and cannot pull in optional parallel backends it would probe.
+    import xarray as xr
+
+    with path.open("rb") as f:
+        head = f.read(8)
+    if head.startswith(_HDF5_SIGNATURE):
+        engine = "h5netcdf"
+    elif head.startswith(_NETCDF3_SIGNATURE):
+        engine = "scipy"
+    else:
+        raise UnreadableFlowFile(
+            f"{path.name!r} ({size:,} bytes) is not NetCDF: it starts with neither the HDF5 "
+            "(NetCDF4) nor the classic NetCDF signature"
+        )
+    try:
+        return xr.open_dataset(path, engine=engine, decode_timedelta=False)
+    except Exception as exc:  # the backends raise many types for corrupt files
+        raise UnreadableFlowFile(
+            f"{path.name!r} cannot be read as NetCDF ({type(exc).__name__}: {str(exc)[:200]})"
+        ) from None
+
+
+def _load(da: xr.DataArray, path: Path) -> np.ndarray:
+    try:
+        return np.asarray(da.values, dtype=np.float64)
+    except Exception as exc:  # decoding a truncated or corrupt chunk fails in the backend
+        raise UnreadableFlowFile(
+            f"{path.name!r}: variable {da.name!r} cannot be decoded "
+            f"({type(exc).__name__}: {str(exc)[:200]})"
+        ) from None
+
+
+def _velocity_variables(
+    ds: xr.Dataset, variables: tuple[str, str] | None
+) -> tuple[xr.DataArray, xr.DataArray]:
+    available = ", ".join(str(name) for name in ds.data_vars) or "none"
+    if variables is not None:
+        if len(variables) != 2:
+            raise InvalidInput(f"variables must be a pair (u_name, v_name), got {variables!r}")
+        missing = [name for name in variables if name not in ds.data_vars]
+        if missing:
+            raise UnreadableFlowFile(
+                f"variable(s) {', '.join(missing)} not in the file; it has {available}"
+            )
+        return ds[variables[0]], ds[variables[1]]
+    for pair in _STANDARD_NAMES:
+        found = [
+            [name for name, da in ds.data_vars.items() if da.attrs.get("standard_name") == sn]
+            for sn in pair
+        ]
+        if found[0] and found[1]:
+            for sn, names in zip(pair, found, strict=True):
+                if len(names) > 1:
+                    raise UnreadableFlowFile(
+                        f"several variables have standard_name {sn}: {', '.join(names)}; "
+                        "pass variables=(u_name, v_name)"
+                    )
+            return ds[found[0][0]], ds[found[1][0]]
+    by_name = {str(name).lower(): name for name in ds.data_vars}
+    for u_name, v_name in _VARIABLE_NAMES:
+        if u_name in by_name and v_name in by_name:
+            return ds[by_name[u_name]], ds[by_name[v_name]]
+    raise UnreadableFlowFile(
+        "no current variables found: expected standard_name eastward_sea_water_velocity and "
+        "northward_sea_water_velocity, or variables named u and v (SCHISM: depthAverageVelX/Y); "
+        f"the file has {available}"
+    )
+
+
+def _time_dim(da: xr.DataArray) -> str | None:
+    for dim in da.dims:
+        coord = da.coords.get(dim)
+        if coord is not None and (
+            np.issubdtype(coord.dtype, np.datetime64)
+            or coord.attrs.get("standard_name") == "time"
+            or coord.attrs.get("axis") == "T"
+        ):
+            return dim
+        if str(dim).lower() == "time":
+            return dim
+    return None
+
+
+def _as_datetime64(time: datetime | np.datetime64 | str) -> np.datetime64:
+    if isinstance(time, str):
+        try:
+            time = datetime.fromisoformat(time)
+        except ValueError:
+            raise InvalidInput(f"time {time!r} is not an ISO 8601 date and time") from None
+    if isinstance(time, datetime) and time.tzinfo is not None:
+        time = time.astimezone(UTC).replace(tzinfo=None)
+    try:
+        return np.datetime64(time, "ns")
+    except (TypeError, ValueError):
+        raise InvalidInput(f"time must be a datetime or ISO 8601 string, got {time!r}") from None
+
+
+def _select_time(
+    da: xr.DataArray,
+    time: datetime | np.datetime64 | str | None,
+    time_index: int | None,
+) -> xr.DataArray:
+    """``da`` at one time step, with the other length-1 dimensions dropped."""
+    dim = _time_dim(da)
+    if time is not None and time_index is not None:
+        raise InvalidInput("give time or time_index, not both")
+    if dim is None:
+        if time is not None or time_index is not None:
+            raise InvalidInput(
+                f"{da.name} has no time dimension (dimensions {da.dims}); drop time/time_index"
+            )
+        return da.squeeze(drop=True)
+    n = da.sizes[dim]
+    if time_index is not None:
+        if isinstance(time_index, bool) or not isinstance(time_index, int | np.integer):
+            raise InvalidInput(f"time_index must be an integer, got {time_index!r}")
+        if not 0 <= time_index < n:
+            raise InvalidInput(f"time_index {time_index} is out of range: the file has {n} steps")
+        return da.isel({dim: int(time_index)}).squeeze(drop=True)
+    if time is None:
+        if n != 1:
+            span = ""
+            if dim in da.coords:
+                span = f" from {da[dim].values[0]} to {da[dim].values[-1]}"
+            raise InvalidInput(
+                f"{da.name} has {n} time steps{span}; choose one with time= or time_index="
+            )
+        return da.isel({dim: 0}).squeeze(drop=True)
+    times = da.coords.get(dim)
+    if times is None or not np.issubdtype(times.dtype, np.datetime64):
+        raise UnreadableFlowFile(
+            f"the time coordinate of {da.name} is not decodable as dates; use time_index="
+        )
+    t = _as_datetime64(time)
+    values = times.values.astype("datetime64[ns]")
+    if not values.min() <= t <= values.max():
+        raise InvalidInput(
+            f"time {t} is outside the file's time range {values.min()} to {values.max()}"
+        )
+    nearest = int(np.argmin(np.abs(values - t)))
+    return da.isel({dim: nearest}).squeeze(drop=True)
+
+
+def _axis(da: xr.DataArray) -> tuple[str | None, bool | None]:
+    """Which horizontal axis a coordinate variable is, and whether it is in degrees."""
+    standard = str(da.attrs.get("standard_name", "")).lower()
+    units = str(da.attrs.get("units", "")).lower().replace(" ", "")
+    name = str(da.name).lower()
+    degrees = units.startswith("degree") or None
+    if standard == "longitude" or units in _GEOGRAPHIC_UNITS:
+        return "x", True
+    if standard == "latitude" or units in _GEOGRAPHIC_UNITS_Y:
+        return "y", True
+    if standard == "projection_x_coordinate":
+        return "x", False
+    if standard == "projection_y_coordinate":
+        return "y", False
+    if name in ("lon", "longitude", "nav_lon"):
+        return "x", True
+    if name in ("lat", "latitude", "nav_lat"):
+        return "y", True
+    if name in ("x", "easting") or name.endswith("node_x"):
+        return "x", degrees
+    if name in ("y", "northing") or name.endswith("node_y"):
+        return "y", degrees
+    axis = str(da.attrs.get("axis", "")).upper()
+    return {"X": "x", "Y": "y"}.get(axis), degrees
+
+
+def _coordinates(ds: xr.Dataset, da: xr.DataArray) -> tuple[xr.DataArray, xr.DataArray, bool]:
+    """The x and y coordinate variables of ``da`` and whether they are lon/lat.
+
+    Tried in turn: 1-D axes of a raster, 2-D (curvilinear) coordinates, mesh coordinates.
+    """
+    dims = set(da.dims)
+    if da.ndim == 2:
+        groups = [
+            [ds[d] for d in da.dims if d in ds.coords and ds[d].ndim == 1],
+            [*(c for c in da.coords.values() if set(c.dims) == dims)]
+            + [ds[n] for n in ds.data_vars if set(ds[n].dims) == dims and n != da.name],
+        ]
+    elif da.ndim == 1:
+        groups = [_mesh_coordinates(ds, da)]
+    else:
+        raise UnreadableFlowFile(
+            f"{da.name} has dimensions {da.dims} after choosing the time step; expected a 2-D "
+            "raster or 1-D mesh nodes (give a depth-averaged or single-level field)"
+        )
+    for candidates in groups:
+        found: dict[str, tuple[xr.DataArray, bool | None]] = {}
+        for c in candidates:
+            axis, degrees = _axis(c)
+            if axis is not None and axis not in found:
+                found[axis] = (c, degrees)
+        if set(found) == {"x", "y"}:
+            (x, x_deg), (y, y_deg) = found["x"], found["y"]
+            return x, y, bool(x_deg or y_deg)
+    raise UnreadableFlowFile(
+        f"cannot find the horizontal coordinates of {da.name} (dimensions {da.dims}): "
+        "expected lon/lat or x/y (projected), by standard_name, units or name"
+    )
+
+
+def _mesh_coordinates(ds: xr.Dataset, da: xr.DataArray) -> list[xr.DataArray]:
+    """Coordinate variables of the mesh locations ``da`` is defined on (UGRID, or by dimension)."""
+    mesh = ds.variables.get(str(da.attrs.get("mesh", "")))
+    if mesh is not None:
+        location = str(da.attrs.get("location", "node"))
+        names = str(mesh.attrs.get(f"{location}_coordinates", "")).split()
+        if names:
+            missing = [n for n in names if n not in ds.variables]
+            if missing:
+                raise UnreadableFlowFile(
+                    f"mesh {da.attrs['mesh']!r} names {location} coordinates "
+                    f"{', '.join(missing)} that are not in the file"
+                )
+            return [ds[n] for n in names]
+    return [ds[n] for n in ds.variables if ds[n].dims == da.dims and n != da.name]
+
+
+def _coordinate_crs(
+    ds: xr.Dataset, da: xr.DataArray, x_da: xr.DataArray, geographic: bool, epsg: int | None
+) -> CRS:
+    if epsg is not None:
+        return as_crs(epsg)
+    if geographic:
+        return _LONLAT
+    for holder in (da, x_da):
+        ref = holder.attrs.get("grid_mapping") or holder.encoding.get("grid_mapping")
+        if ref:
+            name = str(ref).split(":")[0].split()[0]
+            if name not in ds.variables:
+                raise UnreadableFlowFile(f"grid_mapping {name!r} of {da.name} is not in the file")
+            try:
+                return CRS.from_cf(dict(ds[name].attrs))
+            except CRSError as exc:
+                raise UnreadableFlowFile(
+                    f"grid_mapping {name!r} does not describe a CRS PROJ understands: {exc}"
+                ) from None
+    raise InvalidFlow(
+        f"the coordinates of {da.name} are projected x/y but the file has no grid_mapping; "
+        "pass epsg= with the CRS of the coordinates"
+    )
+
+
+def _speed_factor(da: xr.DataArray) -> float:
+    """Multiplier from the variable's units to m/s."""
+    units = da.attrs.get("units")
+    if units is None:
+        raise InvalidFlowUnits(f"{da.name} has no units attribute; expected m/s or cm/s")
+    key = " ".join(str(units).lower().split())
+    for long, short in (
+        ("centimeters", "cm"), ("centimetres", "cm"), ("centimeter", "cm"), ("centimetre", "cm"),
+        ("meters", "m"), ("metres", "m"), ("meter", "m"), ("metre", "m"),
+        ("seconds", "s"), ("second", "s"), ("sec", "s"), (" per ", "/"),
+    ):  # fmt: skip
+        key = key.replace(long, short)
+    key = key.replace("**", "").replace("^", "").replace(".", "").replace("*", "")
+    key = key.replace(" ", "")
+    if key not in _SPEED_UNITS:
+        raise InvalidFlowUnits(f"{da.name} has units {units!r}; expected a speed in m/s or cm/s")
+    return _SPEED_UNITS[key]
