@@ -480,5 +480,8 @@ def test_regrid_rejects_a_mask_of_the_wrong_shape_and_bad_axes():
         regrid_raster(GRID, WATER, [0, 1, 2], [0, 1], np.zeros((3, 2)), np.zeros((3, 2)), crs=EPSG)
     with pytest.raises(errors.InvalidInput, match="PROJ knows"):
         regrid_points(GRID, WATER, [0, 1, 0], [0, 0, 1], [0] * 3, [0] * 3, crs="EPSG:0")
+    lon, lat = scattered_lonlat(50)
+    with pytest.raises(errors.InvalidFlow, match=r"cannot be transformed .*95\.0"):
+        regrid_points(GRID, WATER, lon, np.where(lon == lon[3], 95.0, lat), lon, lat, crs=4326)
     with pytest.raises(errors.InvalidInput, match="max_speed"):
         regrid_points(GRID, WATER, [0, 1, 0], [0, 0, 1], [0] * 3, [0] * 3, crs=EPSG, max_speed=0)

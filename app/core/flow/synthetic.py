@@ -21,7 +21,8 @@ LU. Cell-centre velocities (what the solvers take) average the two opposite face
 
 Which land piece is which bank is told by the caller with one land cell per piece and its ``ψ``
 as a fraction of the discharge (see :func:`stream_function_flow`). Land pieces are
-8-connected, because a corner touched by two land cells must belong to one piece.
+8-connected, because a corner touched by two land cells must belong to one piece; so water
+cells that touch only diagonally share no face and pass no flow.
 """
 
 from __future__ import annotations
