@@ -1,7 +1,235 @@
-"""Placeholder until the levelset solver lands (being written now)."""
+"""The paper's MTTR method: a time-dependent Hamilton–Jacobi level set (section II.B).
 
+Let ``φ(x, τ)`` be the smallest value of the initial data ``φ0`` (the target's signed distance)
+met within time ``τ`` by a trajectory of ``ẋ = w(x) + a``, ``|a| ≤ s``, starting at ``x``:
+its zero sublevel set is the set of points that reach the target within ``τ``. Dynamic
+programming over a short step ``dτ`` gives ``φ(x, τ + dτ) = min(φ, min_a φ(x + (w + a)dτ, τ))``,
+hence, in forward time ``τ``,
+
+    φ_τ + max(0, H(x, ∇φ)) = 0,   H(x, p) = s|p| − w(x)·p,   φ(x, 0) = φ0(x).
+
+Sign check against the paper: its eq. 9, ``0 = φ_t + min[0, Ḡ]``, runs in backward time
+``t = −τ`` (Mitchell's toolbox convention), where it reads ``φ_t + min(0, −H) = 0``, i.e.
+``Ḡ(x, p) = −H = w·p − s|p| = min_{|a|≤s} p·(w + a)``: the control minimizes ``p·f`` because it
+wants to reach (the paper prints ``max_a min_b`` for its control/disturbance pair; with no
+disturbance only the control's minimum is consistent with reaching, which the analytic disk
+cases confirm). The ``max(0, ·)`` freezes ``φ`` once it stops decreasing, so a cell stays
+reached even when a current faster than ``s`` sweeps the reachable set past it.
+
+The MTTR of a cell is the first time its ``φ`` crosses zero, interpolated linearly in the step.
+
+Numerics (Osher & Fedkiw, *Level Set Methods*, ch. 5): local Lax–Friedrichs flux with
+dissipation bounded over the local box of one-sided derivatives, Jiang–Peng WENO5 derivatives
+with three-stage TVD Runge–Kutta (``scheme="weno5"``) or first-order one-sided differences
+with forward Euler (``scheme="first"``, monotone and cheaper), CFL-limited steps from the
+largest ``αx/dx + αy/dy`` found. Obstacles are a state constraint ``φ ← max(φ, −obstacle_sdf)``
+after every stage. Beyond the grid edge ``φ`` is extrapolated linearly (the flow goes on as
+at the edge), which is exact for a front leaving the grid.
+
+Narrow band: a nondecreasing ``g`` commutes with the min over trajectories and times and with
+the obstacle max, so clipping ``φ`` to ``[−β, β]`` leaves its zero sublevel set, hence the
+MTTR, unchanged; where a cell's whole stencil is clipped flat ``∇φ = 0`` and nothing changes,
+so only tiles near the front are computed. That is exact for the PDE, not for the scheme:
+WENO5 stencils and the Lax–Friedrichs flux reach a few cells downwind, so the smeared kinks
+at ``±β`` leak into the front with a weight that falls geometrically with ``β``. On the disk
+cases at 401² (2.5 m cells) ``β`` = 6 cells moves the MTTR by 5e-3 s on average, 12 cells by
+2e-4 s (the default; the unclipped WENO5 error is 2e-5 s), 18 cells by 1e-5 s. Memory is
+a few ``(ny, nx)`` arrays; no time frames are kept.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numba
+import numpy as np
+
+from app.core.errors import InvalidInput
+from app.core.reach import _levelset_kernel as kernel
 from app.core.reach.problem import Progress, ReachProblem
 
+__all__ = ["SCHEMES", "solve"]
 
-def solve(problem: ReachProblem, *, progress: Progress | None = None, **options) -> None:
-    raise NotImplementedError("levelset solver not written yet")
+SCHEMES = ("weno5", "first")
+
+CFL = {"weno5": 0.75, "first": 0.9}
+"""Courant numbers. WENO5: hj_reachability's 0.75; the disk-case errors move by under 10 %
+between 0.5 and 0.9. First order: forward Euler is monotone up to 1."""
+
+STALL_FRACTION = 1e-4
+"""The front counts as stopped when no value falls faster than this fraction of the speed
+(0.1 mm/s at 1 m/s). Slower than that are the scheme's own creeps, e.g. ~3e-5 m/s where an
+enclosed region drains against a thin wall, which would otherwise leak through it after
+days of simulated time."""
+
+STALL_STEPS = 3
+"""…for this many consecutive steps."""
+
+NO_CLIP = 1e300
+"""Clip level standing for ``band=inf``."""
+
+STEPS_PER_REPORT = 16
+"""Steps between progress reports (and returns from the compiled loop)."""
+
+PROBE_STEPS = 2
+"""Steps of a batch that tries the other thread count (see :class:`_Threads`)."""
+
+
+def solve(
+    problem: ReachProblem,
+    *,
+    scheme: str = "weno5",
+    band: float = 12.0,
+    progress: Progress | None = None,
+) -> np.ndarray:
+    """Minimum time to reach ``problem``'s target by evolving the level set to the horizon.
+
+    The run stops at ``problem.horizon``, when every free cell is reached, or when the front
+    has stopped moving (no value falls faster than ``STALL_FRACTION · speed`` for
+    ``STALL_STEPS`` steps), e.g. once a current faster than the speed has filled its cone.
+
+    Parameters
+    ----------
+    problem : ReachProblem
+        Validated input; its ``target_sdf`` (m) is the initial level set.
+    scheme : {"weno5", "first"}
+        Spatial and time discretization, see the module docstring.
+    band : float
+        Half-width ``β`` of the clipped band in cells of ``max(dx, dy)``, ≥ 3 (the WENO5
+        stencil); ``inf`` updates every cell. Wider is slower and closer to the unclipped
+        scheme (see the module docstring).
+    progress : callable, optional
+        Called with a nondecreasing fraction: ``max(t / horizon, reached / free cells)``
+        (``reached / free cells`` alone without a horizon), and ``1.0`` at the end.
+
+    Returns
+    -------
+    ndarray of float64, shape (ny, nx)
+        Seconds to reach the target; ``0`` inside it; ``inf`` where it is not reached within
+        the horizon, cannot be reached, or lies inside the obstacle.
+    """
+    if scheme not in SCHEMES:
+        raise InvalidInput(f"scheme must be one of {SCHEMES}, got {scheme!r}")
+    try:
+        band = float(band)
+    except (TypeError, ValueError):
+        raise InvalidInput(f"band must be a number of cells, got {band!r}") from None
+    if not band >= 3.0:
+        raise InvalidInput(f"band must be ≥ 3 cells (the WENO5 stencil) or inf, got {band}")
+    # The compiled kernel assumes finite numbers: "no clip" is a clip far beyond any value.
+    beta = min(band * max(problem.dx, problem.dy), NO_CLIP)
+
+    ny, nx = problem.shape
+    g = kernel.GHOST
+    phi0 = np.clip(problem.target_sdf, -beta, beta)
+    obstacle = problem.obstacle
+    has_floor = bool(np.isfinite(problem.obstacle_sdf).any())
+    if has_floor:
+        floor = np.clip(-problem.obstacle_sdf, -beta, beta)
+        # Obstacle cells on its boundary (sdf = 0) must stay strictly unreached too.
+        floor[obstacle] = np.maximum(floor[obstacle], 1e-9 * min(problem.dx, problem.dy))
+        phi0 = np.maximum(phi0, floor)  # φ ← max(φ, −obstacle_sdf): the state constraint
+    else:
+        floor = np.zeros((1, 1))
+    A = np.zeros((ny + 2 * g, nx + 2 * g))
+    A[g:-g, g:-g] = phi0
+    weno = scheme == "weno5"
+    B, C = (A.copy(), A.copy()) if weno else (A, A)
+    fields = (A, B, C, np.zeros_like(A), np.zeros_like(A))
+    T = np.where(phi0 <= 0.0, 0.0, np.inf)
+    state = np.empty(-(-ny // kernel.TILE_ROWS) * -(-nx // kernel.TILE_COLS), dtype=np.int8)
+    kernel.tile_states(A, ny, nx, -beta, beta, state)
+    params = (
+        problem.dx,
+        problem.dy,
+        problem.speed,
+        -beta,
+        beta,
+        CFL[scheme],
+        STALL_FRACTION * problem.speed,
+    )
+
+    free = int(np.count_nonzero(~obstacle))
+    reached = int(np.count_nonzero(phi0 <= 0.0))
+    horizon = problem.horizon
+    t, calm, done, reported = 0.0, 0, reached >= free, 0.0
+    threads = _Threads()
+    try:
+        while not done:
+            steps = threads.choose()
+            start = time.perf_counter()
+            t, crossed, calm, done, work = kernel.advance(
+                fields,
+                problem.u,
+                problem.v,
+                floor,
+                has_floor,
+                T,
+                state,
+                params,
+                weno,
+                t,
+                horizon,
+                steps,
+                STALL_STEPS,
+                calm,
+            )
+            threads.record(time.perf_counter() - start, work)
+            reached += int(crossed)
+            done = done or reached >= free
+            if progress is not None and not done:
+                fraction = reached / free
+                if math.isfinite(horizon):
+                    fraction = max(fraction, t / horizon)
+                reported = max(reported, min(fraction, 1.0))
+                progress(reported)
+    finally:
+        threads.restore()
+    T[obstacle] = np.inf
+    if progress is not None:
+        progress(1.0)
+    return T
+
+
+class _Threads:
+    """Picks numba's thread count for each batch of steps from measured throughput.
+
+    Two threads shorten a step on an idle machine, but each stage ends in a barrier, so when
+    another process holds a core they wait for it and run several times slower than one
+    thread. Batches run on the cheaper count (seconds per tile-stage); the other count is
+    retried on a short probe batch, at intervals that double while it keeps losing. The
+    result does not depend on the count: every tile is computed the same way by any thread.
+    """
+
+    def __init__(self) -> None:
+        self.saved = numba.get_num_threads()
+        self.cost: dict[int, float] = {}
+        self.best = self.saved
+        self.current = self.saved
+        self.batch = 0
+        self.next_probe = 1
+        self.interval = 1
+
+    def choose(self) -> int:
+        """Set the thread count for the next batch; return its number of steps."""
+        self.batch += 1
+        other = 1 if self.best != 1 else self.saved
+        probing = other != self.best and self.batch == self.next_probe
+        self.current = other if probing else self.best
+        numba.set_num_threads(self.current)
+        return PROBE_STEPS if probing else STEPS_PER_REPORT
+
+    def record(self, seconds: float, work: int) -> None:
+        """Note how long the batch just run took for ``work`` tile-stages."""
+        if work:
+            self.cost[self.current] = seconds / work
+        if self.current != self.best:  # a probe
+            if self.cost.get(self.current, math.inf) < self.cost.get(self.best, math.inf):
+                self.best, self.interval = self.current, 1
+            else:
+                self.interval *= 2
+            self.next_probe = self.batch + self.interval
+
+    def restore(self) -> None:
+        numba.set_num_threads(self.saved)
