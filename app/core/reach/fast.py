@@ -146,7 +146,8 @@ class _Marcher:
         self.gy = np.zeros(size)
         self.nrx = self.nry = np.empty(0)
         if wmax >= problem.speed:
-            gy, gx = np.gradient(problem.target_sdf, problem.dy, problem.dx)
+            finite = np.clip(problem.target_sdf, -1e30, 1e30)  # an SDF may be ±inf far away
+            gy, gx = np.gradient(finite, problem.dy, problem.dx)
             norm = np.hypot(gx, gy)
             norm[norm == 0.0] = 1.0
             self.nrx = (gx / norm).ravel()  # outward target normal
