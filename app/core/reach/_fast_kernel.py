@@ -637,63 +637,29 @@ def march(
             pky = _DR[k] * dy
             reach_x = dx * inv_fast
             reach_y = dy * inv_fast
+            alone = (edge_mask[x] >> k) & 1 != 0  # the straight move to i is a candidate alone
             for j in (k + 7, k + 1):  # the other vertex of the two triangles holding i
                 j &= 7
                 tri = j if j == ((k + 7) & 7) else k
                 if not (m >> tri) & 1:
                     continue
                 o = (xr + _DR[j]) * nx + xc + _DC[j]
+                if skip_seen and not seen[o] and kind[o] != TARGET:
+                    alone = True  # the triangle is done once o is final
+                    continue
                 reach = reach_x if _DR[tri] == 0 or _DR[(tri + 1) & 7] == 0 else reach_y
                 if tri == k:
-                    cand, cgx, cgy = _triangle(
-                        mode,
-                        x,
-                        i,
-                        o,
-                        pkx,
-                        pky,
-                        _DC[j] * dx,
-                        _DR[j] * dy,
-                        val,
-                        kind,
-                        sdf,
-                        entry,
-                        u,
-                        v,
-                        s,
-                        crit,
-                        gx,
-                        gy,
-                        best,
-                        reach,
-                    )
+                    a, b, pax, pay, pbx, pby = i, o, pkx, pky, _DC[j] * dx, _DR[j] * dy
                 else:
-                    cand, cgx, cgy = _triangle(
-                        mode,
-                        x,
-                        o,
-                        i,
-                        _DC[j] * dx,
-                        _DR[j] * dy,
-                        pkx,
-                        pky,
-                        val,
-                        kind,
-                        sdf,
-                        entry,
-                        u,
-                        v,
-                        s,
-                        crit,
-                        gx,
-                        gy,
-                        best,
-                        reach,
-                    )
+                    a, b, pax, pay, pbx, pby = o, i, _DC[j] * dx, _DR[j] * dy, pkx, pky
+                cand, cgx, cgy = _triangle(
+                    mode, x, a, b, pax, pay, pbx, pby, val, kind, sdf, entry, u, v, s,
+                    crit, gx, gy, best, reach,
+                )  # fmt: skip
                 if cand < best * _IMPROVE:
                     best, bgx, bgy = cand, cgx, cgy
                     improved = True
-            if (edge_mask[x] >> k) & 1:
+            if alone:
                 cand, cgx, cgy = _edge(mode, x, i, pkx, pky, val, u, v, s)
                 if cand < best * _IMPROVE:
                     best, bgx, bgy = cand, cgx, cgy
