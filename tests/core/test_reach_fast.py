@@ -55,6 +55,24 @@ def test_errs_upward(name: str) -> None:
     assert (T[check] - case.exact[check]).mean() > 0  # and not by accident
 
 
+@pytest.mark.parametrize("current", [(0.0, 0.0), (0.4, 0.2)])
+def test_ridge_between_two_targets_errs_down_by_little(current: tuple[float, float]) -> None:
+    """Where paths to two targets meet, V is concave and may be undershot, but barely."""
+    n, radius = 201, 40.0
+    h = 1000.0 / (n - 1)
+    x, y = np.meshgrid(np.arange(n) * h, np.arange(n) * h)
+    a, b = (303.3, 417.1), (688.2, 604.9)
+    sdf = np.minimum(np.hypot(x - a[0], y - a[1]), np.hypot(x - b[0], y - b[1])) - radius
+    u, v = np.full((n, n), current[0]), np.full((n, n), current[1])
+    T = min_time_to_reach(sdf, u, v, 1.0, h)
+    exact = np.minimum(
+        disk_time_uniform_current(x, y, a, radius, 1.0, current),
+        disk_time_uniform_current(x, y, b, radius, 1.0, current),
+    )
+    assert np.all(T >= exact - 0.1 * h)  # a tenth of a cell-crossing time at speed 1
+    assert _mean_error_pct(T, exact) < 0.5
+
+
 @pytest.mark.parametrize("name", ["still", "weak", "strong"])
 def test_error_decreases_at_first_order(name: str) -> None:
     errors = [

@@ -44,16 +44,27 @@ bound, up to rounding (relative 1e-9 in tests). An improvement smaller than one 
 10⁶ is not taken (so label correction ends); that too only raises values. Exceptions:
 
 - where ``V`` is concave along an edge — ridges where optimal paths from two sides meet,
-  e.g. behind an obstacle passable on both sides — interpolation can fall below ``V`` by
-  up to about the time to cross half a cell;
+  e.g. between two targets or behind an obstacle passable on both sides — interpolation
+  falls below ``V``, by a small fraction of the time to cross a cell (two disks, still
+  and weak current, 101²–401²: at most 0.04 ``h/s``);
 - within about four cells of the edge of the reachable set when ``max|w| ≥ s``, where the
-  extrapolation and the critical-speed edge can err either way (and cells may be
-  misclassified reachable/unreachable);
-- a spatially varying current is averaged over each triangle (first-order in the cell size).
+  extrapolation and the critical-speed edge can err either way (and cells within two cells
+  of that edge may be misclassified reachable/unreachable);
+- a spatially varying current is averaged over each triangle (first order in the cell size).
 
-The error is first order in the cell size: at 401² on the 1 km disk cases it is 0.08 % of
-``V`` in still water, 0.09 % in a current of half the speed and under 1 % in a current of
-1.5 × the speed (where it concentrates along the edge of the reachable cone).
+Known weakness: when ``max|w|`` exceeds ``s`` by only a few percent, the critical speed
+interpolated beside the target can fall just below ``s`` outside the reachable set, and
+nodes that lean on such a node stay ``inf``: at 201² on the disk, ``|w| = 1.0–1.02 s``
+leaves 400–9000 reachable cells ``inf``; from ``1.05 s`` on (tested up to ``3 s`` and a
+current of ``1e6`` m/s) none. Values stay upper bounds there.
+
+Accuracy and cost (1 km square, 50 m disk, ``s = 1`` m/s; CPU seconds on the 2-core dev
+machine, which others shared, warm numba cache): mean error 0.084 / 0.090 / 0.95 % of ``V``
+at 401² for currents 0 / 0.5 / 1.5 m/s in 0.11 / 0.12 / 0.18 s, 0.035 / 0.037 / 0.42 % at
+1001² in 0.8 / 0.7 / 1.1 s; no cell misclassified more than two cells from the exact
+reachable boundary; 60–90 bytes of arrays per node (10–15 MB at 401², of which the heap of
+``2·ny·nx`` entries is half; measured peak RSS growth of a warm call 2–10 MB). The first call in a process loads the compiled kernel from numba's
+cache (0.2–0.5 s); compiling it, on a fresh checkout, takes about 15 s.
 """
 
 from __future__ import annotations
