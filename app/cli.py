@@ -1,12 +1,25 @@
-"""Command line: ``driftnav demo`` (more commands arrive with the service)."""
+"""Command line of driftnav.
+
+``driftnav simulate`` rolls a fleet out on a scenario, ``driftnav policy build`` writes its policy
+files, ``driftnav policy inspect`` prints a file's header, ``driftnav demo`` solves the analytic
+reachability cases.
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import datetime as dt
+import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+from app.core.errors import CoreError
+
+METRIC_KEYS = ("drifters", "reached_assigned", "beached", "motors_off_fraction")
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -35,14 +48,170 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _mission(args: argparse.Namespace):
+    from app.core.mission import Mission
+    from app.core.scenarios import get_scenario
+
+    return Mission.from_scenario(get_scenario(args.scenario), resolution=args.resolution)
+
+
+def _build(mission, window, method: str):
+    from app.core.policy import build_policy
+
+    created = dt.datetime.now(dt.UTC)
+    return {
+        name: build_policy(mission, window, choice, created=created, method=method)
+        for name, choice in mission.path_choices.items()
+    }
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    """Build the policies of one window, roll the fleet out controlled and passive."""
+    from app.core.simulate import FleetConfig, simulate_fleet
+
+    if not 0 <= args.side_branch <= args.drifters:
+        raise SystemExit("--side-branch must be between 0 and --drifters")
+    mission = _mission(args)
+    window = mission.window(args.window) if args.window else mission.windows[0]
+    policies = _build(mission, window, args.method)
+    config = FleetConfig(
+        assignments={"main": args.drifters - args.side_branch, "side": args.side_branch},
+        launch=mission.launch,
+        a_max=mission.a_max,
+        b_max=mission.b_max,
+        disturbance=args.disturbance,
+        seed=args.seed,
+    )
+    files = {name: p.encode() for name, p in policies.items()}
+    hazard, branches = mission.hazard(), mission.branch_masks()
+    runs = {
+        controlled: simulate_fleet(
+            mission.grid,
+            window.u,
+            window.v,
+            files,
+            hazard,
+            branches,
+            config,
+            beyond=mission.beyond_reach(),
+            controlled=controlled,
+        ).metrics()
+        for controlled in (True, False)
+    }
+    result = {k: runs[True][k] for k in METRIC_KEYS}
+    result["passive"] = {k: runs[False][k] for k in METRIC_KEYS}
+    result["window"], result["disturbance"], result["seed"] = (
+        window.name,
+        args.disturbance,
+        args.seed,
+    )
+    result["details"] = {"controlled": runs[True], "passive": runs[False]}
+    result["feasibility"] = {name: p.feasibility.summary() for name, p in policies.items()}
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"{mission.name}: window {window.name}, disturbance {args.disturbance}, seed {args.seed}")
+    print(f"{'':<22}{'controlled':>12}{'passive':>12}")
+    for key in METRIC_KEYS:
+        a, b = result[key], result["passive"][key]
+        fmt = "{:>12.2f}" if isinstance(a, float) else "{:>12}"
+        print(f"{key:<22}" + fmt.format(a) + fmt.format(b))
+    for label, run in (("controlled", runs[True]), ("passive", runs[False])):
+        print(f"{label} branches: {run['branches']}")
+    return 0
+
+
+def _policy_build(args: argparse.Namespace) -> int:
+    """Write one policy file per (window, path choice) and its contours."""
+    from app.core.policyfile import policy_id
+
+    mission = _mission(args)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    windows = [mission.window(args.window)] if args.window else mission.windows
+    for window in windows:
+        start = time.perf_counter()
+        for name, policy in _build(mission, window, args.method).items():
+            data = policy.encode()
+            stem = f"{mission.name}-{window.name}-{name}"
+            (out / f"{stem}.dnp").write_bytes(data)
+            (out / f"{stem}.geojson").write_text(json.dumps(policy.contours()))
+            report = policy.feasibility.summary()
+            print(
+                f"{stem}.dnp  {len(data):>8} B  sha256 {policy_id(data)[:16]}…  feasible={report['ok']}"
+            )
+        print(f"  window {window.name}: {time.perf_counter() - start:.2f} s")
+    return 0
+
+
+def _policy_inspect(args: argparse.Namespace) -> int:
+    from app.core.onboard import OnboardPolicy
+
+    data = Path(args.file).read_bytes()
+    policy = OnboardPolicy.decode(data)
+    meta = policy.meta
+    header = {
+        "id": policy.id,
+        "bytes": len(data),
+        "mission": meta.mission,
+        "window": meta.window,
+        "path_choice": meta.path_choice,
+        "validity": {
+            "kind": meta.validity.kind,
+            "start": meta.validity.start,
+            "end": meta.validity.end,
+        },
+        "grid": dataclasses.asdict(meta.grid),
+        "speeds_m_s": {"a_max": meta.a_max, "b_max": meta.b_max, "a_push": meta.a_push},
+        "thresholds_s": {"center": meta.center_s, "shore": meta.shore_s},
+        "created": meta.created.isoformat(),
+    }
+    print(json.dumps(header, indent=2))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="driftnav", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
+
     demo = commands.add_parser("demo", help="solve the analytic reachability cases")
     demo.add_argument("--size", type=int, default=201, help="cells per side (default 201)")
     demo.set_defaults(run=_demo)
+
+    def scenario_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--scenario", default="demo", help="shipped scenario (default demo)")
+        p.add_argument("--resolution", type=float, help="grid resolution, m (scenario default)")
+        p.add_argument("--window", help="tidal window (default: the first; policy build: all)")
+        p.add_argument("--method", default="fast", choices=("fast", "levelset"))
+
+    sim = commands.add_parser("simulate", help="roll a fleet out, controlled and passive")
+    scenario_options(sim)
+    sim.add_argument("--drifters", type=int, default=30)
+    sim.add_argument(
+        "--side-branch", type=int, default=10, help="drifters assigned to the side branch"
+    )
+    sim.add_argument("--disturbance", default="constant", choices=("constant", "gusty", "worst"))
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    sim.set_defaults(run=_simulate)
+
+    policy = commands.add_parser("policy", help="policy files").add_subparsers(
+        dest="action", required=True
+    )
+    build = policy.add_parser("build", help="write the policy files of a scenario")
+    scenario_options(build)
+    build.add_argument("--out", default="policies", help="output directory")
+    build.set_defaults(run=_policy_build)
+    inspect = policy.add_parser("inspect", help="print a policy file's header")
+    inspect.add_argument("file")
+    inspect.set_defaults(run=_policy_inspect)
+
     args = parser.parse_args(argv)
-    return args.run(args)
+    try:
+        return args.run(args)
+    except (CoreError, KeyError) as error:
+        print(f"driftnav: {error}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -18,13 +18,15 @@ way an operator's drawing would arrive.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
+from functools import cache
 from typing import Any
 
 import numpy as np
 import shapely
 from pyproj import Transformer
-from shapely.geometry import LineString, Polygon, box, mapping
+from shapely.geometry import LineString, Point, Polygon, box, mapping
 
 __all__ = ["DEMO", "Scenario"]
 
@@ -43,19 +45,23 @@ BANK_BAND = 8.0  # shallow water along the banks counted as shore, m
 
 @dataclass(frozen=True)
 class Scenario:
-    """A complete mission description: geometry (GeoJSON, lon/lat) and parameters (SI)."""
+    """A complete mission description: geometry (GeoJSON, lon/lat) and parameters (SI).
+
+    ``reach`` is the rectangle modelled: the water crosses its edges only at the channel's
+    open ends, where the current enters and leaves.
+    """
 
     name: str
     title: str
     water: dict[str, Any]
+    reach: dict[str, Any]
     regions: dict[str, Any]
     path_choices: dict[str, dict[str, list[str]]]
     branches: dict[str, dict[str, Any]]
     launch: dict[str, Any]
-    flow: dict[str, float]
+    flow: dict[str, Any]
     tidal_windows: list[dict[str, Any]]
     resolution: float
-    padding: float
     a_max: float
     b_max: float
     a_push: float
@@ -114,9 +120,14 @@ def _build_local() -> tuple[Polygon, dict[str, Any], dict[str, Polygon], LineStr
     return water, regions, branches, launch
 
 
-def _to_lonlat(geom):
+@cache
+def _local_to_lonlat() -> tuple[tuple[float, float], Transformer]:
     centre = Transformer.from_crs(4326, UTM_EPSG, always_xy=True).transform(*JUNCTION_LONLAT)
-    back = Transformer.from_crs(UTM_EPSG, 4326, always_xy=True)
+    return centre, Transformer.from_crs(UTM_EPSG, 4326, always_xy=True)
+
+
+def _to_lonlat(geom):
+    centre, back = _local_to_lonlat()
 
     def project(coords: np.ndarray) -> np.ndarray:
         lon, lat = back.transform(coords[:, 0] + centre[0], coords[:, 1] + centre[1])
@@ -126,7 +137,13 @@ def _to_lonlat(geom):
 
 
 def _feature(geom, **properties) -> dict[str, Any]:
-    return {"type": "Feature", "properties": properties, "geometry": _to_lonlat(geom)}
+    # A JSON round trip turns shapely's tuples into the lists a parsed document has.
+    geometry = json.loads(json.dumps(_to_lonlat(geom)))
+    return {"type": "Feature", "properties": properties, "geometry": geometry}
+
+
+def _lonlat_point(x: float, y: float) -> list[float]:
+    return _feature(Point(x, y))["geometry"]["coordinates"]
 
 
 def _demo() -> Scenario:
@@ -143,6 +160,7 @@ def _demo() -> Scenario:
         name="demo",
         title="Walnut Grove fork (schematic): Sacramento River and Georgiana Slough",
         water=_feature(water, label="water"),
+        reach=_feature(box(*DOMAIN), label="modelled reach"),
         regions={
             "type": "FeatureCollection",
             "features": [_feature(g, label=k, role=roles[k]) for k, g in regions.items()],
@@ -153,15 +171,25 @@ def _demo() -> Scenario:
         },
         branches={k: _feature(g, label=k) for k, g in branches.items()},
         launch=_feature(launch, label="launch line"),
-        # Depth-averaged discharge per metre of depth (m²/s): ~0.55 m/s across the 180 m
-        # approach; the main branch takes 70 %.
-        flow={"discharge": 100.0, "main_fraction": 0.7, "tidal_amplitude": 0.0},
+        # River discharge (m³/s) over a uniform 4 m depth: about 0.5 m/s across the 180 m
+        # approach at the mean; the main branch takes 70 %. Looking downstream the right
+        # (west) bank has ψ fraction 0, the left (east) bank 1, the tongue the main share.
+        flow={
+            "discharge": 360.0,
+            "tidal_amplitude": 120.0,
+            "depth": 4.0,
+            "banks": [
+                {"position": _lonlat_point(-450.0, 600.0), "fraction": 0.0},
+                {"position": _lonlat_point(450.0, 600.0), "fraction": 1.0},
+                {"position": _lonlat_point(0.0, -550.0), "fraction": 0.7},
+            ],
+        },
         tidal_windows=[
-            {"name": "ebb", "start_s": 0.0, "end_s": 6 * 3600.0, "phase": 0.0},
-            {"name": "late-ebb", "start_s": 6 * 3600.0, "end_s": 12 * 3600.0, "phase": 0.1},
+            {"name": "ebb", "start_s": 0.0, "end_s": 8 * 3600.0, "phase": 0.0},
+            {"name": "mid-ebb", "start_s": 8 * 3600.0, "end_s": 16 * 3600.0, "phase": 0.2},
+            {"name": "low", "start_s": 16 * 3600.0, "end_s": 0.0, "phase": 0.4},
         ],
         resolution=4.0,
-        padding=20.0,
         a_max=0.45,
         b_max=0.1,
         a_push=0.1,

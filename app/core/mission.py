@@ -1,0 +1,209 @@
+"""A mission ready to solve: geometry on its grid, path choices and one current per window.
+
+This is the glue between the shipped scenarios (or, later, the database rows describing a
+mission) and :func:`app.core.policy.build_policy`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from app.core.errors import InvalidFlow
+from app.core.flow import StreamFlow, TidalDischarge, stream_function_flow
+from app.core.geometry import (
+    MissionGeometry,
+    PathChoice,
+    PathTargets,
+    parse_outline,
+    project,
+    rasterize,
+)
+from app.core.grid import Grid
+from app.core.onboard.format import Validity
+from app.core.scenarios import Scenario
+
+__all__ = ["BankPoint", "Mission", "TidalWindow", "reach_cells", "synthetic_flow"]
+
+
+@dataclass(frozen=True)
+class BankPoint:
+    """A point on one land piece and its stream-function fraction (see stream_function_flow)."""
+
+    lon: float
+    lat: float
+    fraction: float
+
+
+@dataclass(frozen=True, eq=False)
+class TidalWindow:
+    """A steady current and when it applies."""
+
+    name: str
+    validity: Validity
+    u: np.ndarray
+    v: np.ndarray
+
+
+def reach_cells(grid: Grid, reach: tuple[float, float, float, float]) -> np.ndarray:
+    """Cells whose centre lies in the modelled rectangle ``(xmin, ymin, xmax, ymax)``."""
+    xmin, ymin, xmax, ymax = reach
+    X, Y = grid.meshgrid()
+    return (X >= xmin) & (X <= xmax) & (Y >= ymin) & (Y <= ymax)
+
+
+def synthetic_flow(
+    geometry: MissionGeometry,
+    grid: Grid,
+    reach: tuple[float, float, float, float],
+    *,
+    discharge: float,
+    depth: float,
+    banks: Sequence[BankPoint],
+) -> StreamFlow:
+    """Stream-function current of the mission's water on ``grid`` (zero on land).
+
+    The solve runs on the cells of the modelled rectangle ``reach`` (metres): the water enters
+    and leaves where it crosses that rectangle's edges, and nowhere else.
+    """
+    inside = reach_cells(grid, reach)
+    water = rasterize(geometry.water, grid) & inside
+    rows = np.flatnonzero(inside.any(axis=1))
+    cols = np.flatnonzero(inside.any(axis=0))
+    if not water.any():
+        raise InvalidFlow("the water outline covers no cell centre of the grid")
+    r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    seeds = {}
+    for bank in banks:
+        x, y = grid.from_lonlat(bank.lon, bank.lat)
+        row, col = (round(float(k)) for k in grid.fractional_index(x, y))
+        if not (r0 <= row < r1 and c0 <= col < c1):
+            raise InvalidFlow(
+                f"bank point ({bank.lon}, {bank.lat}) lies outside the modelled reach; put it "
+                "on the land next to the water"
+            )
+        seeds[(row - r0, col - c0)] = bank.fraction
+    block = stream_function_flow(water[r0:r1, c0:c1], grid.spacing, discharge, depth, seeds)
+    u = np.zeros(grid.shape)
+    v = np.zeros(grid.shape)
+    u[r0:r1, c0:c1] = block.u
+    v[r0:r1, c0:c1] = block.v
+    psi = np.full((grid.ny + 1, grid.nx + 1), np.nan)
+    psi[r0 : r1 + 1, c0 : c1 + 1] = block.psi
+    return StreamFlow(psi, u, v, grid.dx, grid.dy)
+
+
+@dataclass(frozen=True, eq=False)
+class Mission:
+    """Everything a policy build needs, in metres on the mission grid."""
+
+    name: str
+    geometry: MissionGeometry
+    reach: tuple[float, float, float, float]
+    grid: Grid
+    path_choices: Mapping[str, PathChoice]
+    windows: Sequence[TidalWindow]
+    a_max: float
+    b_max: float
+    a_push: float
+    center_s: float
+    shore_s: float
+    branches: Mapping[str, Any] = field(default_factory=dict)
+    launch: tuple[tuple[float, float], tuple[float, float]] | None = None
+
+    def beyond_reach(self) -> np.ndarray:
+        """Cells outside the modelled rectangle, past the open ends of the channel: a drifter
+        there has left the reach (the grid's snapped edges may add a row or column of them)."""
+        return ~reach_cells(self.grid, self.reach)
+
+    def targets(self, choice: PathChoice) -> PathTargets:
+        """``T_shore`` and ``T_center`` of a path choice on the mission grid.
+
+        Cells past the open ends of the reach are not shore: drifting out of the reach is not
+        beaching, so neither ``V_shore`` nor the fallback heading may treat them as a bank.
+        """
+        targets = self.geometry.targets(choice, self.grid)
+        far = float(np.hypot(self.grid.nx * self.grid.dx, self.grid.ny * self.grid.dy))
+        shore_sdf = np.where(self.beyond_reach(), far, targets.shore_sdf)
+        return dataclasses.replace(targets, shore_sdf=shore_sdf)
+
+    def hazard(self) -> np.ndarray:
+        """Cells where a drifter is beached: land within the reach, and regions that are shore
+        for every path choice (the banks; a barrier drawn to close one branch is no hazard)."""
+        shared = set.intersection(*(set(c.shore) for c in self.path_choices.values()))
+        land = ~rasterize(self.geometry.water, self.grid) & ~self.beyond_reach()
+        if not shared:
+            return land
+        return land | rasterize(self.geometry.union(sorted(shared)), self.grid)
+
+    def branch_masks(self) -> dict[str, np.ndarray]:
+        """Cells of each branch region, by branch (path choice) name."""
+        return {name: rasterize(geom, self.grid) for name, geom in self.branches.items()}
+
+    @classmethod
+    def from_scenario(
+        cls, scenario: Scenario, *, resolution: float | None = None, max_cells: int | None = None
+    ) -> Mission:
+        """Project a shipped scenario and compute its synthetic current for every window."""
+        geometry = MissionGeometry.from_geojson(scenario.water, scenario.regions)
+        reach = project(parse_outline(scenario.reach), geometry.epsg).bounds
+        grid = Grid.covering(
+            reach, resolution or scenario.resolution, 0.0, geometry.epsg, max_cells=max_cells
+        )
+        choices = {
+            name: PathChoice(name, tuple(c["shore"]), tuple(c["center"]))
+            for name, c in scenario.path_choices.items()
+        }
+        return cls(
+            name=scenario.name,
+            geometry=geometry,
+            reach=reach,
+            grid=grid,
+            path_choices=choices,
+            windows=_scenario_windows(scenario.flow, scenario.tidal_windows, geometry, grid, reach),
+            a_max=scenario.a_max,
+            b_max=scenario.b_max,
+            a_push=scenario.a_push,
+            center_s=scenario.center_threshold,
+            shore_s=scenario.shore_threshold,
+            branches={
+                name: project(parse_outline(f), geometry.epsg)
+                for name, f in scenario.branches.items()
+            },
+            launch=_launch_line(scenario.launch, grid),
+        )
+
+    def window(self, name: str) -> TidalWindow:
+        for window in self.windows:
+            if window.name == name:
+                return window
+        raise KeyError(f"unknown tidal window {name!r}; known: {[w.name for w in self.windows]}")
+
+
+def _launch_line(feature: Mapping[str, Any], grid: Grid) -> tuple[tuple[float, float], ...]:
+    (lon0, lat0), (lon1, lat1) = feature["geometry"]["coordinates"][:2]
+    x, y = grid.from_lonlat(np.array([lon0, lon1]), np.array([lat0, lat1]))
+    return (float(x[0]), float(y[0])), (float(x[1]), float(y[1]))
+
+
+def _scenario_windows(
+    flow: Mapping[str, Any],
+    windows: Sequence[Mapping[str, Any]],
+    geometry: MissionGeometry,
+    grid: Grid,
+    reach: tuple[float, float, float, float],
+) -> list[TidalWindow]:
+    banks = [BankPoint(*b["position"], b["fraction"]) for b in flow["banks"]]
+    # The solve is linear in the discharge: one unit solve serves every window.
+    unit = synthetic_flow(geometry, grid, reach, discharge=1.0, depth=flow["depth"], banks=banks)
+    tide = TidalDischarge(flow["discharge"], flow["tidal_amplitude"])
+    out = []
+    for w in windows:
+        current = unit.scaled(tide.at_phase(w["phase"]))
+        validity = Validity("time_of_day", w["start_s"], w["end_s"])
+        out.append(TidalWindow(w["name"], validity, current.u, current.v))
+    return out
