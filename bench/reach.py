@@ -119,7 +119,7 @@ def measure(spec: dict) -> dict:
         solve()
         warm.append(time.perf_counter() - start)
         if resettable:
-            warm_mem.append((_peak_kib() - before) / 1024)
+            warm_mem.append(max(_peak_kib() - before, 0) / 1024)
     result["warm_s"] = min(warm) if warm else None
     result["warm_runs"] = len(warm)
     result["warm_mem_mib"] = max(warm_mem) if warm_mem else None
