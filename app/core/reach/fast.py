@@ -52,11 +52,19 @@ bound, up to rounding (relative 1e-9 in tests). An improvement smaller than one 
   of that edge may be misclassified reachable/unreachable);
 - a spatially varying current is averaged over each triangle (first order in the cell size).
 
-Known weakness: when ``max|w|`` exceeds ``s`` by only a few percent, the critical speed
-interpolated beside the target can fall just below ``s`` outside the reachable set, and
-nodes that lean on such a node stay ``inf``: at 201² on the disk, ``|w| = 1.0–1.02 s``
-leaves 400–9000 reachable cells ``inf``; from ``1.05 s`` on (tested up to ``3 s`` and a
-current of ``1e6`` m/s) none. Values stay upper bounds there.
+Known weaknesses, both where the current is comparable to the vehicle's speed:
+
+- when ``max|w|`` exceeds ``s`` by only a few percent, the critical speed interpolated
+  beside the target can fall just below ``s`` outside the reachable set, and nodes that
+  lean on such a node stay ``inf``: at 201² on the disk, ``|w| = 1.0–1.02 s`` leaves
+  400–9000 reachable cells ``inf``; from ``1.05 s`` on (tested up to ``3 s`` and a
+  current of ``1e6`` m/s) none;
+- in a current that exceeds ``s`` only in part of the domain (a shear ``u = 1.4 s·y/L``),
+  the critical speed settles too high (1.11 ``s`` where ≤ 1 is achievable) in the fast
+  water, and cells there that can escape into slow water are reported ``inf`` (4 % of the
+  grid, against the level-set solver; elsewhere the two agree to 0.3 %).
+
+Values that are finite stay upper bounds in both.
 
 Accuracy and cost (1 km square, 50 m disk, ``s = 1`` m/s; CPU seconds on the 2-core dev
 machine, which others shared, warm numba cache): mean error 0.084 / 0.090 / 0.95 % of ``V``
