@@ -64,7 +64,8 @@ Known weaknesses, both where the current is comparable to the vehicle's speed:
   water, and cells there that can escape into slow water are reported ``inf`` (4 % of the
   grid, against the level-set solver; elsewhere the two agree to 0.3 %).
 
-Values that are finite stay upper bounds in both.
+Finite values there can also undershoot by several percent (``|w| = 1.01 s``: −8 % at
+five cells from the cone's edge).
 
 Accuracy and cost (1 km square, 50 m disk, ``s = 1`` m/s; CPU seconds on the 2-core dev
 machine, which others shared, warm numba cache): mean error 0.084 / 0.090 / 0.95 % of ``V``
