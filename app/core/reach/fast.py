@@ -71,9 +71,10 @@ Accuracy and cost (1 km square, 50 m disk, ``s = 1`` m/s; CPU seconds on the 2-c
 machine, which others shared, warm numba cache): mean error 0.084 / 0.090 / 0.95 % of ``V``
 at 401² for currents 0 / 0.5 / 1.5 m/s in 0.11 / 0.12 / 0.18 s, 0.035 / 0.037 / 0.42 % at
 1001² in 0.8 / 0.7 / 1.1 s; no cell misclassified more than two cells from the exact
-reachable boundary; 60–90 bytes of arrays per node (10–15 MB at 401², of which the heap of
-``2·ny·nx`` entries is half; measured peak RSS growth of a warm call 2–10 MB). The first call in a process loads the compiled kernel from numba's
-cache (0.2–0.5 s); compiling it, on a fresh checkout, takes about 15 s.
+reachable boundary; 60–90 bytes of arrays per node (10–15 MB at 401², half of it the heap
+of ``2·ny·nx`` entries; measured peak RSS growth of a warm call 2–10 MB). The first call in
+a process loads the compiled kernel from numba's cache (0.2–0.5 s); compiling it, on a
+fresh checkout, takes about 15 s.
 """
 
 from __future__ import annotations
