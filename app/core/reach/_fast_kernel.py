@@ -592,12 +592,18 @@ def march(
     stop,
     cap,
 ):
-    """Label-correcting Dijkstra: pop the smallest value, update the triangles that use it.
+    """Label-correcting Dijkstra: pop the smallest key, update the triangles that use it.
 
-    Returns ``(size, pops, first)``: the heap size left (0 when done), nodes popped, and nodes
-    popped for the first time. A node that improves after being popped is pushed again,
-    so the loop ends at the fixed point of the discrete scheme even where the update is not
-    causal (current stronger than the vehicle). Popping a value above ``stop`` ends it.
+    The heap is keyed by ``order`` (the value itself, or a fixed key such as the target SDF)
+    and holds lazily deleted entries: one is live while its key equals ``order[node]``.
+    A node that improves after being popped is pushed again, so the loop ends at the fixed
+    point of the discrete scheme even where the update is not causal. With ``skip_seen``
+    popped nodes are final instead, and a triangle is evaluated once, when its second vertex
+    is popped (the fast-marching rule). Nodes whose value exceeds ``cap`` are not expanded;
+    popping a value above ``stop`` ends the march; at most ``max_pops`` nodes are popped.
+
+    Returns ``(size, pops, first)``: the heap size left (0 when done), nodes popped, and
+    nodes popped for the first time (``seen``).
     """
     pops = 0
     first = 0
