@@ -191,8 +191,9 @@ def build_policy(
     safe = ~targets.shore_mask
     target_region = (V_center <= mission.center_s) & safe
     danger_region = (V_shore <= mission.shore_s) & ~target_region
+    in_reach = safe & ~mission.beyond_reach()
     feasibility = _feasibility(
-        V_shore, V_center, danger_region, target_region, safe, mission.center_s
+        V_shore, V_center, danger_region, target_region, in_reach, mission.center_s
     )
     data = PolicyData(meta, V_shore, V_center, hx, hy, safe)
     timings["assembly_s"] = time.perf_counter() - clock

@@ -25,6 +25,7 @@ from scipy import ndimage
 from app.core.errors import InvalidInput
 from app.core.grid import Grid
 from app.core.onboard import Controller, Mode, OnboardPolicy
+from app.core.policyfile import decode
 
 __all__ = ["DISTURBANCES", "FleetConfig", "FleetResult", "simulate_fleet"]
 
@@ -95,7 +96,9 @@ class FleetResult:
         True positions at the fix times, metres (NaN after exiting).
     actuating : ndarray of bool, shape (k, n)
         Motors on during the interval after each fix.
-    beached, exit_time, branch, motors_off_fraction : per drifter
+    beached, entered_shore, exit_time, branch, motors_off_fraction : per drifter
+        ``entered_shore``: entered its own path choice's ``T_shore`` (the policy's unsafe
+        cells), which includes barriers drawn across the branch it must not take.
     """
 
     paths: list[str]
@@ -103,6 +106,7 @@ class FleetResult:
     positions: np.ndarray
     actuating: np.ndarray
     beached: np.ndarray
+    entered_shore: np.ndarray
     exit_time: np.ndarray
     branch: list[str | None]
     motors_off_fraction: np.ndarray
@@ -131,6 +135,7 @@ class FleetResult:
             "drifters": len(self.paths),
             "reached_assigned": int(self.reached_assigned.sum()),
             "beached": int(self.beached.sum()),
+            "entered_shore": int(self.entered_shore.sum()),
             "motors_off_fraction": float(self.motors_off_fraction.mean()),
             "mean_exit_time_s": float(exited.mean()) if exited.size else None,
             "branches": {b: self.branch.count(b) for b in sorted({b for b in self.branch if b})},
@@ -174,6 +179,7 @@ def simulate_fleet(
     if missing:
         raise InvalidInput(f"no policy file for path choice(s) {missing}")
     controllers = {name: Controller(OnboardPolicy.decode(data)) for name, data in policies.items()}
+    shore = {name: ~decode(data).safe for name, data in policies.items()}
     paths = _interleave(config.assignments)
     n = len(paths)
     rng = np.random.default_rng(config.seed)
@@ -190,6 +196,7 @@ def simulate_fleet(
     modes = [Mode.DRIFT] * n
     active = np.ones(n, bool)
     beached = np.zeros(n, bool)
+    entered_shore = np.zeros(n, bool)
     exit_time = np.full(n, np.inf)
     branch: list[str | None] = [None] * n
     last_fix = pos.copy()
@@ -225,6 +232,9 @@ def simulate_fleet(
                 outside |= active & _lookup(beyond, cells)
             exit_time[outside] = t + (s + 1) * dt
             active &= ~outside
+            for name, mask in shore.items():
+                mine = np.array([p == name for p in paths])
+                entered_shore |= active & mine & _lookup(mask, cells)
             hit = active & _lookup(hazard, cells)
             beached |= hit
             active &= ~hit
@@ -242,6 +252,7 @@ def simulate_fleet(
         positions=np.array(track),
         actuating=np.array(acting),
         beached=beached,
+        entered_shore=entered_shore,
         exit_time=exit_time,
         branch=branch,
         motors_off_fraction=off,

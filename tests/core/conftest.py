@@ -1,0 +1,12 @@
+"""Fixtures shared by the core tests."""
+
+import pytest
+from missions import channel_scenario
+
+from app.core.mission import Mission
+
+
+@pytest.fixture(scope="session")
+def channel():
+    """The straight test channel of ``missions.channel_scenario``, on its 4 m grid."""
+    return Mission.from_scenario(channel_scenario())

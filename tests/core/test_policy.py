@@ -1,0 +1,89 @@
+"""Policy assembly (paper III.B) on a straight channel where the answers are known."""
+
+import datetime as dt
+import json
+
+import numpy as np
+import pytest
+from missions import channel_scenario, local_xy
+
+from app.core.mission import Mission
+from app.core.policy import build_policy
+from app.core.policyfile import decode
+
+NOW = dt.datetime(2026, 12, 12, tzinfo=dt.UTC)
+
+
+@pytest.fixture(scope="module")
+def policy(channel):
+    return build_policy(channel, channel.windows[0], channel.path_choices["only"], created=NOW)
+
+
+def test_the_synthetic_current_is_uniform_down_the_channel(channel):
+    w = channel.windows[0]
+    x, y = local_xy(channel)
+    inside = (np.abs(x) < 50) & (y > 50) & (y < 950)
+    np.testing.assert_allclose(w.v[inside], -0.6, rtol=0.02)
+    assert np.abs(w.u[inside]).max() < 0.01
+
+
+def test_v_shore_is_a_lower_bound_of_the_exact_push_time(channel, policy):
+    # Exact: the push (0.1 m/s) goes straight at the nearer bank band edge (|x| = 54 m); the
+    # current (0.6 m/s, along the banks) only carries the drifter downstream meanwhile.
+    x, y = local_xy(channel)
+    exact = (54.0 - np.abs(x)) / channel.a_push
+    lands_inside = (y - 0.6 * exact > 20.0) & (np.abs(x) < 52.0) & (y < 980.0)
+    V = policy.data.V_shore
+    assert np.all(V[lands_inside] <= exact[lands_inside] + 1e-6), "V_shore over-estimates"
+    # ... and not by much: at most 3 % plus two cells of push time below.
+    assert np.all(V[lands_inside] >= 0.97 * exact[lands_inside] - 2 * 4.0 / 0.1)
+
+
+def test_regions_follow_the_papers_definitions(policy):
+    data, meta = policy.data, policy.data.meta
+    L, D = policy.target_region, policy.danger_region
+    assert np.array_equal(L, (data.V_center <= meta.center_s) & data.safe)
+    assert np.array_equal(D, (data.V_shore <= meta.shore_s) & ~L)
+    assert L.any() and D.any()
+    assert not (L & D).any()
+
+
+def test_heading_points_at_the_centre_strip_and_is_defined_in_the_safe_set(channel, policy):
+    x, y = local_xy(channel)
+    hx, hy = policy.data.hx, policy.data.hy
+    safe_water = policy.data.safe & (np.abs(x) < 50) & (np.abs(x) > 14) & (y > 100) & (y < 900)
+    assert np.isfinite(hx[safe_water]).all()
+    # Steering across the current toward x = 0: the east component has the opposite sign of x.
+    assert np.all(np.sign(hx[safe_water]) == -np.sign(x[safe_water]))
+    np.testing.assert_allclose(np.hypot(hx, hy)[safe_water], 1.0, atol=1e-9)
+
+
+def test_ample_propulsion_is_feasible_away_from_the_outflow(channel, policy):
+    _x, y = local_xy(channel)
+    failing = policy.feasibility.failing
+    # Cells near the outflow edge are drifted out of the reach before they reach the strip.
+    assert not failing[y > 150].any()
+
+
+def test_weak_propulsion_is_reported_infeasible():
+    weak = Mission.from_scenario(channel_scenario(a_max=0.13, b_max=0.1))
+    policy = build_policy(weak, weak.windows[0], weak.path_choices["only"], created=NOW)
+    report = policy.feasibility.summary()
+    assert not report["ok"]
+    _x, y = local_xy(weak)
+    upstream = policy.feasibility.failing & (y > 300)
+    assert upstream.sum() > 100  # the entry edge of the danger region, all along the channel
+    assert report["worst_deficit_s"] > 0
+
+
+def test_file_round_trip_and_contours(policy):
+    data = decode(policy.encode())
+    assert data.meta.path_choice == "only" and data.meta.window == "all-day"
+    contours = policy.contours()
+    roles = [f["properties"]["role"] for f in contours["features"]]
+    assert roles == ["danger", "target", "infeasible"]
+    lines = contours["features"][0]["geometry"]["coordinates"]
+    assert lines, "the danger line V_shore = 300 s is drawn"
+    lon, lat = np.array(lines[0]).T
+    assert np.all(np.abs(lon + 121.52) < 0.01) and np.all(np.abs(lat - 38.245) < 0.01)
+    json.dumps(contours)  # plain JSON, ready for the map
