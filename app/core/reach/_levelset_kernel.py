@@ -22,7 +22,15 @@ import math
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["GHOST", "TILE_COLS", "TILE_ROWS", "advance", "band_tiles", "tile_states"]
+__all__ = [
+    "GHOST",
+    "TILE_COLS",
+    "TILE_ROWS",
+    "advance",
+    "band_tiles",
+    "snap_levels",
+    "tile_states",
+]
 
 GHOST = 3
 """Ghost cells per side: the WENO5 stencil reaches three cells along each axis."""
@@ -37,7 +45,9 @@ EPS_WENO = 1e-6
 SNAP = 1e-7
 """Values within this fraction of the clip range of a clip level are set to it: the scheme
 leaves geometrically decaying wisps ahead of and behind the band (1e-5 m, 1e-9 m, … each few
-cells on), which would otherwise keep tiles from ever being flat."""
+cells on), which would otherwise keep tiles from ever being flat. Larger fractions cut the
+band further but hold wisps at the upper level until they jump past it, which sets off a
+slow numerical creep along the flanks of a strong current's cone (and delays the stall)."""
 
 LOW, HIGH, MIXED = 0, 1, 2  # tile states: all −β, all +β, anything else
 
@@ -100,6 +110,12 @@ def _llf_rate(pxm, pxp, pym, pyp, speed, wx, wy, inv_hx, inv_hy):
     ham -= 0.5 * (alpha_x * (pxp - pxm) + alpha_y * (pyp - pym))
     # φ_τ = −max(0, Ĥ): the reached set never shrinks (paper eq. 9).
     return -max(ham, 0.0), alpha_x * inv_hx + alpha_y * inv_hy
+
+
+@njit(cache=True)
+def snap_levels(low, high):
+    """Values below the first or above the second are set to ``low`` / ``high``."""
+    return low + SNAP * (high - low), high - SNAP * (high - low)
 
 
 @njit(cache=True)
@@ -243,8 +259,7 @@ def _combine_pass(
         n_low = 0
         n_high = 0
         rate_scale = dt if has_rate[tile] else 0.0
-        snap_low = low + SNAP * (high - low)
-        snap_high = high - SNAP * (high - low)
+        snap_low, snap_high = snap_levels(low, high)
         for r in range(r0, min(r0 + TILE_ROWS, ny)):
             i = r + GHOST
             u0, uk, Ri, out, Tr = U0[i], UK[i], R[i], OUT[i], T[r]
@@ -252,15 +267,19 @@ def _combine_pass(
             for c in range(c0, c1):
                 j = c + GHOST
                 old = u0[j]
-                new = old + weight * (uk[j] - old + rate_scale * Ri[j])
-                new = low if new < snap_low else (high if new > snap_high else new)
+                new = min(max(old + weight * (uk[j] - old + rate_scale * Ri[j]), low), high)
                 if has_floor:
                     new = max(new, fl[c])
-                if final:
-                    moving += old - new > still
-                    if old > 0.0 >= new:
-                        Tr[c] = t + dt * old / (old - new)
-                        crossed += 1
+                drop = old - new
+                if final and old > 0.0 >= new:
+                    Tr[c] = t + dt * old / drop
+                    crossed += 1
+                new = low if new < snap_low else (high if new > snap_high else new)
+                if has_floor:
+                    new = max(new, fl[c])  # the floor is snapped alike (see snap_levels)
+                # Motion is a real fall, not a snap: the snap down is not the scheme's, and
+                # a wisp snapped back up has not moved.
+                moving += (drop > still) & (new != old)
                 n_low += new == low
                 n_high += new == high
                 out[j] = new

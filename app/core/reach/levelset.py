@@ -127,6 +127,9 @@ def solve(
     has_floor = bool(np.isfinite(problem.obstacle_sdf).any())
     if has_floor:
         floor = np.clip(-problem.obstacle_sdf, -beta, beta)
+        snap_low, snap_high = kernel.snap_levels(-beta, beta)
+        floor[floor < snap_low] = -beta
+        floor[floor > snap_high] = beta
         # Obstacle cells on its boundary (sdf = 0) must stay strictly unreached too.
         floor[obstacle] = np.maximum(floor[obstacle], 1e-9 * min(problem.dx, problem.dy))
         phi0 = np.maximum(phi0, floor)  # φ ← max(φ, −obstacle_sdf): the state constraint
