@@ -37,7 +37,10 @@ def test_targets_lie_in_water_and_avoid_their_own_obstacles():
 def test_main_branch_is_west_and_wider():
     main, side = (shape(DEMO.branches[k]["geometry"]) for k in ("main", "side"))
     assert main.centroid.x < side.centroid.x
-    assert DEMO.flow["main_fraction"] > 0.5
+    # Looking downstream the west bank is ψ = 0 and the east bank 1, so the tongue's fraction
+    # is the main (west) branch's share of the discharge.
+    tongue = [b["fraction"] for b in DEMO.flow["banks"] if 0 < b["fraction"] < 1]
+    assert tongue == [0.7]
     assert DEMO.assignments == {"main": 20, "side": 10}
 
 
