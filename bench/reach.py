@@ -95,6 +95,21 @@ def _reset_peak() -> bool:
     return True
 
 
+def _timed(solve: Callable[[], np.ndarray]) -> tuple[np.ndarray, float, float, bool]:
+    """Result, seconds and peak RSS growth (MiB) of one call; False if the peak was not reset.
+
+    The peak is reset first where Linux allows, else one reached while building the inputs
+    would hide the solve's.
+    """
+    gc.collect()
+    reset = _reset_peak()
+    before = _rss_kib()
+    start = time.perf_counter()
+    T = solve()
+    seconds = time.perf_counter() - start
+    return T, seconds, max(_peak_kib() - before, 0) / 1024, reset
+
+
 def measure(spec: dict) -> dict:
     """Run one measurement in this (fresh) process; ``spec`` as built by :func:`_specs`."""
     case = disk_case(spec["case"], spec["size"])
@@ -102,24 +117,15 @@ def measure(spec: dict) -> dict:
     if spec["target"] == "pm1":
         target = np.where(case.target_sdf <= 0.0, -1.0, 1.0)
     solve = _solver(spec["method"], case, target)
-    gc.collect()
-    before = _rss_kib()
-    start = time.perf_counter()
-    T = solve()
-    first = time.perf_counter() - start
-    result = dict(spec, first_s=first, mem_mib=(_peak_kib() - before) / 1024)
-    result.update(compare(T, case))
+    T, first, mem, _ = _timed(solve)
+    result = dict(spec, first_s=first, mem_mib=mem) | compare(T, case)
     del T
     warm, warm_mem = [], []
     while len(warm) < spec["repeat"] and first + sum(warm) < spec["budget"]:
-        gc.collect()
-        resettable = _reset_peak()
-        before = _rss_kib()
-        start = time.perf_counter()
-        solve()
-        warm.append(time.perf_counter() - start)
-        if resettable:
-            warm_mem.append(max(_peak_kib() - before, 0) / 1024)
+        _, seconds, mem, reset = _timed(solve)
+        warm.append(seconds)
+        if reset:  # else the first call's peak would mask this one's
+            warm_mem.append(mem)
     result["warm_s"] = min(warm) if warm else None
     result["warm_runs"] = len(warm)
     result["warm_mem_mib"] = max(warm_mem) if warm_mem else None
@@ -148,7 +154,9 @@ def _specs(args: argparse.Namespace) -> list[dict]:
 
 def _run(spec: dict, timeout: float) -> dict:
     """Run ``spec`` in a fresh interpreter; the result, or the spec with an ``error``."""
-    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    # A fixed mmap threshold makes glibc return freed large blocks to the OS, so memory freed
+    # while building the inputs is not silently reused (and hidden from the RSS growth).
+    env = dict(os.environ, JAX_PLATFORMS="cpu", MALLOC_MMAP_THRESHOLD_="131072")
     cmd = [sys.executable, os.path.abspath(__file__), "--worker", json.dumps(spec)]
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
@@ -341,7 +349,9 @@ def main(argv: list[str] | None = None) -> int:
     specs = _specs(args)
     print(HEADER, flush=True)
     results = []
-    for spec in specs:
+    for i, spec in enumerate(specs):
+        if i and spec["size"] != specs[i - 1]["size"]:
+            print()
         result = _run(spec, args.timeout)
         results.append(result)
         print(_row(result), flush=True)
