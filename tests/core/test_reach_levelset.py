@@ -127,8 +127,8 @@ def test_narrow_band_clipping_barely_moves_the_result(name):
         T = levelset.solve(problem, band=band)
         np.testing.assert_array_equal(np.isfinite(T), np.isfinite(full))
         change[band] = time_errors(T, full).mean()
-    assert change[12.0] < 0.1 * scheme_error  # measured 0.05 (still), 0.03 (strong)
-    assert change[18.0] < 0.3 * change[12.0]  # still water: 0.1
+    assert change[12.0] < 0.1 * scheme_error  # measured 0.055 (still), 0.014 (strong)
+    assert change[18.0] < 0.3 * change[12.0]  # measured 0.10, 0.08
 
 
 def test_result_does_not_depend_on_the_thread_count():

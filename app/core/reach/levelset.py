@@ -35,6 +35,15 @@ at ``±β`` leak into the front with a weight that falls geometrically with ``β
 cases at 401² (2.5 m cells) ``β`` = 6 cells moves the MTTR by 5e-3 s on average, 12 cells by
 2e-4 s (the default; the unclipped WENO5 error is 2e-5 s), 18 cells by 1e-5 s. Memory is
 a few ``(ny, nx)`` arrays; no time frames are kept.
+
+Accuracy and cost (``bench/reach.py``: 1 km square, 50 m disk, ``s = 1`` m/s, currents 0 /
+0.5 / 1.5 m/s; wall seconds on the shared 2-core dev machine, warm numba cache): WENO5 at
+401² has mean errors of 2.3e-4 / 2.5e-4 / 1.7e-3 s in 2.4 / 1.9 / 3.2 s (first call in a
+process 0.2–0.4 s more), at 1001² 2.0e-4 / 2.4e-4 / 3.4e-4 s in 22 / 32 / 30 s; first order
+at 401² errs by 1.3 / 1.7 / 1.7 s in 0.3–1.3 s. Peak RSS growth of a warm 401² call is
+5 MiB (about 60 MiB on the first call of a process, numba loading the kernel). Compiling
+the kernel on a fresh checkout takes about 15 s. Behind convex obstacle corners arrivals
+are about one cell-crossing time late (first order in the cell size there).
 """
 
 from __future__ import annotations
