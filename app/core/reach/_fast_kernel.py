@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["CRITICAL", "TIME", "classify", "init_front", "march"]
+__all__ = ["CRITICAL", "TIME", "classify", "init_front", "march", "reseed"]
 
 TIME = 0
 CRITICAL = 1
@@ -262,7 +262,27 @@ def _crossing(fa, fb):
 
 @njit(cache=True, nogil=True, inline="always")
 def _triangle(
-    mode, n, a, b, pax, pay, pbx, pby, val, kind, sdf, entry, u, v, s, crit, gx, gy, best, reach
+    mode,
+    n,
+    a,
+    b,
+    pax,
+    pay,
+    pbx,
+    pby,
+    val,
+    kind,
+    sdf,
+    entry,
+    u,
+    v,
+    s,
+    crit,
+    gx,
+    gy,
+    best,
+    reach,
+    loose,
 ):
     """Candidate value (and gradient) of node ``n`` from the far edge ``a``–``b`` of a triangle.
 
@@ -305,9 +325,9 @@ def _triangle(
         return _critical_segment(pax, pay, va, pbx, pby, vb, wx, wy), 0.0, 0.0
     if crit.size:
         if va == _INF and vb < _INF:
-            va, pax, pay = _bridge(a, b, pax, pay, pbx, pby, vb, kind, u, v, s, crit, gx, gy)
+            va, pax, pay = _bridge(a, b, pax, pay, pbx, pby, vb, kind, u, v, s, crit, gx, gy, loose)
         elif vb == _INF and va < _INF:
-            vb, pbx, pby = _bridge(b, a, pbx, pby, pax, pay, va, kind, u, v, s, crit, gx, gy)
+            vb, pbx, pby = _bridge(b, a, pbx, pby, pax, pay, va, kind, u, v, s, crit, gx, gy, loose)
     if min(va, vb) + reach >= best * _IMPROVE:
         return _INF, 0.0, 0.0
     if va == _INF:
@@ -318,7 +338,7 @@ def _triangle(
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _bridge(a, b, pax, pay, pbx, pby, vb, kind, u, v, s, crit, gx, gy):
+def _bridge(a, b, pax, pay, pbx, pby, vb, kind, u, v, s, crit, gx, gy, loose):
     """A finite stand-in for the ``inf`` end ``a`` of an edge whose end ``b`` is valued.
 
     With ``max|w| ≥ s`` some directions are infeasible, and an edge end can be ``inf`` for
@@ -336,8 +356,8 @@ def _bridge(a, b, pax, pay, pbx, pby, vb, kind, u, v, s, crit, gx, gy):
         t, _ = _zermelo(pbx - pax, pby - pay, 0.5 * (u[a] + u[b]), 0.5 * (v[a] + v[b]), s)
         if t < _INF:
             return t + vb, pax, pay
-    if crit[a] >= s and math.isfinite(gx[b]):
-        th = _crossing(s - crit[b], s - crit[a])
+    if math.isfinite(gx[b]) and (loose or crit[a] >= s):
+        th = _crossing(s - crit[b], s - crit[a]) if crit[a] >= s else 1.0
         qx = pbx + th * (pax - pbx)
         qy = pby + th * (pay - pby)
         return vb + max(0.0, gx[b] * (qx - pbx) + gy[b] * (qy - pby)), qx, qy
@@ -534,6 +554,7 @@ def init_front(
                                 gy,
                                 _INF,
                                 0.0,
+                                False,
                             )
                             if c2 < cand:
                                 cand, cgx, cgy = c2, c2x, c2y
@@ -660,7 +681,7 @@ def march(
                     a, b, pax, pay, pbx, pby = o, i, _DC[j] * dx, _DR[j] * dy, pkx, pky
                 cand, cgx, cgy = _triangle(
                     mode, x, a, b, pax, pay, pbx, pby, val, kind, sdf, entry, u, v, s,
-                    crit, gx, gy, best, reach,
+                    crit, gx, gy, best, reach, False,
                 )  # fmt: skip
                 if cand < best * _IMPROVE:
                     best, bgx, bgy = cand, cgx, cgy
@@ -678,3 +699,41 @@ def march(
                     size = _offer(hk, hn, size, order, x, order[x])
                     inq[x] = 1
     return size, pops, first
+
+
+@njit(cache=True, nogil=True)
+def reseed(val, gx, gy, crit, kind, tri_mask, sdf, u, v, ny, nx, dx, dy, s, hk, hn, size):
+    """Give ``inf`` nodes that the critical speed calls reachable a value; heap them.
+
+    Run once the march has stopped: such a node rests on an edge with one ``inf`` end,
+    valued by extrapolating the finite end along its gradient over the whole edge (a last
+    resort, so it cannot displace an interpolated value). Returns the heap size.
+    """
+    empty = np.empty(0)
+    for r in range(ny):
+        for c in range(nx):
+            n = r * nx + c
+            if kind[n] != FREE or val[n] < _INF or crit[n] > s:
+                continue
+            best = _INF
+            bgx = bgy = 0.0
+            for k in range(8):
+                if not (tri_mask[n] >> k) & 1:
+                    continue
+                k1 = (k + 1) & 7
+                a = (r + _DR[k]) * nx + c + _DC[k]
+                b = (r + _DR[k1]) * nx + c + _DC[k1]
+                if val[a] == _INF and val[b] == _INF:
+                    continue
+                cand, cgx, cgy = _triangle(
+                    TIME, n, a, b, _DC[k] * dx, _DR[k] * dy, _DC[k1] * dx, _DR[k1] * dy, val,
+                    kind, sdf, empty, u, v, s, crit, gx, gy, best, 0.0, True,
+                )  # fmt: skip
+                if cand < best:
+                    best, bgx, bgy = cand, cgx, cgy
+            if best < _INF:
+                val[n] = best
+                gx[n] = bgx
+                gy[n] = bgy
+                size = _offer(hk, hn, size, val, n, best)
+    return size

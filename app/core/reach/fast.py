@@ -223,4 +223,9 @@ class _Marcher:
             done += n_first
             if report is not None:
                 report(min(done / max(expected, 1), 1.0))
+            if not h and mode == kernel.TIME and crit.size:
+                h = kernel.reseed(
+                    val, self.gx, self.gy, crit, self.kind, self.tri_mask, self.sdf, self.u,
+                    self.v, *p.shape, p.dx, p.dy, p.speed, self.hk, self.hn, 0,
+                )  # fmt: skip
         return val
