@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["CRITICAL", "TIME", "classify", "init_front", "march", "reseed"]
+__all__ = ["CRITICAL", "TIME", "classify", "init_front", "march", "reseed", "sweep"]
 
 TIME = 0
 CRITICAL = 1
@@ -737,3 +737,45 @@ def reseed(val, gx, gy, crit, kind, tri_mask, sdf, u, v, ny, nx, dx, dy, s, hk, 
                 gy[n] = bgy
                 size = _offer(hk, hn, size, val, n, best)
     return size
+
+
+@njit(cache=True, nogil=True)
+def sweep(val, kind, tri_mask, edge_mask, sdf, entry, u, v, ny, nx, dx, dy):
+    """Four Gauss–Seidel sweeps (one per diagonal ordering) of the critical-speed update.
+
+    The minimax is not causal: a node may rest on a larger neighbour downstream, and along
+    a strong current such chains decay one node per heap round. A sweep in the direction of
+    the chain settles it in one pass. Values only decrease and each is that of an actual
+    λ, so the result stays achievable. Returns the number of nodes improved.
+    """
+    empty = np.empty(0)
+    changed = 0
+    for rs, cs in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+        for i in range(ny):
+            r = i if rs > 0 else ny - 1 - i
+            for j in range(nx):
+                c = j if cs > 0 else nx - 1 - j
+                n = r * nx + c
+                if kind[n] != FREE:
+                    continue
+                best = val[n]
+                for k in range(8):
+                    k1 = (k + 1) & 7
+                    a = (r + _DR[k]) * nx + c + _DC[k]
+                    b = (r + _DR[k1]) * nx + c + _DC[k1]
+                    if (tri_mask[n] >> k) & 1:
+                        cand, _, _ = _triangle(
+                            CRITICAL, n, a, b, _DC[k] * dx, _DR[k] * dy, _DC[k1] * dx,
+                            _DR[k1] * dy, val, kind, sdf, entry, u, v, 0.0, empty, empty,
+                            empty, best, 0.0, False,
+                        )  # fmt: skip
+                        if cand < best * _IMPROVE:
+                            best = cand
+                    if (edge_mask[n] >> k) & 1 and kind[a] != TARGET:
+                        cand, _, _ = _edge(CRITICAL, n, a, _DC[k] * dx, _DR[k] * dy, val, u, v, 0.0)
+                        if cand < best * _IMPROVE:
+                            best = cand
+                if best < val[n]:
+                    val[n] = best
+                    changed += 1
+    return changed

@@ -96,6 +96,9 @@ _BUDGET = 4
 converges in about 1.5 pops per node up to ``|w| = 0.95 s`` but needs more near ``|w| = s``;
 freezing keeps the cost bounded and only raises values."""
 
+_SWEEPS = 8
+"""At most, rounds of four sweeps that settle the critical speed after its heap pass."""
+
 _REPORTS = 16
 """Progress calls per pass."""
 
@@ -185,9 +188,18 @@ class _Marcher:
         """
         entry = np.maximum(0.0, self.u * self.nrx + self.v * self.nry)
         cap = 0.5 * (self.p.speed + self.wmax)
-        return self._march(
+        crit = self._march(
             kernel.CRITICAL, self.sdf, np.empty(0), entry, np.inf, cap, report, expected
         )
+        p = self.p
+        for _ in range(_SWEEPS):
+            changed = kernel.sweep(
+                crit, self.kind, self.tri_mask, self.edge_mask, self.sdf, entry, self.u,
+                self.v, *p.shape, p.dx, p.dy,
+            )  # fmt: skip
+            if not changed:
+                break
+        return crit
 
     def time(self, crit, report, expected):
         """Minimum time (s) per node, marched in order of time (label correcting)."""
