@@ -243,3 +243,42 @@ def test_scheme_is_refused_for_the_fast_method() -> None:
     case = disk_case("still", 11)
     with pytest.raises(ValueError, match="scheme"):
         _fast(case, scheme="weno5")
+
+
+@pytest.mark.parametrize("k", [1.1, 1.4])
+def test_shear_stronger_than_the_vehicle_in_part_of_the_domain(k: float) -> None:
+    """``u = k·s·y/L``: fast water (``u > s``) escapes downward into slow water, where the
+    target is, if it can before drifting out of the grid. The least drift to reach the line
+    ``u = s`` from height ``y`` is ``∫ √((u/s)² − 1) dy`` (heading ``cos φ = s/u`` upstream
+    of straight down), so cells with more room than that downstream are reachable and cells
+    with less are not; the classification must be right outside two cells of the edge."""
+    n, size, speed = 101, 1000.0, 1.0
+    h = size / (n - 1)
+    x, y = np.meshgrid(np.arange(n) * h, np.arange(n) * h)
+    sdf = np.hypot(x - 700, y - 500) - 50
+    u = k * speed * y / size
+    T = min_time_to_reach(sdf, u, np.zeros_like(u), speed, h)
+    q = np.maximum(u / speed, 1.0)
+    r = np.sqrt(q * q - 1.0)
+    drift = size / k * 0.5 * (q * r - np.log(q + r))
+    room = size - x - drift
+    assert np.all(np.isfinite(T[room > 2 * h])), "reachable fast-water cells reported inf"
+    assert np.all(np.isinf(T[room < -2 * h]))
+    assert not np.isnan(T).any()
+
+
+def test_push_onto_a_bank_with_a_still_band_upstream() -> None:
+    """A current along the bank 6.7 times the push, still water in the rows above its inflow
+    end (the demo mission's layout). Pushing straight at the bank is optimal everywhere:
+    ``T = x / s``, reachable wherever the drift ``|v|·T`` in the current stays on the grid."""
+    ny, nx, speed, current = 300, 40, 0.1, 0.67
+    h = 4.0
+    x, y = np.meshgrid(np.arange(nx) * h - 9.0, np.arange(ny) * h)
+    v = np.where(np.arange(ny)[:, None] < ny - 15, -current, 0.0) * np.ones((1, nx))
+    T = min_time_to_reach(x, np.zeros_like(x), v, speed, h)
+    exact = np.maximum(x, 0.0) / speed
+    inside = (y - current * exact) > 2 * h
+    assert np.all(np.isfinite(T[inside])), "cells that can be pushed onto the bank marked inf"
+    err = np.abs(T - exact)[inside]
+    assert err.mean() <= 0.01 * exact[inside].mean()
+    assert err.max() <= 2 * h / speed
