@@ -8,11 +8,12 @@ update, so each Runge–Kutta stage computes rates only on the tiles near a non-
 band), recomputed every stage; what the band skips is exactly what a full-grid pass would
 leave unchanged.
 
-The column loops are branch-free so LLVM vectorizes them (``error_model="numpy"`` drops the
-zero-division branch; float extrema, which numba does not vectorize, are replaced by counts
-and integer maxima). The two parallel passes are not cached themselves: a cached parfor
-pulled into another cached function crashed on reload (numba 0.68); they are compiled into
-``advance``, which is cached.
+The column loops are branch-free so LLVM vectorizes them: ``error_model="numpy"`` drops the
+zero-division branch, indices are unsigned (no wraparound select), float extrema, which
+numba does not vectorize, are replaced by counts and integer maxima, and the crossing times
+are a select rather than a conditional store. The two parallel passes are not cached
+themselves: a cached parfor pulled into another cached function crashed on reload (numba
+0.68); they are compiled into ``advance``, which is cached.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from numba import njit, prange
 
 __all__ = [
     "GHOST",
+    "NOT_REACHED",
     "TILE_COLS",
     "TILE_ROWS",
     "advance",
@@ -48,6 +50,11 @@ leaves geometrically decaying wisps ahead of and behind the band (1e-5 m, 1e-9 m
 cells on), which would otherwise keep tiles from ever being flat. Larger fractions cut the
 band further but hold wisps at the upper level until they jump past it, which sets off a
 slow numerical creep along the flanks of a strong current's cone (and delays the stall)."""
+
+_1, _2, _3 = np.uint64(1), np.uint64(2), np.uint64(3)  # unsigned stencil offsets
+
+NOT_REACHED = -1.0
+"""Crossing time held by cells not reached yet (the kernel assumes finite numbers)."""
 
 LOW, HIGH, MIXED = 0, 1, 2  # tile states: all −β, all +β, anything else
 
@@ -154,61 +161,39 @@ def _rate_pass(P, R, Q, Qbits, U, V, tiles, n_tiles, ntx, ny, nx, hx, hy, speed,
     inside them.
     """
     inv_hx, inv_hy = 1.0 / hx, 1.0 / hy
-    g = GHOST
     for k in prange(n_tiles):
         tile = tiles[k]
         r0 = (tile // ntx) * TILE_ROWS
         c0 = (tile % ntx) * TILE_COLS
+        r1 = min(r0 + TILE_ROWS, ny)
         c1 = min(c0 + TILE_COLS, nx)
-        for r in range(r0, min(r0 + TILE_ROWS, ny)):
-            # Views that start at the tile's first column, so every index below is provably
-            # non-negative (no wraparound select) and the column loop vectorizes.
-            i = r + g
-            row = P[i, c0 : c1 + 2 * g]  # row[m + g] is the cell of column c0 + m
-            Ri, Qi = R[i, c0 + g : c1 + g], Q[i, c0 + g : c1 + g]
-            Ui, Vi = U[r, c0:c1], V[r, c0:c1]
-            if weno:
-                ym3, ym2, ym1 = (
-                    P[i - 3, c0 + g : c1 + g],
-                    P[i - 2, c0 + g : c1 + g],
-                    P[i - 1, c0 + g : c1 + g],
-                )
-                yp1, yp2, yp3 = (
-                    P[i + 1, c0 + g : c1 + g],
-                    P[i + 2, c0 + g : c1 + g],
-                    P[i + 3, c0 + g : c1 + g],
-                )
-                for m in range(c1 - c0):
-                    f0 = row[m + 3]
-                    pxm, pxp = _weno_pair(
-                        row[m],
-                        row[m + 1],
-                        row[m + 2],
-                        f0,
-                        row[m + 4],
-                        row[m + 5],
-                        row[m + 6],
-                        inv_hx,
-                    )
-                    pym, pyp = _weno_pair(
-                        ym3[m], ym2[m], ym1[m], f0, yp1[m], yp2[m], yp3[m], inv_hy
-                    )
-                    rate, asum = _llf_rate(pxm, pxp, pym, pyp, speed, Ui[m], Vi[m], inv_hx, inv_hy)
-                    Ri[m] = rate
-                    Qi[m] = asum
-            else:
-                ym1, yp1 = P[i - 1, c0 + g : c1 + g], P[i + 1, c0 + g : c1 + g]
-                for m in range(c1 - c0):
-                    f0 = row[m + 3]
-                    pxm, pxp = (f0 - row[m + 2]) * inv_hx, (row[m + 4] - f0) * inv_hx
-                    pym, pyp = (f0 - ym1[m]) * inv_hy, (yp1[m] - f0) * inv_hy
-                    rate, asum = _llf_rate(pxm, pxp, pym, pyp, speed, Ui[m], Vi[m], inv_hx, inv_hy)
-                    Ri[m] = rate
-                    Qi[m] = asum
         bits = 0
-        for i in range(r0 + g, min(r0 + TILE_ROWS, ny) + g):
-            for j in range(c0 + g, c1 + g):
-                bits = max(bits, Qbits[i, j])
+        for r in range(r0, r1):
+            # Unsigned indices: numba adds a wraparound select to every signed index, which
+            # keeps LLVM from vectorizing the column loop. All offsets stay non-negative.
+            i, ri = np.uint64(r + GHOST), np.uint64(r)
+            for c in range(c0, c1):
+                j, cj = np.uint64(c + GHOST), np.uint64(c)
+                f0 = P[i, j]
+                if weno:
+                    pxm, pxp = _weno_pair(
+                        P[i, j - _3], P[i, j - _2], P[i, j - _1], f0,
+                        P[i, j + _1], P[i, j + _2], P[i, j + _3], inv_hx,
+                    )  # fmt: skip
+                    pym, pyp = _weno_pair(
+                        P[i - _3, j], P[i - _2, j], P[i - _1, j], f0,
+                        P[i + _1, j], P[i + _2, j], P[i + _3, j], inv_hy,
+                    )  # fmt: skip
+                else:
+                    pxm, pxp = (f0 - P[i, j - _1]) * inv_hx, (P[i, j + _1] - f0) * inv_hx
+                    pym, pyp = (f0 - P[i - _1, j]) * inv_hy, (P[i + _1, j] - f0) * inv_hy
+                rate, asum = _llf_rate(
+                    pxm, pxp, pym, pyp, speed, U[ri, cj], V[ri, cj], inv_hx, inv_hy
+                )
+                R[i, j] = rate
+                Q[i, j] = asum
+            for c in range(c0, c1):
+                bits = max(bits, Qbits[i, np.uint64(c + GHOST)])
         alpha_bits[k] = bits
 
 
@@ -245,9 +230,9 @@ def _combine_pass(
     ``−obstacle_sdf``), the state constraint. Written as an increment of ``U0``, a cell with
     no rate keeps its value bit for bit. On the ``final`` stage ``OUT`` may be ``U0`` itself
     (a pointwise update): the first zero crossing of each cell is interpolated linearly into
-    ``T`` (only ever written, never read here) and each tile reports how many of its cells
-    fell by more than ``still`` and its crossings. Every stage updates the tiles' flatness. Counts rather than
-    float extrema keep the loop vectorizable.
+    ``T`` (finite: ``NOT_REACHED`` marks cells not reached yet), and each tile reports how
+    many of its cells fell by more than ``still`` and its crossings. Every stage updates the
+    tiles' flatness. Counts rather than float extrema keep the loop vectorizable.
     """
     for k in prange(n_tiles):
         tile = tiles[k]
@@ -260,30 +245,31 @@ def _combine_pass(
         n_high = 0
         rate_scale = dt if has_rate[tile] else 0.0
         snap_low, snap_high = snap_levels(low, high)
-        for r in range(r0, min(r0 + TILE_ROWS, ny)):
-            i = r + GHOST
-            u0, uk, Ri, out, Tr = U0[i], UK[i], R[i], OUT[i], T[r]
-            fl = floor[r] if has_floor else floor[0]
+        r1 = min(r0 + TILE_ROWS, ny)
+        for r in range(r0, r1):
+            i, ri = np.uint64(r + GHOST), np.uint64(r)  # unsigned, as in _rate_pass
             for c in range(c0, c1):
-                j = c + GHOST
-                old = u0[j]
-                new = min(max(old + weight * (uk[j] - old + rate_scale * Ri[j]), low), high)
+                j, cj = np.uint64(c + GHOST), np.uint64(c)
+                old = U0[i, j]
+                new = min(max(old + weight * (UK[i, j] - old + rate_scale * R[i, j]), low), high)
                 if has_floor:
-                    new = max(new, fl[c])
+                    new = max(new, floor[ri, cj])
                 drop = old - new
-                if final and old > 0.0 >= new:
-                    Tr[c] = t + dt * old / drop
-                    crossed += 1
+                if final:  # branch-free, so the loop stays vectorized
+                    hit = (old > 0.0) & (new <= 0.0)
+                    when = t + dt * old / max(drop, 1e-300)
+                    T[ri, cj] = when if hit else T[ri, cj]
+                    crossed += hit
                 new = low if new < snap_low else (high if new > snap_high else new)
                 if has_floor:
-                    new = max(new, fl[c])  # the floor is snapped alike (see snap_levels)
+                    new = max(new, floor[ri, cj])  # the floor is snapped alike (snap_levels)
                 # Motion is a real fall, not a snap: the snap down is not the scheme's, and
                 # a wisp snapped back up has not moved.
                 moving += (drop > still) & (new != old)
                 n_low += new == low
                 n_high += new == high
-                out[j] = new
-        size = (min(r0 + TILE_ROWS, ny) - r0) * (c1 - c0)
+                OUT[i, j] = new
+        size = (r1 - r0) * (c1 - c0)
         state[tile] = LOW if n_low == size else (HIGH if n_high == size else MIXED)
         if final:
             tile_moving[k] = moving

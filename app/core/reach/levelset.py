@@ -149,7 +149,7 @@ def solve(
     weno = scheme == "weno5"
     B, C = (A.copy(), A.copy()) if weno else (A, A)
     fields = (A, B, C, np.zeros_like(A), np.zeros_like(A))
-    T = np.where(phi0 <= 0.0, 0.0, np.inf)
+    T = np.where(phi0 <= 0.0, 0.0, kernel.NOT_REACHED)
     state = np.empty(-(-ny // kernel.TILE_ROWS) * -(-nx // kernel.TILE_COLS), dtype=np.int8)
     kernel.tile_states(A, ny, nx, -beta, beta, state)
     params = (
@@ -198,7 +198,7 @@ def solve(
                 progress(reported)
     finally:
         threads.restore()
-    T[obstacle] = np.inf
+    T[(T == kernel.NOT_REACHED) | obstacle] = np.inf
     if progress is not None:
         progress(1.0)
     return T
