@@ -11,8 +11,8 @@
 - A feasibility report: cells of ``D`` from which ``L`` cannot be reached before ``V_shore``
   runs out, where the guarantee (2) of the paper fails with these parameters. A drifting
   drifter enters ``D`` across its edge and switches the motors on there, so the check is made
-  on the entry cells (danger cells beside drifting water), and on every danger cell from which
-  ``L`` cannot be reached at all.
+  on the entry cells (danger cells beside drifting water); cells deeper in ``D`` are reached
+  only through a failing entry cell, or by a drifter launched there.
 """
 
 from __future__ import annotations
@@ -54,11 +54,11 @@ class Feasibility:
     Attributes
     ----------
     failing : ndarray of bool, shape (ny, nx)
-        Entry cells of ``D`` whose time to reach ``L`` (``V_center − center_s``) is not shorter
-        than ``V_shore``, the time the current needs to beach the drifter, and danger cells
-        from which ``L`` is unreachable.
-    danger_cells, failing_cells : int
-        Danger cells in the safe set, and how many of them fail.
+        Entry cells of ``D`` (beside drifting water) whose time to reach ``L``
+        (``V_center − center_s``, ``inf`` if unreachable) is not shorter than ``V_shore``, the
+        time the current needs to beach the drifter.
+    danger_cells, entry_cells, failing_cells : int
+        Danger cells in the safe set, those on its entry edge, and how many of those fail.
     worst_deficit_s : float
         Largest ``V_center − center_s − V_shore`` over failing cells, seconds (0 if none;
         ``inf`` if some danger cell cannot reach ``L`` at all).
@@ -66,6 +66,7 @@ class Feasibility:
 
     failing: np.ndarray
     danger_cells: int
+    entry_cells: int
     failing_cells: int
     worst_deficit_s: float
 
@@ -233,6 +234,8 @@ def _feasibility(
     beside_drifting = ndimage.binary_dilation(drifting, structure=_FOUR) & danger
     with np.errstate(invalid="ignore"):
         deficit = V_center - center_s - V_shore
-    failing = (beside_drifting & (deficit >= 0)) | (danger & safe & np.isinf(V_center))
+    failing = beside_drifting & (deficit >= 0)  # inf - finite: L unreachable from there
     worst = float(deficit[failing].max()) if failing.any() else 0.0
-    return Feasibility(failing, int((danger & safe).sum()), int(failing.sum()), worst)
+    return Feasibility(
+        failing, int((danger & safe).sum()), int(beside_drifting.sum()), int(failing.sum()), worst
+    )

@@ -92,9 +92,10 @@ def test_feasibility_report_predicts_who_fails_to_cross(a_max, feasible):
     mission = Mission.from_scenario(channel_scenario(a_max=a_max, b_max=0.1, barrier=True))
     policy = build_policy(mission, mission.windows[0], mission.path_choices["only"], created=NOW)
     X, Y = mission.grid.meshgrid()
-    upstream = (Y - ORIGIN[1] > 500) & (X - ORIGIN[0] < 0)
-    flagged = (policy.feasibility.failing & upstream).any()
-    assert flagged != feasible
+    west_upstream = (Y - ORIGIN[1] > 480) & (X - ORIGIN[0] < -5)
+    flagged = int((policy.feasibility.failing & west_upstream).sum())
+    # Ample propulsion: no entry cell on the way to the crossing fails; weak: a whole edge does.
+    assert (flagged == 0) if feasible else (flagged > 20)
     launch = ((ORIGIN[0] - 40.0, ORIGIN[1] + 900.0), (ORIGIN[0] - 15.0, ORIGIN[1] + 900.0))
     result = run(mission, launch=launch, disturbance="worst", gps_sigma=0.0, max_time=2400.0)
     # Where the report flags the entry cells, the simulator confirms: they hit T_shore.
