@@ -740,13 +740,15 @@ def reseed(val, gx, gy, crit, kind, tri_mask, sdf, u, v, ny, nx, dx, dy, s, hk, 
 
 
 @njit(cache=True, nogil=True)
-def sweep(val, kind, tri_mask, edge_mask, sdf, entry, u, v, ny, nx, dx, dy):
+def sweep(val, dirty, kind, tri_mask, edge_mask, sdf, entry, u, v, ny, nx, dx, dy, lo, hi):
     """Four Gauss–Seidel sweeps (one per diagonal ordering) of the critical-speed update.
 
     The minimax is not causal: a node may rest on a larger neighbour downstream, and along
     a strong current such chains decay one node per heap round. A sweep in the direction of
     the chain settles it in one pass. Values only decrease and each is that of an actual
-    λ, so the result stays achievable. Returns the number of nodes improved.
+    λ, so the result stays achievable. Only nodes in ``(lo, hi]`` are updated (below, they
+    are classified already; above, they do not matter), and only while ``dirty`` (a
+    neighbour changed since their last update). Returns the number of nodes improved.
     """
     empty = np.empty(0)
     changed = 0
@@ -756,8 +758,9 @@ def sweep(val, kind, tri_mask, edge_mask, sdf, entry, u, v, ny, nx, dx, dy):
             for j in range(nx):
                 c = j if cs > 0 else nx - 1 - j
                 n = r * nx + c
-                if kind[n] != FREE:
+                if not dirty[n] or kind[n] != FREE or val[n] <= lo or val[n] > hi:
                     continue
+                dirty[n] = 0
                 best = val[n]
                 for k in range(8):
                     k1 = (k + 1) & 7
@@ -778,4 +781,9 @@ def sweep(val, kind, tri_mask, edge_mask, sdf, entry, u, v, ny, nx, dx, dy):
                 if best < val[n]:
                     val[n] = best
                     changed += 1
+                    for k in range(8):
+                        rr = r + _DR[k]
+                        cc = c + _DC[k]
+                        if 0 <= rr < ny and 0 <= cc < nx:
+                            dirty[rr * nx + cc] = 1
     return changed

@@ -99,6 +99,9 @@ freezing keeps the cost bounded and only raises values."""
 _SWEEPS = 8
 """At most, rounds of four sweeps that settle the critical speed after its heap pass."""
 
+_SWEEP_ABOVE = 0.9
+"""Sweeps skip nodes whose critical speed is already below this fraction of ``s``."""
+
 _REPORTS = 16
 """Progress calls per pass."""
 
@@ -192,10 +195,11 @@ class _Marcher:
             kernel.CRITICAL, self.sdf, np.empty(0), entry, np.inf, cap, report, expected
         )
         p = self.p
+        dirty = np.ones(crit.size, np.uint8)
         for _ in range(_SWEEPS):
             changed = kernel.sweep(
-                crit, self.kind, self.tri_mask, self.edge_mask, self.sdf, entry, self.u,
-                self.v, *p.shape, p.dx, p.dy,
+                crit, dirty, self.kind, self.tri_mask, self.edge_mask, self.sdf, entry,
+                self.u, self.v, *p.shape, p.dx, p.dy, _SWEEP_ABOVE * p.speed, cap,
             )  # fmt: skip
             if not changed:
                 break
