@@ -78,10 +78,9 @@ class Feasibility:
         return {
             "ok": self.ok,
             "danger_cells": self.danger_cells,
+            "entry_cells": self.entry_cells,
             "failing_cells": self.failing_cells,
-            "failing_fraction": self.failing_cells / self.danger_cells
-            if self.danger_cells
-            else 0.0,
+            "failing_fraction": self.failing_cells / max(self.entry_cells, 1),
             "worst_deficit_s": self.worst_deficit_s,
         }
 
