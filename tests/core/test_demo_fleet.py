@@ -1,0 +1,78 @@
+"""The demo fork does what the paper's field test did (issue 3, 'what it must show').
+
+30 drifters, 10 assigned to the side branch (Georgiana Slough) and 20 to the main branch, with a
+disturbance up to b̄: at least 29 reach their branch, none beaches, motors mostly off; the
+passive baseline under the same wind and seeds sends far fewer down the side branch and beaches
+some. Run through the CLI, as an operator would.
+"""
+
+import json
+
+import pytest
+
+from app.cli import main
+
+
+def simulate(capsys, *args):
+    assert (
+        main(
+            [
+                "simulate",
+                "--scenario",
+                "demo",
+                "--drifters",
+                "30",
+                "--side-branch",
+                "10",
+                "--json",
+                *args,
+            ]
+        )
+        == 0
+    )
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize("disturbance", ["constant", "gusty", "worst"])
+def test_controlled_fleet_takes_its_branches_and_passive_does_not(capsys, disturbance):
+    result = simulate(capsys, "--disturbance", disturbance)
+    assert {"drifters", "reached_assigned", "beached", "motors_off_fraction", "passive"} <= set(
+        result
+    )
+    assert result["drifters"] == 30
+    assert result["reached_assigned"] >= 29
+    assert result["beached"] == 0
+    assert result["motors_off_fraction"] > 0.5
+    per_path = result["details"]["controlled"]["per_path"]
+    assert per_path["side"]["reached_assigned"] >= 9
+    passive = result["passive"]
+    assert passive["motors_off_fraction"] == 1.0
+    assert result["details"]["passive"]["branches"].get("side", 0) < 10
+    assert passive["beached"] > 0
+
+
+def test_human_table_and_bad_arguments(capsys):
+    assert main(["simulate", "--drifters", "4", "--side-branch", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "controlled" in out and "passive" in out and "motors_off_fraction" in out
+    with pytest.raises(SystemExit):
+        main(["simulate", "--drifters", "4", "--side-branch", "9"])
+    assert main(["simulate", "--scenario", "nowhere"]) == 2
+    assert "unknown scenario" in capsys.readouterr().err
+
+
+def test_policy_build_and_inspect(tmp_path, capsys):
+    assert main(["policy", "build", "--out", str(tmp_path), "--window", "ebb"]) == 0
+    files = sorted(p.name for p in tmp_path.glob("*.dnp"))
+    assert files == ["demo-ebb-main.dnp", "demo-ebb-side.dnp"]
+    capsys.readouterr()
+    assert main(["policy", "inspect", str(tmp_path / "demo-ebb-side.dnp")]) == 0
+    header = json.loads(capsys.readouterr().out)
+    assert header["path_choice"] == "side" and header["window"] == "ebb"
+    assert header["grid"]["epsg"] == 32610
+    assert (
+        json.loads((tmp_path / "demo-ebb-side.geojson").read_text())["type"] == "FeatureCollection"
+    )
+    broken = tmp_path / "broken.dnp"
+    broken.write_bytes((tmp_path / "demo-ebb-side.dnp").read_bytes()[:100])
+    assert main(["policy", "inspect", str(broken)]) == 2
