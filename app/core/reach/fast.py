@@ -29,6 +29,13 @@ the water from which the target can be reached, a minimax along the path of the 
 segment needs. It is continuous across the edge of the reachable set (``{critical ≤ s}``);
 its interpolant places that edge on each grid edge, and the time pass uses the reachable
 part of such an edge, valued by extrapolating the reachable end along its own gradient.
+The minimax is not causal (along a strong current a node rests on its downstream
+neighbour, and such chains settle one node per heap round), so the heap pass is followed
+by Gauss–Seidel sweeps in the four diagonal orders until nothing near ``s`` changes. When
+the time march stops, nodes still ``inf`` that the critical speed calls reachable (their
+far edges have one ``inf`` end that is itself reachable, as in a narrow cone of feasible
+directions) are given a value by extrapolating the finite end over the whole edge, and the
+march resumes from them; this repeats until no such node gains a value.
 
 Cells whose obstacle SDF is ``≤ 0`` are never entered: a triangle is used only when its
 three vertices are free, which keeps every segment inside the three cells and rules out
@@ -50,27 +57,34 @@ bound, up to rounding (relative 1e-9 in tests). An improvement smaller than one 
 - within about four cells of the edge of the reachable set when ``max|w| ≥ s``, where the
   extrapolation and the critical-speed edge can err either way (and cells within two cells
   of that edge may be misclassified reachable/unreachable);
+- nodes valued by the end-of-march extrapolation (narrow cones of feasible directions, e.g.
+  a push of 0.1 m/s across a 0.67 m/s current) and the nodes that rest on them: the linear
+  extrapolation of a convex ``V`` is below it;
 - a spatially varying current is averaged over each triangle (first order in the cell size).
 
-Known weaknesses, both where the current is comparable to the vehicle's speed:
+Reachability, checked at 201² on the disk for ``|w| = 1.0 / 1.01 / 1.02 / 1.05 s`` and in
+a shear ``u = k s·y/L`` (``k = 1.1, 1.4``) whose fast water must escape into slow water
+before it drifts off the grid (analytic reachable set, 101²): no cell misclassified more
+than two cells from the edge. Known weaknesses, where the current is comparable to the
+vehicle's speed:
 
-- when ``max|w|`` exceeds ``s`` by only a few percent, the critical speed interpolated
-  beside the target can fall just below ``s`` outside the reachable set, and nodes that
-  lean on such a node stay ``inf``: at 201² on the disk, ``|w| = 1.0–1.02 s`` leaves
-  400–9000 reachable cells ``inf``; from ``1.05 s`` on (tested up to ``3 s`` and a
-  current of ``1e6`` m/s) none;
-- in a current that exceeds ``s`` only in part of the domain (a shear ``u = 1.4 s·y/L``),
-  the critical speed settles too high (1.11 ``s`` where ≤ 1 is achievable) in the fast
-  water, and cells there that can escape into slow water are reported ``inf`` (4 % of the
-  grid, against the level-set solver; elsewhere the two agree to 0.3 %).
-
-Finite values there can also undershoot by several percent (``|w| = 1.01 s``: −8 % at
-five cells from the cone's edge).
+- values are first order and converge slowly where ``|w| ≈ s`` over a region: in the
+  swirl-and-shear flow of ``tests/core/test_reach_methods.py`` (161², ``s = 0.4``, max
+  ``|w|`` 0.54) they are 5–19 % above the level-set solver's on 2 % of the reachable
+  cells (99th percentile +11 %; +6 % at 321² on the same cells), 0.6 % on average;
+- on the demo mission's bank push (0.1 m/s in a 0.67 m/s channel) about 1500 cells that
+  the level-set solver reaches stay ``inf``, three quarters of them within 40 rows of the
+  grid's outflow edge, where the level-set boundary treatment may let paths leave the
+  grid (not settled); finite values agree within 1 % at 13 m from the bank, and run up
+  to 13 % above level-set further out;
+- near ``|w| = s`` finite values can also undershoot by several percent (``|w| = 1.01 s``:
+  −8 % at five cells from the cone's edge, measured before the sweeps were added).
 
 Accuracy and cost (1 km square, 50 m disk, ``s = 1`` m/s; CPU seconds on the 2-core dev
 machine, which others shared, warm numba cache): mean error 0.084 / 0.090 / 0.95 % of ``V``
-at 401² for currents 0 / 0.5 / 1.5 m/s in 0.11 / 0.12 / 0.18 s, 0.035 / 0.037 / 0.42 % at
-1001² in 0.8 / 0.7 / 1.1 s; no cell misclassified more than two cells from the exact
+at 401² for currents 0 / 0.5 / 1.5 m/s in 0.11 / 0.11 / 0.33 s (the sweeps of the critical
+speed cost about 0.15 s of that), 0.035 / 0.037 / 0.42 % at 1001² in 0.8 / 0.7 / 1.1 s
+(1.1 s measured before the sweeps); no cell misclassified more than two cells from the exact
 reachable boundary; 60–90 bytes of arrays per node (10–15 MB at 401², half of it the heap
 of ``2·ny·nx`` entries; measured peak RSS growth of a warm call 2–10 MB). The first call in
 a process loads the compiled kernel from numba's cache (0.2–0.5 s); compiling it, on a
@@ -186,6 +200,7 @@ class _Marcher:
         The minimax is not causal in its own value (a node may rest on a larger neighbour),
         so the heap is keyed by the target SDF, which follows the paths to the target.
         Nodes above ``(s + max|w|)/2`` are not expanded: only values near ``s`` matter.
+        Sweeps then settle the chains the heap pass leaves (see the module docstring).
         Entering the target where the current leaves it needs the outward current
         component ``max(0, w·n̂)``; that is the value at the target crossings.
         """
