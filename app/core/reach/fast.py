@@ -83,8 +83,8 @@ vehicle's speed:
 Accuracy and cost (1 km square, 50 m disk, ``s = 1`` m/s; CPU seconds on the 2-core dev
 machine, which others shared, warm numba cache): mean error 0.084 / 0.090 / 0.95 % of ``V``
 at 401² for currents 0 / 0.5 / 1.5 m/s in 0.11 / 0.11 / 0.33 s (the sweeps of the critical
-speed cost about 0.15 s of that), 0.035 / 0.037 / 0.42 % at 1001² in 0.8 / 0.7 / 1.1 s
-(1.1 s measured before the sweeps); no cell misclassified more than two cells from the exact
+speed cost about 0.15 s of that), 0.035 / 0.037 / 0.42 % at 1001² in 0.8 / 0.7 / 1.3 s;
+no cell misclassified more than two cells from the exact
 reachable boundary; 60–90 bytes of arrays per node (10–15 MB at 401², half of it the heap
 of ``2·ny·nx`` entries; measured peak RSS growth of a warm call 2–10 MB). The first call in
 a process loads the compiled kernel from numba's cache (0.2–0.5 s); compiling it, on a
