@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 run: install
-	$(BIN)/driftnav demo
+	$(BIN)/driftnav simulate --scenario demo --drifters 30 --side-branch 10
 
 lint: install
 	$(BIN)/ruff check app tests bench
@@ -27,6 +27,7 @@ test: lint
 bench: install
 	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'
 	$(BIN)/python bench/reach.py
+	$(BIN)/python bench/policy.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache
