@@ -58,7 +58,8 @@ def min_time_to_reach(
     horizon : float, optional
         Times beyond this many seconds are reported as ``inf`` (and the levelset solver stops).
     method : {"fast", "levelset"}
-        ``"fast"``: compiled static solver, upper bound within a few tenths of a percent.
+        ``"fast"``: compiled static solver, first order; an upper bound (within ~1 % mean
+        error) except near ridges and the edge of the reachable set (see ``fast``).
         ``"levelset"``: the paper's time-dependent HJ PDE (first zero crossing).
     scheme : {"weno5", "first"}, optional
         Spatial scheme of ``method="levelset"`` (default ``"weno5"``).
