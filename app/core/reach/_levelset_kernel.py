@@ -352,12 +352,12 @@ def advance(
 
     ``fields = (A, B, C, R, Q)``, padded: ``A`` holds φ; ``B`` and ``C`` are stage buffers
     equal to ``A`` between steps (``A`` itself for forward Euler); ``R`` and ``Q`` are
-    scratch (rates, CFL sums). ``state`` is the tiles' flatness, ``params = (hx, hy, speed,
-    low, high, cfl, stall_rate)``. WENO5 uses the three stages of the TVD
-    Runge–Kutta scheme of Shu & Osher (1988), first order one forward Euler stage. Each stage
-    computes rates on the tiles whose stencils may be non-flat and updates every tile
-    changed so far in the step (a Runge–Kutta stage also moves cells whose rate is zero now
-    but was not at an earlier stage).
+    scratch (rates, CFL sums). ``state`` is the tiles' flatness and
+    ``params = (hx, hy, speed, low, high, cfl, stall_rate)``. WENO5 uses the three stages of
+    the TVD Runge–Kutta scheme of Shu & Osher (1988), first order one forward Euler stage.
+    Each stage computes rates on the tiles whose stencils may be non-flat and updates every
+    tile changed so far in the step (a Runge–Kutta stage also moves cells whose rate is zero
+    now but was not at an earlier stage).
 
     Returns ``(t, crossed, calm, done, work)``: the time reached, cells newly crossed, the
     count of consecutive steps in which no value fell faster than ``stall_rate`` (m/s),
