@@ -5,7 +5,9 @@ thrust the controller commands (``ā`` along its heading, or nothing when drifti
 a wind/disturbance with ``|b| ≤ b̄``. Every ``fix_interval`` seconds each drifter takes a GPS
 fix with noise, smooths it with the previous one (the paper's 2-element moving average) and
 runs the on-board reference controller (:mod:`app.core.onboard`) on the decoded policy file,
-so a simulation exercises exactly what a drifter runs, quantization included.
+so a simulation exercises exactly what a drifter runs, quantization included. The dynamics
+are vectorized over the fleet; the controller runs per drifter per fix, as on board (30
+drifters over an hour of river take a few seconds).
 
 A drifter is *beached* when it enters the hazard mask (land, or regions that are shore for
 every path choice), and stays there. It has *exited* when it leaves the grid or enters a
