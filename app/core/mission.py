@@ -25,6 +25,7 @@ from app.core.geometry import (
 )
 from app.core.grid import Grid
 from app.core.onboard.format import Validity
+from app.core.reach import mask_to_signed_distance
 from app.core.scenarios import Scenario
 
 __all__ = ["BankPoint", "Mission", "TidalWindow", "reach_cells", "synthetic_flow"]
@@ -120,16 +121,26 @@ class Mission:
         there has left the reach (the grid's snapped edges may add a row or column of them)."""
         return ~reach_cells(self.grid, self.reach)
 
-    def targets(self, choice: PathChoice) -> PathTargets:
+    def targets(self, choice: PathChoice, window: TidalWindow | None = None) -> PathTargets:
         """``T_shore`` and ``T_center`` of a path choice on the mission grid.
 
         Cells past the open ends of the reach are not shore: drifting out of the reach is not
         beaching, so neither ``V_shore`` nor the fallback heading may treat them as a bank.
+        Given the ``window``'s current, the cells past an *outflow* end join ``T_center``:
+        leaving the reach downstream completes the passage (the branch not taken is closed by
+        shore regions), so a drifter near the end is not asked to turn back for the centre.
         """
         targets = self.geometry.targets(choice, self.grid)
+        beyond = self.beyond_reach()
         far = float(np.hypot(self.grid.nx * self.grid.dx, self.grid.ny * self.grid.dy))
-        shore_sdf = np.where(self.beyond_reach(), far, targets.shore_sdf)
-        return dataclasses.replace(targets, shore_sdf=shore_sdf)
+        shore_sdf = np.where(beyond, far, targets.shore_sdf)
+        center_sdf = targets.center_sdf
+        if window is not None:
+            exits = _outflow_cells(beyond, shore_sdf > 0, window.u, window.v)
+            if exits.any():
+                exit_sdf = mask_to_signed_distance(exits, self.grid.dx, self.grid.dy)
+                center_sdf = np.minimum(center_sdf, exit_sdf)
+        return dataclasses.replace(targets, shore_sdf=shore_sdf, center_sdf=center_sdf)
 
     def hazard(self) -> np.ndarray:
         """Cells where a drifter is beached: land within the reach, and regions that are shore
@@ -182,6 +193,24 @@ class Mission:
             if window.name == name:
                 return window
         raise KeyError(f"unknown tidal window {name!r}; known: {[w.name for w in self.windows]}")
+
+
+def _outflow_cells(
+    beyond: np.ndarray, safe: np.ndarray, u: np.ndarray, v: np.ndarray
+) -> np.ndarray:
+    """Cells past the reach's edge that safe water next to them flows into."""
+    exits = np.zeros_like(beyond)
+    inside = safe & ~beyond
+    # (neighbour offset, velocity component pointing from the water cell towards it)
+    for shift, axis, component, sign in (
+        (1, 0, v, 1), (-1, 0, v, -1), (1, 1, u, 1), (-1, 1, u, -1),
+    ):  # fmt: skip
+        towards = np.roll(inside & (sign * component > 0), shift, axis=axis)
+        wrapped = [slice(None), slice(None)]
+        wrapped[axis] = 0 if shift > 0 else -1  # np.roll's wrap-around row or column
+        towards[tuple(wrapped)] = False
+        exits |= beyond & towards
+    return exits
 
 
 def _launch_line(feature: Mapping[str, Any], grid: Grid) -> tuple[tuple[float, float], ...]:

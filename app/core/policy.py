@@ -166,7 +166,7 @@ def build_policy(
     )
     timings: dict[str, float] = {}
     clock = time.perf_counter()
-    targets = mission.targets(choice)
+    targets = mission.targets(choice, window)
     timings["targets_s"] = time.perf_counter() - clock
 
     horizon = HORIZON_FACTOR * mission.shore_s

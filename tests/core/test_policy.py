@@ -87,3 +87,14 @@ def test_file_round_trip_and_contours(policy):
     lon, lat = np.array(lines[0]).T
     assert np.all(np.abs(lon + 121.52) < 0.01) and np.all(np.abs(lat - 38.245) < 0.01)
     json.dumps(contours)  # plain JSON, ready for the map
+
+
+def test_only_the_outflow_end_joins_the_centre_target(channel):
+    targets = channel.targets(channel.path_choices["only"], channel.windows[0])
+    x, y = local_xy(channel)
+    joined = (targets.center_sdf <= 0) & channel.beyond_reach()
+    assert joined.any()
+    assert (y[joined] < 0).all(), "the inflow end must not become a target"
+    assert (np.abs(x[joined]) < 60).all(), "only where the water flows out"
+    without_current = channel.targets(channel.path_choices["only"])
+    assert not ((without_current.center_sdf <= 0) & channel.beyond_reach()).any()
