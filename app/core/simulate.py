@@ -184,6 +184,7 @@ def simulate_fleet(
     shore = {name: ~decode(data).safe for name, data in policies.items()}
     paths = _interleave(config.assignments)
     n = len(paths)
+    members = {name: np.array([p == name for p in paths]) for name in shore}
     rng = np.random.default_rng(config.seed)
     along = np.sort(rng.uniform(0.0, 1.0, n))
     (xa, ya), (xb, yb) = config.launch
@@ -235,8 +236,7 @@ def simulate_fleet(
             exit_time[outside] = t + (s + 1) * dt
             active &= ~outside
             for name, mask in shore.items():
-                mine = np.array([p == name for p in paths])
-                entered_shore |= active & mine & _lookup(mask, cells)
+                entered_shore |= active & members[name] & _lookup(mask, cells)
             hit = active & _lookup(hazard, cells)
             beached |= hit
             active &= ~hit
