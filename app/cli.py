@@ -146,8 +146,17 @@ def _policy_build(args: argparse.Namespace) -> int:
 
 def _policy_inspect(args: argparse.Namespace) -> int:
     from app.core.onboard import OnboardPolicy
+    from app.core.onboard.format import MAX_CELLS
 
-    data = Path(args.file).read_bytes()
+    path = Path(args.file)
+    limit = 7 * MAX_CELLS  # two uint16 time planes, an int8 heading pair and the safe bits
+    if path.stat().st_size > limit:
+        print(
+            f"driftnav: {path} is {path.stat().st_size:,} bytes, larger than any v1 policy file",
+            file=sys.stderr,
+        )
+        return 2
+    data = path.read_bytes()
     policy = OnboardPolicy.decode(data)
     meta = policy.meta
     header = {

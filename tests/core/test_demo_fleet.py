@@ -76,3 +76,8 @@ def test_policy_build_and_inspect(tmp_path, capsys):
     broken = tmp_path / "broken.dnp"
     broken.write_bytes((tmp_path / "demo-ebb-side.dnp").read_bytes()[:100])
     assert main(["policy", "inspect", str(broken)]) == 2
+    huge = tmp_path / "huge.dnp"
+    with huge.open("wb") as f:
+        f.truncate(200 * 2**20)  # sparse: no disk used
+    assert main(["policy", "inspect", str(huge)]) == 2
+    assert "larger than any v1 policy file" in capsys.readouterr().err
