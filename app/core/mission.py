@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -116,10 +117,16 @@ class Mission:
     branches: Mapping[str, Any] = field(default_factory=dict)
     launch: tuple[tuple[float, float], tuple[float, float]] | None = None
 
+    @cached_property
+    def _beyond(self) -> np.ndarray:
+        beyond = ~reach_cells(self.grid, self.reach)
+        beyond.flags.writeable = False
+        return beyond
+
     def beyond_reach(self) -> np.ndarray:
         """Cells outside the modelled rectangle, past the open ends of the channel: a drifter
         there has left the reach (the grid's snapped edges may add a row or column of them)."""
-        return ~reach_cells(self.grid, self.reach)
+        return self._beyond
 
     def targets(self, choice: PathChoice, window: TidalWindow | None = None) -> PathTargets:
         """``T_shore`` and ``T_center`` of a path choice on the mission grid.

@@ -11,7 +11,6 @@ missing value or an implausible speed is an error, never a silent zero. Land cel
 from __future__ import annotations
 
 import functools
-import math
 
 import numpy as np
 from pyproj import CRS, Transformer
@@ -22,6 +21,7 @@ from threadpoolctl import threadpool_limits
 
 from app.core.errors import FlowNotCovered, InvalidArray, InvalidFlow, InvalidInput
 from app.core.grid import Grid
+from app.core.reach.problem import positive_finite
 
 __all__ = ["MAX_SPEED", "as_crs", "regrid_points", "regrid_raster"]
 
@@ -88,7 +88,7 @@ def regrid_points(
         Fewer than 3 distinct, non-collinear samples; a speed above ``max_speed``.
     """
     water = _water(grid, water)
-    max_speed = _max_speed(max_speed)
+    max_speed = positive_finite(max_speed, "max_speed", InvalidInput, "m/s")
     crs = as_crs(crs)
     frame = crs if frame is None else as_crs(frame)
     x, y, u, v = (np.asarray(a, dtype=np.float64).ravel() for a in (x, y, u, v))
@@ -154,7 +154,7 @@ def regrid_raster(
         Axes not monotonic or not matching the arrays; a speed above ``max_speed``.
     """
     water = _water(grid, water)
-    max_speed = _max_speed(max_speed)
+    max_speed = positive_finite(max_speed, "max_speed", InvalidInput, "m/s")
     crs = as_crs(crs)
     frame = crs if frame is None else as_crs(frame)
     xs, ys = (np.asarray(a, dtype=np.float64) for a in (xs, ys))
@@ -178,16 +178,6 @@ def regrid_raster(
     cv = RegularGridInterpolator((ys, xs), v, bounds_error=False)(points)
     cu, cv = _to_grid_axes(cu, cv, gx, gy, frame, grid)
     return _checked(grid, water, cu, cv, max_speed)
-
-
-def _max_speed(value: float) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInput(f"max_speed must be a number of m/s, got {value!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise InvalidInput(f"max_speed must be a finite number > 0 m/s, got {value}")
-    return value
 
 
 def _water(grid: Grid, water: np.ndarray) -> np.ndarray:

@@ -29,7 +29,13 @@ from app.core.errors import (
     TargetInObstacle,
 )
 
-__all__ = ["Progress", "ReachProblem", "mask_to_signed_distance", "parse_spacing"]
+__all__ = [
+    "Progress",
+    "ReachProblem",
+    "mask_to_signed_distance",
+    "parse_spacing",
+    "positive_finite",
+]
 
 Progress = Callable[[float], None]
 """Called with the fraction of the solve done, in ``[0, 1]``."""
@@ -99,7 +105,7 @@ class ReachProblem:
             raise InvalidFlow(f"u has shape {u.shape} but v has shape {v.shape}; they must match")
         shape = u.shape
         dx, dy = parse_spacing(spacing)
-        speed = _positive_finite(speed, "speed", InvalidSpeed, "m/s")
+        speed = positive_finite(speed, "speed", InvalidSpeed, "m/s")
         if horizon is None:
             horizon = math.inf
         else:
@@ -165,19 +171,20 @@ def _flow_component(a: np.ndarray, name: str) -> np.ndarray:
 
 def parse_spacing(spacing: float | tuple[float, float]) -> tuple[float, float]:
     if np.ndim(spacing) == 0:
-        d = _positive_finite(spacing, "spacing", InvalidSpacing, "m")
+        d = positive_finite(spacing, "spacing", InvalidSpacing, "m")
         return d, d
     if np.ndim(spacing) != 1 or len(spacing) != 2:
         raise InvalidSpacing(
             f"spacing must be a number or a pair (dx, dy) in metres, got {spacing!r}"
         )
     return (
-        _positive_finite(spacing[0], "spacing dx", InvalidSpacing, "m"),
-        _positive_finite(spacing[1], "spacing dy", InvalidSpacing, "m"),
+        positive_finite(spacing[0], "spacing dx", InvalidSpacing, "m"),
+        positive_finite(spacing[1], "spacing dy", InvalidSpacing, "m"),
     )
 
 
-def _positive_finite(x: float, name: str, error: type[InvalidInput], unit: str) -> float:
+def positive_finite(x: float, name: str, error: type[InvalidInput], unit: str) -> float:
+    """``x`` as a float, or ``error`` saying that ``name`` must be a finite number > 0 ``unit``."""
     try:
         value = float(x)
     except (TypeError, ValueError):
