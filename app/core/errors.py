@@ -21,6 +21,7 @@ __all__ = [
     "PolicyFormatError",
     "TargetInObstacle",
     "UnreadableFlowFile",
+    "UnreadableKml",
 ]
 
 
@@ -75,6 +76,11 @@ class GridTooLarge(InvalidGrid):
 class InvalidGeometry(InvalidInput):
     """Mission geometry is unusable (malformed GeoJSON, invalid polygon, unknown or duplicate
     region label, empty set); the message names the region and the problem."""
+
+
+class UnreadableKml(InvalidGeometry):
+    """A KML or KMZ upload cannot be read: not XML, not KML, a DTD or entity declaration
+    (refused, never expanded), a damaged or oversized archive, or too large a document."""
 
 
 class EmptyTarget(InvalidInput):
