@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from app.core.errors import InvalidFlow
-from app.core.flow import StreamFlow, TidalDischarge, stream_function_flow
+from app.core.flow import StreamFlow, stream_function_flow
 from app.core.geometry import (
     MissionGeometry,
     PathChoice,
@@ -167,32 +167,19 @@ class Mission:
         cls, scenario: Scenario, *, resolution: float | None = None, max_cells: int | None = None
     ) -> Mission:
         """Project a shipped scenario and compute its synthetic current for every window."""
-        geometry = MissionGeometry.from_geojson(scenario.water, scenario.regions)
-        reach = project(parse_outline(scenario.reach), geometry.epsg).bounds
-        grid = Grid.covering(
-            reach, resolution or scenario.resolution, 0.0, geometry.epsg, max_cells=max_cells
-        )
-        choices = {
-            name: PathChoice(name, tuple(c["shore"]), tuple(c["center"]))
-            for name, c in scenario.path_choices.items()
-        }
-        return cls(
-            name=scenario.name,
-            geometry=geometry,
-            reach=reach,
-            grid=grid,
-            path_choices=choices,
-            windows=_scenario_windows(scenario.flow, scenario.tidal_windows, geometry, grid, reach),
-            a_max=scenario.a_max,
-            b_max=scenario.b_max,
-            a_push=scenario.a_push,
-            center_s=scenario.center_threshold,
-            shore_s=scenario.shore_threshold,
+        from app.core.spec import build_mission, scenario_spec  # spec builds on this module
+
+        spec = scenario_spec(scenario)
+        if resolution is not None:
+            spec["mission"]["resolution_m"] = resolution
+        mission = build_mission(**spec, max_cells=max_cells)
+        return dataclasses.replace(
+            mission,
             branches={
-                name: project(parse_outline(f), geometry.epsg)
+                name: project(parse_outline(f), mission.geometry.epsg)
                 for name, f in scenario.branches.items()
             },
-            launch=_launch_line(scenario.launch, grid),
+            launch=_launch_line(scenario.launch, mission.grid),
         )
 
     def window(self, name: str) -> TidalWindow:
@@ -224,22 +211,3 @@ def _launch_line(feature: Mapping[str, Any], grid: Grid) -> tuple[tuple[float, f
     (lon0, lat0), (lon1, lat1) = feature["geometry"]["coordinates"][:2]
     x, y = grid.from_lonlat(np.array([lon0, lon1]), np.array([lat0, lat1]))
     return (float(x[0]), float(y[0])), (float(x[1]), float(y[1]))
-
-
-def _scenario_windows(
-    flow: Mapping[str, Any],
-    windows: Sequence[Mapping[str, Any]],
-    geometry: MissionGeometry,
-    grid: Grid,
-    reach: tuple[float, float, float, float],
-) -> list[TidalWindow]:
-    banks = [BankPoint(*b["position"], b["fraction"]) for b in flow["banks"]]
-    # The solve is linear in the discharge: one unit solve serves every window.
-    unit = synthetic_flow(geometry, grid, reach, discharge=1.0, depth=flow["depth"], banks=banks)
-    tide = TidalDischarge(flow["discharge"], flow["tidal_amplitude"])
-    out = []
-    for w in windows:
-        current = unit.scaled(tide.at_phase(w["phase"]))
-        validity = Validity("time_of_day", w["start_s"], w["end_s"])
-        out.append(TidalWindow(w["name"], validity, current.u, current.v))
-    return out

@@ -45,6 +45,7 @@ __all__ = [
     "PolicyMeta",
     "Validity",
     "build",
+    "check_speeds",
     "decode_time",
     "parse",
     "policy_id",
@@ -104,6 +105,19 @@ def _finite(value: float, name: str, *, positive: bool = False, minimum: float |
     if minimum is not None and value < minimum:
         raise InvalidInput(f"{name} must be ≥ {minimum}, got {value!r}")
     return float(value)
+
+
+def check_speeds(a_max: float, b_max: float, a_push: float) -> tuple[float, float, float]:
+    """``(ā, b̄, ā_push)`` as floats, checked: ``ā, ā_push > 0`` and ``0 ≤ b̄ < ā`` (m/s)."""
+    a_max = _finite(a_max, "a_max", positive=True)
+    a_push = _finite(a_push, "a_push", positive=True)
+    b_max = _finite(b_max, "b_max", minimum=0.0)
+    if not b_max < a_max:
+        raise InvalidInput(
+            f"b_max ({b_max} m/s) must be below a_max ({a_max} m/s): the drifter must "
+            "outrun the disturbance to reach the centre"
+        )
+    return a_max, b_max, a_push
 
 
 @dataclass(frozen=True)
@@ -244,15 +258,10 @@ class PolicyMeta:
             raise InvalidInput(f"grid must be a GridRef, got {type(self.grid).__name__}")
         if not isinstance(self.validity, Validity):
             raise InvalidInput(f"validity must be a Validity, got {type(self.validity).__name__}")
-        for name in ("a_max", "a_push"):
-            object.__setattr__(self, name, _finite(getattr(self, name), name, positive=True))
-        b_max = _finite(self.b_max, "b_max", minimum=0.0)
-        if not b_max < self.a_max:
-            raise InvalidInput(
-                f"b_max ({b_max} m/s) must be below a_max ({self.a_max} m/s): the drifter must "
-                "outrun the disturbance to reach the centre"
-            )
+        a_max, b_max, a_push = check_speeds(self.a_max, self.b_max, self.a_push)
+        object.__setattr__(self, "a_max", a_max)
         object.__setattr__(self, "b_max", b_max)
+        object.__setattr__(self, "a_push", a_push)
         for name in ("center_s", "shore_s"):
             object.__setattr__(self, name, _finite(getattr(self, name), name, minimum=0.0))
         for name, limit in NAME_BYTES.items():

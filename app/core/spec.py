@@ -1,0 +1,252 @@
+"""A mission as plain JSON data, and the inputs of one solve, hashed so results can be reused.
+
+The web layer stores missions as rows and GeoJSON; the job layer ships one solve to a worker
+process or a Dask worker. Both speak this JSON form, and :func:`build_mission` turns it into the
+:class:`~app.core.mission.Mission` the policy build takes. Shape (SI units, lon/lat GeoJSON)::
+
+    mission = {
+        "name": "demo", "water": <GeoJSON>, "reach": <GeoJSON polygon or None>,
+        "regions": <FeatureCollection>, "resolution_m": 4.0, "padding_m": 0.0,
+        "a_max": 0.45, "b_max": 0.1, "a_push": 0.1, "center_s": 8.0, "shore_s": 300.0,
+    }
+    choice = {"name": "main", "shore": ["R1", "R4"], "center": ["R6", "R3"]}
+    window = {
+        "name": "ebb", "validity": {"kind": "time_of_day", "start": 0.0, "end": 28800.0},
+        "flow": {"kind": "synthetic", "discharge": 360.0, "tidal_amplitude": 120.0,
+                 "phase": 0.0, "depth": 4.0,
+                 "banks": [{"position": [lon, lat], "fraction": 0.0}, ...]}
+             or {"kind": "file", "format": "csv" | "netcdf", "sha256": <hex>, "time": <ISO>?},
+    }
+
+``reach`` is the modelled rectangle whose edges are the open ends of the channel; without one
+it is the water outline's bounding box. Flow files travel as bytes keyed by their SHA-256.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.core.errors import InvalidFlow, InvalidInput
+from app.core.flow import TidalDischarge, read_csv_flow, read_netcdf_flow
+from app.core.geometry import MissionGeometry, PathChoice, parse_outline, project, rasterize
+from app.core.grid import Grid
+from app.core.mission import BankPoint, Mission, TidalWindow, reach_cells, synthetic_flow
+from app.core.onboard.format import NAME_BYTES, VERSION, Validity, check_speeds
+
+__all__ = [
+    "FLOW_FORMATS",
+    "SPEC_VERSION",
+    "build_mission",
+    "check_name",
+    "inputs_hash",
+    "mission_grid",
+    "read_flow_file",
+    "scenario_spec",
+]
+
+SPEC_VERSION = 1
+"""Bumped whenever the meaning of a spec or the solver's output for it changes, so stored
+policies built by older code are not reused."""
+
+FLOW_FORMATS = ("csv", "netcdf")
+
+
+def check_name(value: Any, what: str) -> str:
+    """A mission, window or path-choice name that fits the policy file header."""
+    limit = NAME_BYTES[what]
+    if not isinstance(value, str) or not value.strip() or "\0" in value:
+        raise InvalidInput(f"{what} name must be a non-empty string without NUL, got {value!r}")
+    if len(value.encode("utf-8")) > limit:
+        raise InvalidInput(f"{what} name {value!r} is longer than {limit} bytes in UTF-8")
+    return value
+
+
+def inputs_hash(
+    mission: Mapping[str, Any],
+    choice: Mapping[str, Any],
+    window: Mapping[str, Any],
+    method: str,
+) -> str:
+    """SHA-256 (hex) of everything that determines a policy except its creation time.
+
+    Canonical JSON (sorted keys, no whitespace, no NaN), the spec version and the policy
+    file version, so the same inputs always hash alike and a format change invalidates reuse.
+    """
+    document = {
+        "spec": SPEC_VERSION,
+        "format": VERSION,
+        "method": method,
+        "mission": mission,
+        "choice": choice,
+        "window": window,
+    }
+    text = json.dumps(document, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _reach_bounds(
+    mission: Mapping[str, Any], geometry: MissionGeometry
+) -> tuple[float, float, float, float]:
+    reach = mission.get("reach")
+    if reach is None:
+        return geometry.water.bounds
+    return project(parse_outline(reach, name="modelled reach"), geometry.epsg).bounds
+
+
+def mission_grid(
+    mission: Mapping[str, Any], *, max_cells: int | None = None
+) -> tuple[MissionGeometry, tuple[float, float, float, float], Grid]:
+    """Parsed geometry, modelled rectangle (metres) and grid of a mission spec.
+
+    Raises the geometry and grid errors (:class:`~app.core.errors.GridTooLarge` names the
+    coarsest resolution that would fit ``max_cells``), and :class:`InvalidInput` for
+    unusable speeds or thresholds.
+    """
+    check_name(mission.get("name"), "mission")
+    check_speeds(mission.get("a_max"), mission.get("b_max"), mission.get("a_push"))
+    for key in ("center_s", "shore_s"):
+        value = mission.get(key)
+        if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+            raise InvalidInput(f"{key} must be a positive number of seconds, got {value!r}")
+    geometry = MissionGeometry.from_geojson(mission["water"], mission.get("regions"))
+    reach = _reach_bounds(mission, geometry)
+    grid = Grid.covering(
+        reach,
+        mission["resolution_m"],
+        mission.get("padding_m", 0.0),
+        geometry.epsg,
+        max_cells=max_cells,
+    )
+    return geometry, reach, grid
+
+
+def read_flow_file(
+    data: bytes, kind: str, grid: Grid, water: np.ndarray, *, time: str | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Current ``(u, v)`` of an uploaded CSV or NetCDF file on the water cells of ``grid``.
+
+    The readers take paths (NetCDF backends need a file), so the bytes go to a private
+    temporary file first; it is removed before returning.
+    """
+    if kind not in FLOW_FORMATS:
+        raise InvalidFlow(f"flow file format must be one of {FLOW_FORMATS}, got {kind!r}")
+    with tempfile.TemporaryDirectory(prefix="driftnav-flow-") as tmp:
+        path = Path(tmp) / f"flow.{'nc' if kind == 'netcdf' else 'csv'}"
+        path.write_bytes(data)
+        if kind == "csv":
+            return read_csv_flow(path, grid, water)
+        return read_netcdf_flow(path, grid, water, time=time)
+
+
+def _window(
+    spec: Mapping[str, Any],
+    geometry: MissionGeometry,
+    grid: Grid,
+    reach: tuple[float, float, float, float],
+    flow_files: Mapping[str, bytes],
+    unit_flows: dict[str, Any],
+) -> TidalWindow:
+    name = check_name(spec.get("name"), "window")
+    validity = Validity(**spec["validity"])
+    flow = spec["flow"]
+    if flow["kind"] == "synthetic":
+        banks = [BankPoint(*b["position"], b["fraction"]) for b in flow["banks"]]
+        # The solve is linear in the discharge: one unit solve serves every window alike.
+        key = json.dumps([flow["depth"], flow["banks"]], sort_keys=True)
+        if key not in unit_flows:
+            unit_flows[key] = synthetic_flow(
+                geometry, grid, reach, discharge=1.0, depth=flow["depth"], banks=banks
+            )
+        tide = TidalDischarge(flow["discharge"], flow["tidal_amplitude"])
+        current = unit_flows[key].scaled(tide.at_phase(flow["phase"]))
+        return TidalWindow(name, validity, current.u, current.v)
+    if flow["kind"] == "file":
+        data = flow_files.get(flow["sha256"])
+        if data is None:
+            raise InvalidFlow(f"window {name!r}: flow file {flow['sha256'][:12]}… is missing")
+        water = rasterize(geometry.water, grid) & reach_cells(grid, reach)
+        u, v = read_flow_file(data, flow["format"], grid, water, time=flow.get("time"))
+        return TidalWindow(name, validity, u, v)
+    raise InvalidFlow(f"window {name!r}: flow kind must be 'synthetic' or 'file'")
+
+
+def build_mission(
+    mission: Mapping[str, Any],
+    choices: Sequence[Mapping[str, Any]],
+    windows: Sequence[Mapping[str, Any]],
+    *,
+    flow_files: Mapping[str, bytes] | None = None,
+    max_cells: int | None = None,
+) -> Mission:
+    """The :class:`Mission` of a spec with the given path choices and tidal windows.
+
+    A solve passes one choice and one window; the flow of every window given is computed.
+    """
+    geometry, reach, grid = mission_grid(mission, max_cells=max_cells)
+    path_choices = {}
+    for c in choices:
+        name = check_name(c.get("name"), "path_choice")
+        path_choices[name] = PathChoice(name, tuple(c["shore"]), tuple(c["center"]))
+        geometry.targets(path_choices[name], grid)  # names unknown regions, empty targets
+    unit_flows: dict[str, Any] = {}
+    return Mission(
+        name=mission["name"],
+        geometry=geometry,
+        reach=reach,
+        grid=grid,
+        path_choices=path_choices,
+        windows=[_window(w, geometry, grid, reach, flow_files or {}, unit_flows) for w in windows],
+        a_max=float(mission["a_max"]),
+        b_max=float(mission["b_max"]),
+        a_push=float(mission["a_push"]),
+        center_s=float(mission["center_s"]),
+        shore_s=float(mission["shore_s"]),
+    )
+
+
+def scenario_spec(scenario: Any) -> dict[str, Any]:
+    """A shipped :class:`~app.core.scenarios.Scenario` as ``{"mission", "choices",
+    "windows"}`` specs: how the service seeds the demo, and what ``Mission.from_scenario``
+    builds from."""
+    flow = scenario.flow
+    return {
+        "mission": {
+            "name": scenario.name,
+            "water": scenario.water,
+            "reach": scenario.reach,
+            "regions": scenario.regions,
+            "resolution_m": scenario.resolution,
+            "padding_m": 0.0,
+            "a_max": scenario.a_max,
+            "b_max": scenario.b_max,
+            "a_push": scenario.a_push,
+            "center_s": scenario.center_threshold,
+            "shore_s": scenario.shore_threshold,
+        },
+        "choices": [
+            {"name": name, "shore": list(c["shore"]), "center": list(c["center"])}
+            for name, c in scenario.path_choices.items()
+        ],
+        "windows": [
+            {
+                "name": w["name"],
+                "validity": {"kind": "time_of_day", "start": w["start_s"], "end": w["end_s"]},
+                "flow": {
+                    "kind": "synthetic",
+                    "discharge": flow["discharge"],
+                    "tidal_amplitude": flow["tidal_amplitude"],
+                    "phase": w["phase"],
+                    "depth": flow["depth"],
+                    "banks": flow["banks"],
+                },
+            }
+            for w in scenario.tidal_windows
+        ],
+    }
