@@ -50,7 +50,7 @@ def test_hash_refuses_nan(spec):
 
 
 def test_file_flow_reads_uploaded_csv(spec):
-    geometry, _, grid = mission_grid(spec["mission"])
+    *_, grid = mission_grid(spec["mission"])
     X, Y = grid.meshgrid()
     lon, lat = grid.to_lonlat(X.ravel(), Y.ravel())
     lines = ["lon,lat,u,v"] + [f"{a:.8f},{b:.8f},0.0,-0.4" for a, b in zip(lon, lat, strict=True)]
