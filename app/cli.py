@@ -1,8 +1,9 @@
 """Command line of driftnav.
 
-``driftnav simulate`` rolls a fleet out on a scenario, ``driftnav policy build`` writes its policy
-files, ``driftnav policy inspect`` prints a file's header, ``driftnav demo`` solves the analytic
-reachability cases.
+``driftnav serve`` runs the web service, ``driftnav db upgrade`` migrates its database,
+``driftnav token create`` makes an operator token; ``driftnav simulate`` rolls a fleet out on a
+scenario, ``driftnav policy build`` writes its policy files, ``driftnav policy inspect`` prints a
+file's header, ``driftnav demo`` solves the analytic reachability cases.
 """
 
 from __future__ import annotations
@@ -179,6 +180,87 @@ def _policy_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _service_settings(args: argparse.Namespace):
+    from app.settings import Settings
+
+    overrides = {k: getattr(args, k) for k in ("host", "port") if getattr(args, k, None)}
+    return Settings(**overrides)
+
+
+def _db_upgrade(args: argparse.Namespace) -> int:
+    settings = _service_settings(args)
+    _db_upgrade_quiet(settings)
+    print(f"database at head: {settings.url.split('@')[-1]}")
+    return 0
+
+
+def _token_create(args: argparse.Namespace) -> int:
+    from app.db import make_engine, make_sessionmaker
+    from app.service.tokens import create_token
+
+    _db_upgrade_quiet(settings := _service_settings(args))
+    engine = make_engine(settings.url)
+    with make_sessionmaker(engine).begin() as session:
+        _, secret = create_token(session, args.name, args.role)
+    engine.dispose()
+    print(secret)
+    return 0
+
+
+def _db_upgrade_quiet(settings) -> None:
+    from app.db import upgrade
+
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    upgrade(settings.url, settings.migrations_dir)
+
+
+def _local_admin(settings) -> str:
+    """The local admin token kept in the data directory (mode 600), made on first use."""
+    from sqlalchemy import select
+
+    from app.db import make_engine, make_sessionmaker
+    from app.db.models import ApiToken
+    from app.service.tokens import create_token, hash_token
+
+    path = settings.data_dir / "local-admin.token"
+    engine = make_engine(settings.url)
+    try:
+        with make_sessionmaker(engine).begin() as session:
+            if path.is_file():
+                secret = path.read_text().strip()
+                row = session.scalar(
+                    select(ApiToken).where(
+                        ApiToken.token_hash == hash_token(secret), ApiToken.revoked_at.is_(None)
+                    )
+                )
+                if row is not None:
+                    return secret
+            _, secret = create_token(session, "local-admin", "admin")
+        path.touch(mode=0o600)
+        path.write_text(secret + "\n")
+        return secret
+    finally:
+        engine.dispose()
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from app.api.app import create_app
+
+    settings = _service_settings(args)
+    _db_upgrade_quiet(settings)
+    if args.local_admin:
+        secret = _local_admin(settings)
+        base = f"http://{settings.host}:{settings.port}"
+        print(f"driftnav: API docs {base}/api/v1/docs", flush=True)
+        print(f"driftnav: local admin token (kept in {settings.data_dir}/local-admin.token):")
+        print(f"  {secret}", flush=True)
+        print(f"driftnav: try  curl -H 'Authorization: Bearer {secret}' {base}/api/v1/jobs")
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="driftnav", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -214,6 +296,23 @@ def main(argv: list[str] | None = None) -> int:
     inspect = policy.add_parser("inspect", help="print a policy file's header")
     inspect.add_argument("file")
     inspect.set_defaults(run=_policy_inspect)
+
+    serve = commands.add_parser("serve", help="run the web service (migrates the database)")
+    serve.add_argument("--host", help="bind address (DRIFTNAV_HOST, default 127.0.0.1)")
+    serve.add_argument("--port", type=int, help="port (DRIFTNAV_PORT, default 8000)")
+    serve.add_argument(
+        "--local-admin", action="store_true", help="make or reuse a local admin token, print it"
+    )
+    serve.set_defaults(run=_serve)
+    db = commands.add_parser("db", help="database").add_subparsers(dest="action", required=True)
+    db.add_parser("upgrade", help="run the migrations up to head").set_defaults(run=_db_upgrade)
+    token = commands.add_parser("token", help="operator tokens").add_subparsers(
+        dest="action", required=True
+    )
+    create = token.add_parser("create", help="make a token and print it (shown only once)")
+    create.add_argument("--role", required=True, choices=("viewer", "planner", "admin"))
+    create.add_argument("--name", default="operator", help="who or what it is for")
+    create.set_defaults(run=_token_create)
 
     args = parser.parse_args(argv)
     try:

@@ -1,0 +1,92 @@
+"""The FastAPI application: routes under /api/v1, the database, the store and the dispatcher."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from fastapi.routing import APIRoute
+
+from app.api import errors
+from app.api.limits import BodySizeLimit
+from app.api.routes import drifters, health, missions, policies, solves, tokens
+from app.db import make_engine, make_sessionmaker, upgrade
+from app.jobs.dispatcher import Dispatcher
+from app.jobs.executors import make_executor
+from app.service.demo import seed_demo
+from app.settings import Settings
+from app.store import BlobStore
+
+__all__ = ["API_PREFIX", "create_app"]
+
+API_PREFIX = "/api/v1"
+UPLOAD_PATHS = ("/regions/kml", "/flow-files")
+
+log = logging.getLogger("driftnav")
+
+
+def _operation_id(route: APIRoute) -> str:
+    """Operation ids are the handler names: stable, and readable in generated clients."""
+    return route.name
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The service. On start it migrates the database, seeds the demo into an empty one and
+    starts the dispatcher (embedded workers, or Dask when a scheduler is configured)."""
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        upgrade(settings.url, settings.migrations_dir)
+        engine = make_engine(settings.url)
+        sessions = make_sessionmaker(engine)
+        store = BlobStore(settings.data_dir / "blobs")
+        if settings.seed_demo:
+            with sessions.begin() as session:
+                if seed_demo(
+                    session, max_cells=settings.max_cells,
+                    max_attempts=settings.job_max_attempts, store=store,
+                ):  # fmt: skip
+                    log.info("seeded the demo mission and queued its solves")
+        dispatcher = Dispatcher(
+            sessions,
+            make_executor(settings.dask_scheduler, settings.workers),
+            store,
+            lease_s=settings.job_lease_s,
+            poll_s=settings.job_poll_s,
+        )
+        app.state.settings = settings
+        app.state.sessions = sessions
+        app.state.store = store
+        app.state.dispatcher = dispatcher
+        app.state.verified = set()
+        dispatcher.start()
+        try:
+            yield
+        finally:
+            dispatcher.stop()
+            engine.dispose()
+
+    app = FastAPI(
+        title="driftnav",
+        version="1",
+        summary="Reachability policies for motorized river drifters",
+        lifespan=lifespan,
+        generate_unique_id_function=_operation_id,
+        openapi_url=f"{API_PREFIX}/openapi.json",
+        docs_url=f"{API_PREFIX}/docs",
+        redoc_url=None,
+    )
+    errors.install(app)
+    for module in (health, missions, solves, policies, drifters, tokens):
+        app.include_router(module.router, prefix=API_PREFIX)
+    app.add_middleware(
+        BodySizeLimit,
+        default=settings.max_body_bytes,
+        uploads=settings.max_upload_bytes,
+        upload_suffixes=UPLOAD_PATHS,
+    )
+    return app

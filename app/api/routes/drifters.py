@@ -1,0 +1,125 @@
+"""The drifter registry and each drifter's manifest: the policy to use in each tidal window."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request, Response, status
+from sqlalchemy import select
+
+from app.api.deps import DB, Planner, Viewer
+from app.api.routes.policies import policy_url
+from app.api.schemas import DrifterIn, DrifterOut, DrifterPatch, Manifest, ManifestEntry
+from app.db.models import Drifter, Mission, PathChoice, Policy
+from app.service.errors import Conflict, NotFound
+from app.service.missions import get_mission
+
+router = APIRouter(prefix="/drifters", tags=["drifters"])
+
+
+def _drifter(session, drifter_id: int) -> Drifter:
+    drifter = session.get(Drifter, drifter_id)
+    if drifter is None:
+        raise NotFound(f"no drifter with id {drifter_id}")
+    return drifter
+
+
+def _choice_id(session, mission: Mission, name: str) -> int:
+    choice = session.scalar(
+        select(PathChoice).where(PathChoice.mission_id == mission.id, PathChoice.name == name)
+    )
+    if choice is None:
+        known = [c.name for c in mission.path_choices]
+        raise NotFound(f"mission {mission.name!r} has no path choice {name!r}; known: {known}")
+    return choice.id
+
+
+def drifter_out(session, drifter: Drifter) -> DrifterOut:
+    return DrifterOut(
+        id=drifter.id,
+        name=drifter.name,
+        mission_id=drifter.mission_id,
+        path_choice=session.get(PathChoice, drifter.path_choice_id).name,
+        created_at=drifter.created_at,
+    )
+
+
+@router.get("", response_model=list[DrifterOut])
+def list_drifters(session: DB, _: Viewer) -> list[DrifterOut]:
+    drifters = session.scalars(select(Drifter).order_by(Drifter.id))
+    return [drifter_out(session, d) for d in drifters]
+
+
+@router.post("", response_model=DrifterOut, status_code=status.HTTP_201_CREATED)
+def register_drifter(body: DrifterIn, session: DB, _: Planner) -> DrifterOut:
+    if session.scalar(select(Drifter.id).where(Drifter.name == body.name)) is not None:
+        raise Conflict(f"a drifter named {body.name!r} is registered already")
+    mission = get_mission(session, body.mission_id)
+    drifter = Drifter(
+        name=body.name,
+        mission_id=mission.id,
+        path_choice_id=_choice_id(session, mission, body.path_choice),
+    )
+    session.add(drifter)
+    session.commit()
+    return drifter_out(session, drifter)
+
+
+@router.get("/{drifter_id}", response_model=DrifterOut)
+def get_drifter(drifter_id: int, session: DB, _: Viewer) -> DrifterOut:
+    return drifter_out(session, _drifter(session, drifter_id))
+
+
+@router.patch("/{drifter_id}", response_model=DrifterOut)
+def assign_drifter(drifter_id: int, body: DrifterPatch, session: DB, _: Planner) -> DrifterOut:
+    """Move a drifter to another mission and/or path choice."""
+    drifter = _drifter(session, drifter_id)
+    mission = get_mission(session, body.mission_id or drifter.mission_id)
+    if body.path_choice is None and mission.id != drifter.mission_id:
+        raise Conflict("moving a drifter to another mission needs its path choice there too")
+    name = body.path_choice or session.get(PathChoice, drifter.path_choice_id).name
+    drifter.mission_id, drifter.path_choice_id = mission.id, _choice_id(session, mission, name)
+    session.commit()
+    return drifter_out(session, drifter)
+
+
+@router.delete("/{drifter_id}", status_code=status.HTTP_204_NO_CONTENT)
+def delete_drifter(drifter_id: int, session: DB, _: Planner) -> Response:
+    session.delete(_drifter(session, drifter_id))
+    session.commit()
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.get("/{drifter_id}/manifest", response_model=Manifest)
+def get_drifter_manifest(request: Request, drifter_id: int, session: DB, _: Viewer) -> Manifest:
+    """For each tidal window of the drifter's mission, the newest policy for its path choice
+    (URL, SHA-256, size), so the drifter can sync once and cycle policies through the day."""
+    drifter = _drifter(session, drifter_id)
+    mission = get_mission(session, drifter.mission_id)
+    choice = session.get(PathChoice, drifter.path_choice_id)
+    entries, missing = [], []
+    for window in mission.windows:
+        policy = session.scalar(
+            select(Policy)
+            .where(Policy.window_id == window.id, Policy.path_choice_id == choice.id)
+            .order_by(Policy.id.desc())
+        )
+        if policy is None:
+            missing.append(window.name)
+            continue
+        entries.append(
+            ManifestEntry(
+                window=window.name,
+                validity={"kind": window.validity_kind, "start": window.start, "end": window.end},
+                policy_id=policy.id,
+                sha256=policy.sha256,
+                size=policy.size,
+                url=policy_url(request, policy),
+                created_at=policy.created_at,
+            )
+        )
+    return Manifest(
+        drifter=drifter.name,
+        mission=mission.name,
+        path_choice=choice.name,
+        policies=entries,
+        missing=missing,
+    )

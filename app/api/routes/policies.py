@@ -1,0 +1,129 @@
+"""Policies: metadata, the v1 file (ETag, 304, Range for flaky GSM links), contours, previews."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Header, Request, Response, status
+from fastapi.responses import FileResponse
+from sqlalchemy import select
+
+from app.api.deps import DB, Viewer
+from app.api.schemas import PolicyOut
+from app.db.models import PathChoice, Policy, TidalWindow
+from app.jobs.task import PREVIEW_LAYERS
+from app.service.errors import NotFound
+from app.service.missions import get_mission
+from app.store import CorruptBlob, sha256_hex
+
+router = APIRouter(tags=["policies"])
+
+POLICY_MEDIA_TYPE = "application/vnd.driftnav.policy"
+CACHE = "private, max-age=0, must-revalidate"
+
+
+def policy_url(request: Request, policy: Policy) -> str:
+    return str(request.url_for("download_policy", policy_id=policy.id))
+
+
+def policy_out(request: Request, session, policy: Policy) -> PolicyOut:
+    return PolicyOut.model_validate(
+        {
+            **{k: getattr(policy, k) for k in PolicyOut.model_fields if hasattr(policy, k)},
+            "window": session.get(TidalWindow, policy.window_id).name,
+            "path_choice": session.get(PathChoice, policy.path_choice_id).name,
+            "url": policy_url(request, policy),
+        }
+    )
+
+
+def _policy(session, policy_id: int) -> Policy:
+    policy = session.get(Policy, policy_id)
+    if policy is None:
+        raise NotFound(f"no policy with id {policy_id}")
+    return policy
+
+
+def _etag_matches(header: str | None, etag: str) -> bool:
+    if header is None:
+        return False
+    if header.strip() == "*":
+        return True
+    tags = [t.strip().removeprefix("W/") for t in header.split(",")]
+    return etag in tags
+
+
+@router.get("/missions/{mission_id}/policies", response_model=list[PolicyOut])
+def list_policies(request: Request, mission_id: int, session: DB, _: Viewer) -> list[PolicyOut]:
+    get_mission(session, mission_id)
+    policies = session.scalars(
+        select(Policy).where(Policy.mission_id == mission_id).order_by(Policy.id)
+    )
+    return [policy_out(request, session, p) for p in policies]
+
+
+@router.get("/policies/{policy_id}", response_model=PolicyOut)
+def get_policy(request: Request, policy_id: int, session: DB, _: Viewer) -> PolicyOut:
+    return policy_out(request, session, _policy(session, policy_id))
+
+
+@router.get(
+    "/policies/{policy_id}/file",
+    response_class=Response,
+    responses={
+        200: {"content": {POLICY_MEDIA_TYPE: {}}, "description": "The v1 policy file."},
+        206: {"description": "The requested byte range."},
+        304: {"description": "The client's copy (If-None-Match) is current."},
+    },
+)
+def download_policy(
+    request: Request,
+    policy_id: int,
+    session: DB,
+    _: Viewer,
+    if_none_match: Annotated[str | None, Header()] = None,
+) -> Response:
+    """The policy file. ``ETag`` is its SHA-256; ``Range: bytes=N-`` resumes a download."""
+    policy = _policy(session, policy_id)
+    etag = f'"{policy.sha256}"'
+    headers = {"ETag": etag, "Cache-Control": CACHE}
+    if _etag_matches(if_none_match, etag):
+        return Response(status_code=status.HTTP_304_NOT_MODIFIED, headers=headers)
+    path = request.app.state.store.path("policies", policy.sha256)
+    if not path.is_file():
+        raise NotFound(f"policy {policy_id}'s file is missing from the data directory")
+    if policy.id not in request.app.state.verified:  # checked once per process
+        if sha256_hex(path.read_bytes()) != policy.sha256:
+            raise CorruptBlob(f"policy {policy_id}'s file does not match its SHA-256")
+        request.app.state.verified.add(policy.id)
+    return FileResponse(
+        path,
+        media_type=POLICY_MEDIA_TYPE,
+        headers=headers,
+        filename=f"{policy.sha256[:16]}.dnp",
+    )
+
+
+@router.get("/policies/{policy_id}/contours")
+def get_policy_contours(request: Request, policy_id: int, session: DB, _: Viewer) -> Response:
+    """GeoJSON of the danger line, the target line and infeasible cells (lon/lat)."""
+    policy = _policy(session, policy_id)
+    data = request.app.state.store.get("contours", policy.sha256, ".geojson")
+    return Response(data, media_type="application/geo+json")
+
+
+@router.get(
+    "/policies/{policy_id}/previews/{layer}.png",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {}}}},
+)
+def get_policy_preview(
+    request: Request, policy_id: int, layer: str, session: DB, _: Viewer
+) -> Response:
+    """A map overlay of ``v_shore``, ``v_center``, ``heading`` or ``flow``; its lon/lat
+    bounds and colour scale are in the policy's ``preview`` metadata."""
+    if layer not in PREVIEW_LAYERS:
+        raise NotFound(f"no preview layer {layer!r}; layers: {list(PREVIEW_LAYERS)}")
+    policy = _policy(session, policy_id)
+    data = request.app.state.store.get("previews", policy.sha256, f".{layer}.png")
+    return Response(data, media_type="image/png", headers={"ETag": f'"{policy.sha256}-{layer}"'})

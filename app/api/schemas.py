@@ -1,0 +1,265 @@
+"""Request and response bodies of /api/v1 (SI units; GeoJSON in WGS84 lon/lat)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = [
+    "BankPoint",
+    "DrifterIn",
+    "DrifterOut",
+    "DrifterPatch",
+    "FileFlow",
+    "FlowFileOut",
+    "JobOut",
+    "Manifest",
+    "ManifestEntry",
+    "MissionIn",
+    "MissionOut",
+    "MissionPatch",
+    "PathChoiceIn",
+    "PathChoiceOut",
+    "PolicyOut",
+    "SolveRequest",
+    "SolveResponse",
+    "SyntheticFlow",
+    "TokenIn",
+    "TokenOut",
+    "Validity",
+    "WindowIn",
+    "WindowOut",
+]
+
+Name = Annotated[str, Field(min_length=1, max_length=32, pattern=r"^[^\x00-\x1f]+$")]
+MissionName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[^\x00-\x1f]+$")]
+GeoJSON = dict[str, Any]
+
+
+class _In(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class _Out(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+
+class MissionIn(_In):
+    name: MissionName
+    title: str = Field("", max_length=200)
+    resolution_m: float = Field(gt=0, description="Grid cell size, m.")
+    padding_m: float = Field(0.0, ge=0, description="Margin around the reach, m.")
+    a_max: float = Field(gt=0, description="Propulsion speed ā, m/s.")
+    b_max: float = Field(ge=0, description="Disturbance speed b̄, m/s (below ā).")
+    a_push: float = Field(gt=0, description="Worst-case push towards the bank, m/s.")
+    center_s: float = Field(8.0, gt=0, description="Target region threshold, s.")
+    shore_s: float = Field(300.0, gt=0, description="Danger region threshold, s.")
+    water: GeoJSON = Field(description="River outline: GeoJSON Polygon/Feature(Collection).")
+    reach: GeoJSON | None = Field(
+        None, description="Modelled rectangle (open ends); default the water's bounding box."
+    )
+
+
+class MissionPatch(_In):
+    title: str | None = Field(None, max_length=200)
+    resolution_m: float | None = Field(None, gt=0)
+    padding_m: float | None = Field(None, ge=0)
+    a_max: float | None = Field(None, gt=0)
+    b_max: float | None = Field(None, ge=0)
+    a_push: float | None = Field(None, gt=0)
+    center_s: float | None = Field(None, gt=0)
+    shore_s: float | None = Field(None, gt=0)
+    water: GeoJSON | None = None
+    reach: GeoJSON | None = None
+
+
+class GridOut(BaseModel):
+    epsg: int
+    nx: int
+    ny: int
+    dx: float
+    dy: float
+    cells: int
+
+
+class MissionOut(_Out):
+    id: int
+    name: str
+    title: str
+    resolution_m: float
+    padding_m: float
+    a_max: float
+    b_max: float
+    a_push: float
+    center_s: float
+    shore_s: float
+    epsg: int
+    utm_zone: str
+    grid: GridOut
+    water: GeoJSON
+    reach: GeoJSON | None
+    created_at: datetime
+    updated_at: datetime
+
+
+class PathChoiceIn(_In):
+    name: Name
+    shore: list[Annotated[str, Field(min_length=1, max_length=64)]] = Field(max_length=100)
+    center: list[Annotated[str, Field(min_length=1, max_length=64)]] = Field(
+        min_length=1, max_length=100
+    )
+
+
+class PathChoiceOut(_Out):
+    id: int
+    name: str
+    shore: list[str]
+    center: list[str]
+
+
+class Validity(_In):
+    kind: Literal["time_of_day", "tidal_phase"]
+    start: float = Field(ge=0, description="UTC seconds of day, or degrees of tidal phase.")
+    end: float = Field(ge=0)
+
+
+class BankPoint(_In):
+    position: tuple[float, float] = Field(description="[lon, lat] on the land piece.")
+    fraction: float = Field(ge=0, le=1, description="Stream-function fraction of that bank.")
+
+
+class SyntheticFlow(_In):
+    kind: Literal["synthetic"]
+    discharge: float = Field(description="Mean river discharge, m³/s.")
+    tidal_amplitude: float = Field(0.0, ge=0, description="M2 discharge amplitude, m³/s.")
+    phase: float = Field(0.0, ge=0, lt=1, description="M2 phase in cycles.")
+    depth: float = Field(gt=0, description="Uniform depth, m.")
+    banks: list[BankPoint] = Field(min_length=1, max_length=64)
+
+
+class FileFlow(_In):
+    kind: Literal["file"]
+    flow_file_id: int
+    time: str | None = Field(None, max_length=40, description="ISO time to select, NetCDF.")
+
+
+class WindowIn(_In):
+    name: Name
+    validity: Validity
+    flow: Annotated[SyntheticFlow | FileFlow, Field(discriminator="kind")]
+
+
+class WindowOut(_Out):
+    id: int
+    name: str
+    validity: Validity
+    flow: dict[str, Any]
+
+
+class FlowFileOut(_Out):
+    id: int
+    filename: str
+    format: str
+    sha256: str
+    size: int
+    created_at: datetime
+
+
+class SolveRequest(_In):
+    windows: list[Name] | None = Field(None, description="Tidal windows; default all.")
+    path_choices: list[Name] | None = Field(None, description="Path choices; default all.")
+    method: Literal["fast", "levelset"] = "fast"
+
+
+class JobOut(_Out):
+    id: int
+    mission_id: int
+    window: str
+    path_choice: str
+    method: str
+    inputs_hash: str
+    status: str
+    progress: int
+    attempts: int
+    max_attempts: int
+    reused: bool
+    error: str | None
+    worker: str | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    timings: dict[str, Any] | None
+    policy_id: int | None
+
+
+class SolveResponse(BaseModel):
+    jobs: list[JobOut]
+
+
+class PolicyOut(_Out):
+    id: int
+    mission_id: int
+    window: str
+    path_choice: str
+    sha256: str
+    size: int
+    method: str
+    inputs_hash: str
+    feasibility: dict[str, Any]
+    timings: dict[str, Any]
+    preview: dict[str, Any]
+    created_at: datetime
+    url: str
+
+
+class DrifterIn(_In):
+    name: MissionName
+    mission_id: int
+    path_choice: Name
+
+
+class DrifterPatch(_In):
+    mission_id: int | None = None
+    path_choice: Name | None = None
+
+
+class DrifterOut(_Out):
+    id: int
+    name: str
+    mission_id: int
+    path_choice: str
+    created_at: datetime
+
+
+class ManifestEntry(BaseModel):
+    window: str
+    validity: Validity
+    policy_id: int
+    sha256: str
+    size: int
+    url: str
+    created_at: datetime
+
+
+class Manifest(BaseModel):
+    drifter: str
+    mission: str
+    path_choice: str
+    policies: list[ManifestEntry]
+    missing: list[str] = Field(description="Windows with no policy yet for this path choice.")
+
+
+class TokenIn(_In):
+    name: Annotated[str, Field(min_length=1, max_length=64)]
+    role: Literal["viewer", "planner", "admin"]
+
+
+class TokenOut(_Out):
+    id: int
+    name: str
+    role: str
+    created_at: datetime
+    revoked_at: datetime | None
+    token: str | None = Field(None, description="Shown once, when created.")

@@ -1,0 +1,44 @@
+"""Service settings from ``DRIFTNAV_*`` environment variables (pydantic-settings)."""
+
+from __future__ import annotations
+
+from functools import cached_property
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+__all__ = ["Settings"]
+
+MIGRATIONS_DIR = Path(__file__).resolve().parent.parent / "migrations"
+
+
+class Settings(BaseSettings):
+    """Everything configurable, with defaults that run the demo on one laptop."""
+
+    model_config = SettingsConfigDict(env_prefix="DRIFTNAV_", frozen=True)
+
+    data_dir: Path = Field(Path("data"), description="Policy files, uploads, SQLite database.")
+    database_url: str = Field("", description="SQLAlchemy URL; empty: SQLite in data_dir.")
+    dask_scheduler: str = Field("", description="tcp://host:port; empty: embedded workers.")
+    workers: int = Field(1, ge=1, le=64, description="Embedded worker processes.")
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=1, le=65535)
+    seed_demo: bool = Field(True, description="Seed the demo mission into an empty database.")
+    max_cells: int = Field(4_000_000, ge=100, description="Largest mission grid, cells.")
+    max_body_bytes: int = Field(4 * 2**20, ge=1024, description="Largest JSON request body.")
+    max_upload_bytes: int = Field(64 * 2**20, ge=1024, description="Largest flow/KML upload.")
+    job_max_attempts: int = Field(3, ge=1, le=20, description="Runs before a job is failed.")
+    job_lease_s: float = Field(
+        30.0, gt=0, description="A running job not renewed for this long is orphaned."
+    )
+    job_poll_s: float = Field(0.5, gt=0, description="How often the dispatcher looks for work.")
+    tile_url: str = Field(
+        "", description="Map tile URL template for the planner (empty: no base map)."
+    )
+    migrations_dir: Path = MIGRATIONS_DIR
+
+    @cached_property
+    def url(self) -> str:
+        """The database URL in effect."""
+        return self.database_url or f"sqlite:///{(self.data_dir / 'driftnav.sqlite3').resolve()}"
