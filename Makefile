@@ -1,4 +1,4 @@
-# driftnav: `make run` installs and runs the demo, `make test` installs and runs every test.
+# driftnav: `make run` installs and serves the web app, `make test` installs and runs every test.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -14,15 +14,20 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+# Migrates the database, seeds the demo mission and prints the URL to open with a local admin token.
 run: install
-	$(BIN)/driftnav simulate --scenario demo --drifters 30 --side-branch 10
+	$(BIN)/driftnav serve --local-admin
 
 lint: install
 	$(BIN)/ruff check app tests bench
 	$(BIN)/ruff format --check app tests bench
 
+# The tests use a real PostgreSQL and Dask (.ci/services). They are stopped again whatever
+# happens; the target's status is pytest's (or 1 if only stopping them failed).
 test: lint
-	$(BIN)/python -m pytest
+	@trap 'status=$$?; .ci/services down || [ $$status -ne 0 ] || status=1; exit $$status' EXIT; \
+	trap 'exit 130' INT TERM; \
+	.ci/services up && eval "$$(.ci/services env)" && $(BIN)/python -m pytest
 
 bench: install
 	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'
