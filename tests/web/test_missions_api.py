@@ -1,0 +1,138 @@
+"""Missions, regions, path choices and tidal windows through the API, on SQLite and PostgreSQL."""
+
+import copy
+
+from webtools import channel_spec, create_channel_mission, mission_body, window_body
+
+API = "/api/v1"
+
+
+def test_mission_round_trip(service):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    assert mission["epsg"] == 32610 and mission["utm_zone"] == "10N"
+    grid = mission["grid"]
+    assert grid["cells"] == grid["nx"] * grid["ny"] > 1000
+    base = f"{API}/missions/{mission['id']}"
+    regions = client.get(f"{base}/regions").json()
+    assert [f["properties"]["label"] for f in regions["features"]] == ["R1", "C"]
+    assert [c["name"] for c in client.get(f"{base}/path-choices").json()] == ["only"]
+    windows = client.get(f"{base}/windows").json()
+    assert windows[0]["validity"]["kind"] == "time_of_day"
+    listed = service.as_("viewer").get(f"{API}/missions").json()
+    assert [m["name"] for m in listed] == ["channel"]
+
+
+def test_patch_recomputes_grid_and_checks_speeds(service):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    base = f"{API}/missions/{mission['id']}"
+    r = client.patch(base, json={"resolution_m": mission["resolution_m"] * 2})
+    assert r.status_code == 200
+    assert r.json()["grid"]["cells"] < mission["grid"]["cells"] / 3
+    r = client.patch(base, json={"b_max": 1.0})
+    assert r.status_code == 422
+    assert "b_max" in r.json()["detail"] and "a_max" in r.json()["detail"]
+    assert client.get(base).json()["b_max"] == mission["b_max"]
+
+
+def test_bad_missions_are_refused_with_reasons(service):
+    client = service.as_("planner")
+    spec = channel_spec()
+    cases = [
+        (mission_body(spec, a_max=0.1, b_max=0.2), 422, "b_max"),
+        (mission_body(spec, resolution_m=0.01), 422, "cells"),
+        (mission_body(spec, water={"type": "Polygon", "coordinates": [[[0, 0], [1, 1]]]}), 422,
+         "water"),
+        (mission_body(spec, water={"type": "FeatureCollection"}), 422, "features"),
+        (mission_body(spec, name=""), 422, None),
+        ({**mission_body(spec), "surprise": 1}, 422, None),
+    ]  # fmt: skip
+    for body, code, word in cases:
+        r = client.post(f"{API}/missions", json=body)
+        assert r.status_code == code, (body.get("name"), r.text)
+        if word:
+            assert word in str(r.json()["detail"]), r.text
+    assert client.get(f"{API}/missions").json() == []
+
+
+def test_duplicate_names_conflict(service):
+    client = service.as_("planner")
+    create_channel_mission(client)
+    r = client.post(f"{API}/missions", json=mission_body(channel_spec(), name="channel"))
+    assert r.status_code == 409 and "channel" in r.json()["detail"]
+
+
+def test_region_outside_water_and_dropped_region(service):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    base = f"{API}/missions/{mission['id']}"
+    regions = copy.deepcopy(channel_spec()["mission"]["regions"])
+    far = copy.deepcopy(regions["features"][1])
+    far["properties"] = {"label": "R9"}
+    far["geometry"]["coordinates"] = [
+        [[x + 0.05, y] for x, y in ring] for ring in far["geometry"]["coordinates"]
+    ]
+    regions["features"].append(far)
+    r = client.put(f"{base}/regions", json=regions)
+    assert r.status_code == 422 and "R9" in r.json()["detail"]
+    assert "outside the water" in r.json()["detail"]
+    # Dropping C, which path choice 'channel' uses, is refused; nothing changes.
+    only_banks = {"type": "FeatureCollection", "features": regions["features"][:1]}
+    r = client.put(f"{base}/regions", json=only_banks)
+    assert r.status_code == 409 and "'only'" in r.json()["detail"]
+    assert len(client.get(f"{base}/regions").json()["features"]) == 2
+
+
+def test_malformed_geojson_names_the_feature(service):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    base = f"{API}/missions/{mission['id']}"
+    bad = {"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {}}]}
+    r = client.put(f"{base}/regions", json=bad)
+    assert r.status_code == 422 and "feature 0" in r.json()["detail"]
+    r = client.put(
+        f"{base}/regions", content=b"{not json", headers={"content-type": "application/json"}
+    )
+    assert r.status_code == 422
+
+
+def test_path_choice_with_unknown_region(service):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    base = f"{API}/missions/{mission['id']}"
+    r = client.post(f"{base}/path-choices", json={"name": "x", "shore": ["R1"], "center": ["R7"]})
+    assert r.status_code == 422 and "R7" in r.json()["detail"]
+    r = client.post(f"{base}/path-choices", json={"name": "only", "shore": [], "center": ["C"]})
+    assert r.status_code == 409
+
+
+def test_window_with_bank_outside_reach(service):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    base = f"{API}/missions/{mission['id']}"
+    window = window_body(channel_spec()["windows"][0])
+    window["name"] = "far"
+    window["flow"]["banks"][0]["position"] = [-100.0, 10.0]
+    r = client.post(f"{base}/windows", json=window)
+    assert r.status_code == 422 and "outside the modelled reach" in r.json()["detail"]
+    window["validity"]["start"] = 90000
+    r = client.post(f"{base}/windows", json=window)
+    assert r.status_code == 422 and "validity start" in r.json()["detail"]
+    assert [w["name"] for w in client.get(f"{base}/windows").json()] == ["all-day"]
+
+
+def test_unknown_ids_are_404(service):
+    client = service.as_("planner")
+    for path in ("/missions/999", "/missions/999/regions", "/jobs/5", "/policies/7",
+                 "/drifters/3", "/drifters/3/manifest", "/missions/999/windows"):  # fmt: skip
+        r = client.get(API + path)
+        assert r.status_code == 404, path
+        assert "999" in r.json()["detail"] or "no " in r.json()["detail"]
+
+
+def test_delete_mission_cascades(service):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    assert client.delete(f"{API}/missions/{mission['id']}").status_code == 204
+    assert client.get(f"{API}/missions/{mission['id']}").status_code == 404
