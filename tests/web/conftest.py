@@ -10,20 +10,11 @@ from __future__ import annotations
 import os
 import uuid
 from collections.abc import Iterator
-from dataclasses import dataclass
 
 import pytest
-from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
 from sqlalchemy.engine import make_url
-
-from app.api.app import create_app
-from app.db import make_engine, make_sessionmaker, upgrade
-from app.service.tokens import create_token
-from app.settings import Settings
-
-POSTGRES_ENV = "DRIFTNAV_TEST_POSTGRES_URL"
-DASK_ENV = "DRIFTNAV_TEST_DASK_SCHEDULER"
+from webtools import POSTGRES_ENV, start_service
 
 
 def postgres_server_url() -> str:
@@ -55,65 +46,13 @@ def database_url(request, tmp_path) -> Iterator[str]:
         admin.dispose()
 
 
-def make_settings(database_url: str, data_dir, **overrides) -> Settings:
-    values = {
-        "database_url": database_url,
-        "data_dir": data_dir,
-        "seed_demo": False,
-        "job_poll_s": 0.05,
-        "workers": 1,
-        **overrides,
-    }
-    return Settings(**values)
-
-
-@dataclass
-class Service:
-    """A running app (lifespan started) with one token per role."""
-
-    client: TestClient
-    settings: Settings
-    tokens: dict[str, str]
-    running: bool = True
-
-    def stop(self) -> None:
-        """Shut the app down as a server stop would (dispatcher and workers included)."""
-        if self.running:
-            self.running = False
-            self.client.__exit__(None, None, None)
-
-    def auth(self, role: str) -> dict[str, str]:
-        return {"Authorization": f"Bearer {self.tokens[role]}"}
-
-    def as_(self, role: str) -> TestClient:
-        """The client with ``role``'s token on every request."""
-        self.client.headers["Authorization"] = f"Bearer {self.tokens[role]}"
-        return self.client
-
-
-def add_tokens(url: str, migrations_dir) -> dict[str, str]:
-    upgrade(url, migrations_dir)
-    engine = make_engine(url)
-    with make_sessionmaker(engine).begin() as session:
-        tokens = {
-            role: create_token(session, role, role)[1] for role in ("viewer", "planner", "admin")
-        }
-    engine.dispose()
-    return tokens
-
-
 @pytest.fixture
 def service_factory(database_url, tmp_path):
     """Start services on this test's database (several in turn, to test restarts)."""
     started = []
 
-    def start(**overrides) -> Service:
-        settings = make_settings(database_url, tmp_path / "data", **overrides)
-        settings.data_dir.mkdir(parents=True, exist_ok=True)
-        tokens = add_tokens(settings.url, settings.migrations_dir)
-        client = TestClient(create_app(settings))
-        client.__enter__()
-        started.append(Service(client, settings, tokens))
+    def start(**overrides):
+        started.append(start_service(database_url, tmp_path / "data", **overrides))
         return started[-1]
 
     yield start
@@ -122,5 +61,5 @@ def service_factory(database_url, tmp_path):
 
 
 @pytest.fixture
-def service(service_factory) -> Service:
+def service(service_factory):
     return service_factory()

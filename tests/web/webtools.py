@@ -3,13 +3,79 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Any
 
+from fastapi.testclient import TestClient
 from missions import channel_scenario
 
+from app.api.app import create_app
 from app.core.spec import scenario_spec
+from app.db import make_engine, make_sessionmaker, upgrade
+from app.service.tokens import create_token
+from app.settings import Settings
+
+POSTGRES_ENV = "DRIFTNAV_TEST_POSTGRES_URL"
+DASK_ENV = "DRIFTNAV_TEST_DASK_SCHEDULER"
 
 TERMINAL = ("successful", "failed", "dismissed")
+
+
+def make_settings(database_url: str, data_dir, **overrides) -> Settings:
+    values = {
+        "database_url": database_url,
+        "data_dir": data_dir,
+        "seed_demo": False,
+        "job_poll_s": 0.05,
+        "workers": 1,
+        **overrides,
+    }
+    return Settings(**values)
+
+
+@dataclass
+class Service:
+    """A running app (lifespan started) with one token per role."""
+
+    client: TestClient
+    settings: Settings
+    tokens: dict[str, str]
+    running: bool = True
+
+    def stop(self) -> None:
+        """Shut the app down as a server stop would (dispatcher and workers included)."""
+        if self.running:
+            self.running = False
+            self.client.__exit__(None, None, None)
+
+    def auth(self, role: str) -> dict[str, str]:
+        return {"Authorization": f"Bearer {self.tokens[role]}"}
+
+    def as_(self, role: str) -> TestClient:
+        """The client with ``role``'s token on every request."""
+        self.client.headers["Authorization"] = f"Bearer {self.tokens[role]}"
+        return self.client
+
+
+def add_tokens(url: str, migrations_dir) -> dict[str, str]:
+    upgrade(url, migrations_dir)
+    engine = make_engine(url)
+    with make_sessionmaker(engine).begin() as session:
+        tokens = {
+            role: create_token(session, role, role)[1] for role in ("viewer", "planner", "admin")
+        }
+    engine.dispose()
+    return tokens
+
+
+def start_service(database_url: str, data_dir, **overrides) -> Service:
+    """A started app (its lifespan entered) on ``database_url``, with a token per role."""
+    settings = make_settings(database_url, data_dir, **overrides)
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    tokens = add_tokens(settings.url, settings.migrations_dir)
+    client = TestClient(create_app(settings))
+    client.__enter__()
+    return Service(client, settings, tokens)
 
 
 def channel_spec(**kwargs) -> dict[str, Any]:
