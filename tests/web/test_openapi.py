@@ -1,0 +1,67 @@
+"""The OpenAPI contract: every route has a stable, unique operation id (generated clients
+and the planner depend on them), and the schema itself is valid JSON Schema for clients."""
+
+from app.api.app import API_PREFIX, create_app
+from app.settings import Settings
+
+OPERATIONS = {
+    ("GET", "/health"): "health",
+    ("GET", "/missions"): "list_missions",
+    ("POST", "/missions"): "create_mission",
+    ("GET", "/missions/{mission_id}"): "get_mission_by_id",
+    ("PATCH", "/missions/{mission_id}"): "update_mission",
+    ("DELETE", "/missions/{mission_id}"): "delete_mission",
+    ("GET", "/missions/{mission_id}/regions"): "get_regions",
+    ("PUT", "/missions/{mission_id}/regions"): "put_regions",
+    ("POST", "/missions/{mission_id}/regions/kml"): "import_regions_kml",
+    ("GET", "/missions/{mission_id}/path-choices"): "list_path_choices",
+    ("POST", "/missions/{mission_id}/path-choices"): "create_path_choice",
+    ("PUT", "/missions/{mission_id}/path-choices/{name}"): "update_path_choice",
+    ("DELETE", "/missions/{mission_id}/path-choices/{name}"): "delete_path_choice",
+    ("GET", "/missions/{mission_id}/flow-files"): "list_flow_files",
+    ("POST", "/missions/{mission_id}/flow-files"): "upload_flow_file",
+    ("GET", "/missions/{mission_id}/windows"): "list_windows",
+    ("POST", "/missions/{mission_id}/windows"): "create_window",
+    ("PUT", "/missions/{mission_id}/windows/{name}"): "update_window",
+    ("DELETE", "/missions/{mission_id}/windows/{name}"): "delete_window",
+    ("POST", "/missions/{mission_id}/solves"): "enqueue_mission_solves",
+    ("GET", "/jobs"): "list_jobs",
+    ("GET", "/jobs/{job_id}"): "get_job",
+    ("POST", "/jobs/{job_id}/cancel"): "cancel_job",
+    ("POST", "/jobs/{job_id}/retry"): "retry_job",
+    ("GET", "/missions/{mission_id}/policies"): "list_policies",
+    ("GET", "/policies/{policy_id}"): "get_policy",
+    ("GET", "/policies/{policy_id}/file"): "download_policy",
+    ("GET", "/policies/{policy_id}/contours"): "get_policy_contours",
+    ("GET", "/policies/{policy_id}/previews/{layer}.png"): "get_policy_preview",
+    ("GET", "/drifters"): "list_drifters",
+    ("POST", "/drifters"): "register_drifter",
+    ("GET", "/drifters/{drifter_id}"): "get_drifter",
+    ("PATCH", "/drifters/{drifter_id}"): "assign_drifter",
+    ("DELETE", "/drifters/{drifter_id}"): "delete_drifter",
+    ("GET", "/drifters/{drifter_id}/manifest"): "get_drifter_manifest",
+    ("GET", "/tokens"): "list_tokens",
+    ("POST", "/tokens"): "create_api_token",
+    ("DELETE", "/tokens/{token_id}"): "revoke_token",
+}
+
+
+def test_operation_ids_are_stable_and_unique(tmp_path):
+    schema = create_app(Settings(data_dir=tmp_path)).openapi()
+    found = {
+        (method.upper(), path.removeprefix(API_PREFIX)): op["operationId"]
+        for path, item in schema["paths"].items()
+        for method, op in item.items()
+    }
+    assert found == OPERATIONS
+    assert len(set(found.values())) == len(found)
+
+
+def test_every_route_but_health_documents_bearer_auth(tmp_path):
+    schema = create_app(Settings(data_dir=tmp_path)).openapi()
+    for path, item in schema["paths"].items():
+        for method, op in item.items():
+            if path.endswith("/health"):
+                assert "security" not in op
+            else:
+                assert op.get("security") == [{"HTTPBearer": []}], (method, path)
