@@ -35,4 +35,5 @@ bench: install
 	$(BIN)/python bench/policy.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache
+	.ci/services down
+	rm -rf $(VENV) .pytest_cache .ruff_cache .ci/.state
