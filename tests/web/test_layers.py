@@ -14,4 +14,3 @@ LOWER = sorted(p for layer in ("db", "jobs", "service") for p in (APP / layer).r
 def test_lower_layers_import_no_web_code(path):
     web = [m for m in imported_modules(path) if m.split(".")[0] in WEB or m.startswith(WEB)]
     assert web == []
-
