@@ -11,7 +11,7 @@ from app.core.spec import inputs_hash
 from app.db.models import FlowFile, Job, Mission, PathChoice, Policy, TidalWindow, utcnow
 from app.service.errors import NotFound
 from app.service.missions import choice_spec, mission_spec, window_spec
-from app.store import BlobStore
+from app.store import BlobStore, CorruptBlob
 
 __all__ = ["enqueue_solves", "pick"]
 
@@ -94,7 +94,9 @@ def enqueue_solves(
 def _stored_policy(
     session: Session, digest: str, window: TidalWindow, choice: PathChoice, store: BlobStore
 ) -> Policy | None:
-    policy = session.scalar(
+    """The newest policy built from these inputs whose file is present and intact: a
+    damaged file must be rebuilt, not handed out again as a fresh result."""
+    policies = session.scalars(
         select(Policy)
         .where(
             Policy.inputs_hash == digest,
@@ -103,6 +105,10 @@ def _stored_policy(
         )
         .order_by(Policy.id.desc())
     )
-    if policy is None or not store.path("policies", policy.sha256).is_file():
-        return None
-    return policy
+    for policy in policies:
+        try:
+            store.get("policies", policy.sha256)
+        except (FileNotFoundError, CorruptBlob):
+            continue
+        return policy
+    return None

@@ -72,7 +72,8 @@ def get_drifter(drifter_id: int, session: DB, _: Viewer) -> DrifterOut:
 def assign_drifter(drifter_id: int, body: DrifterPatch, session: DB, _: Planner) -> DrifterOut:
     """Move a drifter to another mission and/or path choice."""
     drifter = _drifter(session, drifter_id)
-    mission = get_mission(session, body.mission_id or drifter.mission_id)
+    mission_id = drifter.mission_id if body.mission_id is None else body.mission_id
+    mission = get_mission(session, mission_id)
     if body.path_choice is None and mission.id != drifter.mission_id:
         raise Conflict("moving a drifter to another mission needs its path choice there too")
     name = body.path_choice or session.get(PathChoice, drifter.path_choice_id).name
