@@ -22,7 +22,12 @@ class _TooLarge(HTTPException):
 
 
 class BodySizeLimit:
-    """413 for bodies over ``default`` bytes, or ``uploads`` bytes on upload paths."""
+    """413 for bodies over ``default`` bytes, or ``uploads`` bytes for a POST to an upload
+    path; 400 for a Content-Length that is not a number.
+
+    Only POST gets the upload limit: a PUT to ``…/path-choices/flow-files`` (a path choice
+    named like an upload path) is a JSON body like any other.
+    """
 
     def __init__(
         self, app: ASGIApp, *, default: int, uploads: int, upload_suffixes: tuple[str, ...]
@@ -36,10 +41,15 @@ class BodySizeLimit:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        limit = self.uploads if scope["path"].endswith(self.upload_suffixes) else self.default
+        upload = scope["method"] == "POST" and scope["path"].endswith(self.upload_suffixes)
+        limit = self.uploads if upload else self.default
         declared = dict(scope["headers"]).get(b"content-length")
-        if declared is not None and (not declared.isdigit() or int(declared) > limit):
-            await self._reject(send, limit)
+        if declared is not None and not declared.isdigit():
+            shown = declared.decode("latin-1")
+            await self._reply(send, 400, f"Content-Length must be a byte count, got {shown!r}")
+            return
+        if declared is not None and int(declared) > limit:
+            await self._reply(send, 413, _message(limit))
             return
         seen = 0
         started = False
@@ -63,15 +73,15 @@ class BodySizeLimit:
             await self.app(scope, limited_receive, tracking_send)
         except _TooLarge:
             if not started:
-                await self._reject(send, limit)
+                await self._reply(send, 413, _message(limit))
 
     @staticmethod
-    async def _reject(send: Send, limit: int) -> None:
-        body = json.dumps({"detail": _message(limit)}).encode()
+    async def _reply(send: Send, code: int, detail: str) -> None:
+        body = json.dumps({"detail": detail}).encode()
         await send(
             {
                 "type": "http.response.start",
-                "status": 413,
+                "status": code,
                 "headers": [(b"content-type", b"application/json")],
             }
         )
