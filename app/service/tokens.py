@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import hashlib
 import secrets
+import unicodedata
 
 from sqlalchemy.orm import Session
 
+from app.core.errors import InvalidInput
 from app.db.models import ROLES, ApiToken, utcnow
 
 __all__ = ["create_token", "hash_token"]
 
 PREFIX = "dn_"
+MAX_NAME_LENGTH = 64  # the api_tokens.name column
 
 
 def hash_token(token: str) -> str:
@@ -20,9 +23,17 @@ def hash_token(token: str) -> str:
 
 
 def create_token(session: Session, name: str, role: str) -> tuple[ApiToken, str]:
-    """A new token row (added to ``session``) and its secret, which is not stored."""
+    """A new token row (added to ``session``) and its secret, which is not stored.
+
+    The name is shown in listings and in 403 messages, so it must be printable: control
+    characters (NUL above all, which PostgreSQL text cannot hold) are refused.
+    """
     if role not in ROLES:
-        raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+        raise InvalidInput(f"role must be one of {ROLES}, got {role!r}")
+    if not name.strip() or len(name) > MAX_NAME_LENGTH:
+        raise InvalidInput(f"token name must be 1 to {MAX_NAME_LENGTH} characters, got {name!r}")
+    if any(unicodedata.category(c) == "Cc" for c in name):
+        raise InvalidInput(f"token name {name!r} contains control characters; use printable text")
     secret = PREFIX + secrets.token_urlsafe(32)
     row = ApiToken(name=name, role=role, token_hash=hash_token(secret), created_at=utcnow())
     session.add(row)
