@@ -1,4 +1,5 @@
-"""Enqueue solves: one job per (tidal window × path choice), reusing unchanged results."""
+"""Enqueue solves: one job per (tidal window × path choice), reusing unchanged results; retry
+a job only while its inputs are still the mission's current ones."""
 
 from __future__ import annotations
 
@@ -9,11 +10,11 @@ from sqlalchemy.orm import Session
 
 from app.core.spec import inputs_hash
 from app.db.models import FlowFile, Job, Mission, PathChoice, Policy, TidalWindow, utcnow
-from app.service.errors import NotFound
+from app.service.errors import Conflict, NotFound
 from app.service.missions import choice_spec, mission_spec, window_spec
 from app.store import BlobStore, CorruptBlob
 
-__all__ = ["enqueue_solves", "pick"]
+__all__ = ["enqueue_solves", "pick", "retry_job"]
 
 ACTIVE = ("accepted", "running")
 
@@ -53,14 +54,7 @@ def enqueue_solves(
         for choice in choices:
             choice_part = choice_spec(choice)
             digest = inputs_hash(mission_part, choice_part, window_part, method)
-            active = session.scalar(
-                select(Job).where(
-                    Job.inputs_hash == digest,
-                    Job.window_id == window.id,
-                    Job.path_choice_id == choice.id,
-                    Job.status.in_(ACTIVE),
-                )
-            )
+            active = _active_job(session, digest, window.id, choice.id)
             if active is not None:
                 jobs.append(active)
                 continue
@@ -89,6 +83,46 @@ def enqueue_solves(
             jobs.append(job)
     session.flush()
     return jobs
+
+
+def retry_job(session: Session, job: Job) -> Job:
+    """Queue a failed or dismissed job again with a fresh attempt budget. Refused when the
+    mission, window or path choice changed since it was enqueued (its result would then be
+    the newest policy of that window, for inputs no longer current) or when another job is
+    solving the same inputs. The caller commits."""
+    if job.status not in ("failed", "dismissed"):
+        raise Conflict(f"job {job.id} is {job.status}; only failed or dismissed jobs retry")
+    window = session.get(TidalWindow, job.window_id)
+    choice = session.get(PathChoice, job.path_choice_id)
+    flow_file = session.get(FlowFile, window.flow_file_id) if window.flow_file_id else None
+    current = inputs_hash(
+        mission_spec(session.get(Mission, job.mission_id)),
+        choice_spec(choice),
+        window_spec(window, flow_file),
+        job.method,
+    )
+    if current != job.inputs_hash:
+        raise Conflict(
+            f"job {job.id}'s inputs changed since it was enqueued (mission, tidal window "
+            f"{window.name!r} or path choice {choice.name!r} edited); post a new solve instead"
+        )
+    active = _active_job(session, job.inputs_hash, job.window_id, job.path_choice_id)
+    if active is not None:
+        raise Conflict(f"job {active.id} is solving the same inputs already")
+    job.status, job.attempts, job.progress = "accepted", 0, 0
+    job.error = job.finished_at = job.started_at = job.worker = None
+    return job
+
+
+def _active_job(session: Session, digest: str, window_id: int, choice_id: int) -> Job | None:
+    return session.scalar(
+        select(Job).where(
+            Job.inputs_hash == digest,
+            Job.window_id == window_id,
+            Job.path_choice_id == choice_id,
+            Job.status.in_(ACTIVE),
+        )
+    )
 
 
 def _stored_policy(

@@ -155,6 +155,16 @@ def test_contours_and_previews(service):
     assert client.get(f"{API}/policies/999/previews/flow.png").status_code == 404
     assert client.get(f"{API}/policies/999/contours").status_code == 404
 
+    # Artifacts lost from the data directory are reported, naming what is missing.
+    store = service.client.app.state.store
+    store.delete("previews", policy["sha256"], ".heading.png")
+    store.delete("contours", policy["sha256"], ".geojson")
+    r = client.get(f"{base}/previews/heading.png")
+    assert r.status_code == 404 and "heading.png is missing" in r.json()["detail"], r.text
+    r = client.get(f"{base}/contours")
+    assert r.status_code == 404 and "contours" in r.json()["detail"], r.text
+    assert client.get(f"{base}/previews/flow.png").status_code == 200
+
 
 def test_corrupted_policy_file_is_refused_and_not_reused(service_factory):
     first = service_factory()

@@ -143,8 +143,9 @@ def test_bad_solve_requests_enqueue_nothing(service):
     assert client.post(f"{ebase}/path-choices", json=spec["choices"][0]).status_code == 201
     r = client.post(f"{ebase}/solves", json={})
     assert r.status_code == 409 and "tidal window" in r.json()["detail"]
-    r = client.post(base, json={"windows": []})
-    assert r.status_code in (409, 422) and "tidal window" in str(r.json()["detail"])
+    for field in ("windows", "path_choices"):
+        r = client.post(base, json={field: []})
+        assert r.status_code == 422 and f"{field} is empty" in r.json()["detail"]
 
     assert client.get(f"{API}/jobs").json() == []
 
@@ -207,12 +208,29 @@ def test_job_filters_cancel_and_retry(service_factory):
     assert client.post(f"{API}/jobs/{last + 100}/retry").status_code == 404
     assert service.as_("viewer").post(f"{API}/jobs/{last}/retry").status_code == 403
 
+    # A retry after the mission changed would make a policy of the old inputs the newest of
+    # its window: refused. Changing the value back makes the inputs current again.
     client = service.as_("planner")
+    a_max = client.get(f"{API}/missions/{mid}").json()["a_max"]
+    assert client.patch(f"{API}/missions/{mid}", json={"a_max": a_max + 0.05}).status_code == 200
+    r = client.post(f"{API}/jobs/{last}/retry")
+    assert r.status_code == 409 and "changed" in r.json()["detail"], r.text
+    assert client.patch(f"{API}/missions/{mid}", json={"a_max": a_max}).status_code == 200
+
+    # Nor is a retry while another job solves the same inputs.
+    (dup,) = solve(client, mid, windows=["ebb"], path_choices=["alt"])
+    assert dup["id"] != last and dup["inputs_hash"] == jobs[last]["inputs_hash"]
+    assert dup["status"] in ("accepted", "running") and not dup["reused"]
+    r = client.post(f"{API}/jobs/{last}/retry")
+    assert r.status_code == 409 and f"job {dup['id']}" in r.json()["detail"], r.text
+    assert client.post(f"{API}/jobs/{dup['id']}/cancel").json()["status"] == "dismissed"
+
     r = client.post(f"{API}/jobs/{last}/retry")
     assert r.status_code == 200, r.text
     assert r.json()["status"] == "accepted" and r.json()["finished_at"] is None
-    (job,) = _settle(service, [last])
+    (job, dup) = _settle(service, [last, dup["id"]])
     assert job["status"] == "successful" and job["attempts"] == 1 and job["policy_id"]
+    assert dup["status"] == "dismissed" and dup["policy_id"] is None
     assert policy_count(service) == 4
 
 
@@ -229,7 +247,8 @@ def test_bad_input_fails_once_with_the_core_error(service):
         # the same inputs would fail the same way on every attempt.
         too_big = Job(
             mission_id=mid, window_id=template.window_id, path_choice_id=template.path_choice_id,
-            method="fast", inputs_hash="0" * 64, spec={**template.spec, "max_cells": 100},
+            method="fast", inputs_hash=template.inputs_hash,
+            spec={**template.spec, "max_cells": 100},
             max_attempts=3, created_at=utcnow(),
         )  # fmt: skip
         s.add(too_big)

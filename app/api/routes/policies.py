@@ -53,6 +53,15 @@ def _etag_matches(header: str | None, etag: str) -> bool:
     return etag in tags
 
 
+def _artifact(request: Request, policy: Policy, kind: str, suffix: str) -> bytes:
+    try:
+        return request.app.state.store.get(kind, policy.sha256, suffix)
+    except FileNotFoundError:
+        raise NotFound(
+            f"policy {policy.id}'s {kind} file {suffix[1:]} is missing from the data directory"
+        ) from None
+
+
 @router.get("/missions/{mission_id}/policies", response_model=list[PolicyOut])
 def list_policies(request: Request, mission_id: int, session: DB, _: Viewer) -> list[PolicyOut]:
     get_mission(session, mission_id)
@@ -108,7 +117,7 @@ def download_policy(
 def get_policy_contours(request: Request, policy_id: int, session: DB, _: Viewer) -> Response:
     """GeoJSON of the danger line, the target line and infeasible cells (lon/lat)."""
     policy = _policy(session, policy_id)
-    data = request.app.state.store.get("contours", policy.sha256, ".geojson")
+    data = _artifact(request, policy, "contours", ".geojson")
     return Response(data, media_type="application/geo+json")
 
 
@@ -125,5 +134,5 @@ def get_policy_preview(
     if layer not in PREVIEW_LAYERS:
         raise NotFound(f"no preview layer {layer!r}; layers: {list(PREVIEW_LAYERS)}")
     policy = _policy(session, policy_id)
-    data = request.app.state.store.get("previews", policy.sha256, f".{layer}.png")
+    data = _artifact(request, policy, "previews", f".{layer}.png")
     return Response(data, media_type="image/png", headers={"ETag": f'"{policy.sha256}-{layer}"'})

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from fastapi import APIRouter, Query, Request, status
+from fastapi import APIRouter, HTTPException, Query, Request, status
 from sqlalchemy import select
 
 from app.api.deps import DB, Planner, Viewer
@@ -13,6 +13,7 @@ from app.db.models import Job, PathChoice, TidalWindow, utcnow
 from app.service.errors import Conflict, NotFound
 from app.service.missions import get_mission
 from app.service.solves import enqueue_solves, pick
+from app.service.solves import retry_job as requeue
 
 router = APIRouter(tags=["solves"])
 
@@ -45,6 +46,12 @@ def enqueue_mission_solves(
     request: Request, mission_id: int, body: SolveRequest, session: DB, _: Planner
 ) -> SolveResponse:
     """One job per (tidal window × path choice); unchanged inputs reuse the stored policy."""
+    for names, field in ((body.windows, "windows"), (body.path_choices, "path_choices")):
+        if names == []:
+            raise HTTPException(
+                status.HTTP_422_UNPROCESSABLE_CONTENT,
+                f"{field} is empty: name at least one, or leave it out to solve them all",
+            )
     mission = get_mission(session, mission_id)
     windows = pick(mission.windows, body.windows, "tidal windows")
     choices = pick(mission.path_choices, body.path_choices, "path choices")
@@ -101,12 +108,9 @@ def cancel_job(request: Request, job_id: int, session: DB, _: Planner) -> JobOut
 
 @router.post("/jobs/{job_id}/retry", response_model=JobOut)
 def retry_job(request: Request, job_id: int, session: DB, _: Planner) -> JobOut:
-    """Queue a failed or dismissed job again with a fresh attempt budget."""
-    job = _job(session, job_id)
-    if job.status not in ("failed", "dismissed"):
-        raise Conflict(f"job {job_id} is {job.status}; only failed or dismissed jobs retry")
-    job.status, job.attempts, job.progress = "accepted", 0, 0
-    job.error = job.finished_at = job.started_at = job.worker = None
+    """Queue a failed or dismissed job again with a fresh attempt budget, if its inputs are
+    still current."""
+    job = requeue(session, _job(session, job_id))
     session.commit()
     request.app.state.dispatcher.wake()
     return job_out(session, job)
