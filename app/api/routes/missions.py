@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+import unicodedata
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, File, Form, Request, Response, UploadFile, status
@@ -213,6 +215,14 @@ def delete_path_choice(mission_id: int, name: str, session: DB, _: Planner) -> R
 # -- flow files -------------------------------------------------------------------------
 
 
+def _upload_name(filename: str | None) -> str:
+    """The name an upload is listed under: the file's own name without any directory part or
+    control characters (PostgreSQL text cannot hold NUL), at most 255 characters (the
+    column), keeping the end, where the extension is."""
+    printable = "".join(c for c in filename or "" if unicodedata.category(c) != "Cc")
+    return re.split(r"[/\\]", printable)[-1].strip()[-255:] or "upload"
+
+
 def _flow_format(name: str, head: bytes, declared: str | None) -> str:
     if declared is not None:
         if declared not in FLOW_FORMATS:
@@ -234,10 +244,14 @@ def list_flow_files(mission_id: int, session: DB, _: Viewer) -> list[FlowFile]:
 
 
 @router.post(
-    "/{mission_id}/flow-files", response_model=FlowFileOut, status_code=status.HTTP_201_CREATED
+    "/{mission_id}/flow-files",
+    response_model=FlowFileOut,
+    status_code=status.HTTP_201_CREATED,
+    responses={200: {"description": "These bytes were stored already: the existing row."}},
 )
 def upload_flow_file(
     request: Request,
+    response: Response,
     mission_id: int,
     session: DB,
     _: Planner,
@@ -246,16 +260,18 @@ def upload_flow_file(
     time: Annotated[str | None, Form(max_length=40)] = None,
 ) -> FlowFile:
     """Store a current file after reading it onto the mission's water cells (so a file that
-    is unreadable or does not cover the river is refused now, and nothing is kept)."""
+    is unreadable or does not cover the river is refused now, and nothing is kept). The same
+    bytes uploaded again return the stored row, with 200 instead of 201."""
     mission = get_mission(session, mission_id)
     data = file.file.read()
-    name = (file.filename or "upload")[-255:]
+    name = _upload_name(file.filename)
     kind = _flow_format(name, data[:8], format)
     sha = sha256_hex(data)
     existing = session.scalar(
         select(FlowFile).where(FlowFile.mission_id == mission.id, FlowFile.sha256 == sha)
     )
     if existing is not None:
+        response.status_code = status.HTTP_200_OK
         return existing
     store = _store(request)
     spec = {
