@@ -14,7 +14,7 @@ from app.service.errors import Conflict, NotFound
 from app.service.missions import choice_spec, mission_spec, window_spec
 from app.store import BlobStore, CorruptBlob
 
-__all__ = ["enqueue_solves", "pick", "retry_job"]
+__all__ = ["current_inputs_hash", "enqueue_solves", "pick", "retry_job"]
 
 ACTIVE = ("accepted", "running")
 
@@ -85,6 +85,19 @@ def enqueue_solves(
     return jobs
 
 
+def current_inputs_hash(
+    session: Session, window: TidalWindow, choice: PathChoice, method: str
+) -> str:
+    """The inputs hash a solve of (``window``, ``choice``) by ``method`` would have now."""
+    flow_file = session.get(FlowFile, window.flow_file_id) if window.flow_file_id else None
+    return inputs_hash(
+        mission_spec(session.get(Mission, window.mission_id)),
+        choice_spec(choice),
+        window_spec(window, flow_file),
+        method,
+    )
+
+
 def retry_job(session: Session, job: Job) -> Job:
     """Queue a failed or dismissed job again with a fresh attempt budget. Refused when the
     mission, window or path choice changed since it was enqueued (its result would then be
@@ -94,14 +107,7 @@ def retry_job(session: Session, job: Job) -> Job:
         raise Conflict(f"job {job.id} is {job.status}; only failed or dismissed jobs retry")
     window = session.get(TidalWindow, job.window_id)
     choice = session.get(PathChoice, job.path_choice_id)
-    flow_file = session.get(FlowFile, window.flow_file_id) if window.flow_file_id else None
-    current = inputs_hash(
-        mission_spec(session.get(Mission, job.mission_id)),
-        choice_spec(choice),
-        window_spec(window, flow_file),
-        job.method,
-    )
-    if current != job.inputs_hash:
+    if current_inputs_hash(session, window, choice, job.method) != job.inputs_hash:
         raise Conflict(
             f"job {job.id}'s inputs changed since it was enqueued (mission, tidal window "
             f"{window.name!r} or path choice {choice.name!r} edited); post a new solve instead"

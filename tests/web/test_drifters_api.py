@@ -6,6 +6,7 @@ import hashlib
 from webtools import channel_spec, create_channel_mission, mission_body, wait_for_jobs, window_body
 
 from app.core.policyfile import decode
+from app.db.models import Policy
 
 API = "/api/v1"
 
@@ -151,8 +152,11 @@ def test_manifest_follows_the_solves(service):
     ]  # fmt: skip
     first = manifest["policies"][0]
 
-    # A re-solve after a change moves the drifter to the new policy.
+    # After a change, the window's older policy is listed until it is re-solved; the
+    # re-solve moves the drifter to the new policy.
     client.patch(f"{API}/missions/{mid}", json={"a_max": 0.5})
+    manifest = viewer.get(f"{API}/drifters/{ids['d-only']}/manifest").json()
+    assert manifest["policies"][0] == first
     r = client.post(
         f"{API}/missions/{mid}/solves", json={"windows": ["all-day"], "path_choices": ["only"]}
     )
@@ -162,3 +166,14 @@ def test_manifest_follows_the_solves(service):
     assert newest["policy_id"] == job["policy_id"] != first["policy_id"]
     assert newest["sha256"] != first["sha256"]
     assert decode(viewer.get(newest["url"]).content).meta.a_max == 0.5
+
+    # A solve of the old inputs that finishes later (a slower worker) does not displace it.
+    with service.client.app.state.sessions.begin() as s:
+        old = s.get(Policy, first["policy_id"])
+        late = Policy(**{c.key: getattr(old, c.key) for c in Policy.__table__.columns
+                         if c.key != "id"})  # fmt: skip
+        s.add(late)
+        s.flush()
+        assert late.id > newest["policy_id"]
+    manifest = viewer.get(f"{API}/drifters/{ids['d-only']}/manifest").json()
+    assert manifest["policies"][0] == newest

@@ -8,9 +8,11 @@ from sqlalchemy import select
 from app.api.deps import DB, Planner, Viewer
 from app.api.routes.policies import policy_url
 from app.api.schemas import DrifterIn, DrifterOut, DrifterPatch, Manifest, ManifestEntry
+from app.core.reach import METHODS
 from app.db.models import Drifter, Mission, PathChoice, Policy
 from app.service.errors import Conflict, NotFound
 from app.service.missions import get_mission
+from app.service.solves import current_inputs_hash
 
 router = APIRouter(prefix="/drifters", tags=["drifters"])
 
@@ -91,18 +93,26 @@ def delete_drifter(drifter_id: int, session: DB, _: Planner) -> Response:
 
 @router.get("/{drifter_id}/manifest", response_model=Manifest)
 def get_drifter_manifest(request: Request, drifter_id: int, session: DB, _: Viewer) -> Manifest:
-    """For each tidal window of the drifter's mission, the newest policy for its path choice
-    (URL, SHA-256, size), so the drifter can sync once and cycle policies through the day."""
+    """For each tidal window of the drifter's mission, the policy for its path choice (URL,
+    SHA-256, size), so the drifter can sync once and cycle policies through the day.
+
+    That is the newest policy built from the current inputs; a solve of older inputs that
+    finished later does not displace it. Until a window is re-solved after an edit, its newest
+    older policy is listed."""
     drifter = _drifter(session, drifter_id)
     mission = get_mission(session, drifter.mission_id)
     choice = session.get(PathChoice, drifter.path_choice_id)
     entries, missing = [], []
     for window in mission.windows:
-        policy = session.scalar(
+        current = [current_inputs_hash(session, window, choice, m) for m in METHODS]
+        newest = (
             select(Policy)
             .where(Policy.window_id == window.id, Policy.path_choice_id == choice.id)
             .order_by(Policy.id.desc())
+            .limit(1)
         )
+        policy = session.scalar(newest.where(Policy.inputs_hash.in_(current)))
+        policy = policy or session.scalar(newest)
         if policy is None:
             missing.append(window.name)
             continue
