@@ -3,6 +3,7 @@ inputs, filters, cancel and retry, and a core failure that is not retried."""
 
 import copy
 import time
+from datetime import datetime
 
 from sqlalchemy import func, select
 from webtools import TERMINAL, channel_spec, create_channel_mission, wait_for_jobs, window_body
@@ -71,7 +72,9 @@ def test_solves_fan_out_reuse_and_invalidate(service):
         assert job["progress"] == 100 and job["attempts"] == 1 and job["error"] is None
         assert job["policy_id"] is not None
         assert job["timings"] and all(v >= 0 for v in job["timings"].values()), job["timings"]
-        assert job["started_at"] <= job["finished_at"]
+        assert datetime.fromisoformat(job["started_at"]) <= datetime.fromisoformat(
+            job["finished_at"]
+        )
     assert len({j["policy_id"] for j in done.values()}) == 4
 
     # Once done, unchanged inputs give new jobs that reuse the stored policies, no new rows.
