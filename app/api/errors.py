@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from fastapi import FastAPI, Request, status
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from sqlalchemy.exc import IntegrityError
 
@@ -24,6 +26,19 @@ def install(app: FastAPI) -> None:
     app.add_exception_handler(Conflict, reply(status.HTTP_409_CONFLICT))
     app.add_exception_handler(CoreError, reply(status.HTTP_422_UNPROCESSABLE_CONTENT))
     app.add_exception_handler(CorruptBlob, reply(status.HTTP_500_INTERNAL_SERVER_ERROR))
+
+    async def invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
+        """One sentence per problem, naming the field; the structured list stays in ``errors``."""
+        problems = []
+        for error in exc.errors():
+            where = ".".join(str(part) for part in error["loc"] if part != "body") or "body"
+            problems.append(f"{where}: {error['msg']}")
+        return JSONResponse(
+            {"detail": "; ".join(problems), "errors": jsonable_encoder(exc.errors())},
+            status_code=status.HTTP_422_UNPROCESSABLE_CONTENT,
+        )
+
+    app.add_exception_handler(RequestValidationError, invalid_request)
 
     async def integrity(request: Request, exc: IntegrityError) -> JSONResponse:
         return JSONResponse(

@@ -33,8 +33,10 @@ __all__ = [
     "WindowOut",
 ]
 
-Name = Annotated[str, Field(min_length=1, max_length=32, pattern=r"^[^\x00-\x1f]+$")]
-MissionName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[^\x00-\x1f]+$")]
+NO_CONTROL = r"^[^\x00-\x1f\x7f]*$"
+Name = Annotated[str, Field(min_length=1, max_length=32, pattern=NO_CONTROL)]
+MissionName = Annotated[str, Field(min_length=1, max_length=64, pattern=NO_CONTROL)]
+Title = Annotated[str, Field(max_length=200, pattern=NO_CONTROL)]
 GeoJSON = dict[str, Any]
 
 
@@ -48,7 +50,7 @@ class _Out(BaseModel):
 
 class MissionIn(_In):
     name: MissionName
-    title: str = Field("", max_length=200)
+    title: Title = ""
     resolution_m: float = Field(gt=0, description="Grid cell size, m.")
     padding_m: float = Field(0.0, ge=0, description="Margin around the reach, m.")
     a_max: float = Field(gt=0, description="Propulsion speed ā, m/s.")
@@ -63,7 +65,7 @@ class MissionIn(_In):
 
 
 class MissionPatch(_In):
-    title: str | None = Field(None, max_length=200)
+    title: Title | None = None
     resolution_m: float | None = Field(None, gt=0)
     padding_m: float | None = Field(None, ge=0)
     a_max: float | None = Field(None, gt=0)

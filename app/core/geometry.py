@@ -206,6 +206,8 @@ def _label(feature: Mapping[str, Any], k: int) -> str:
     if not isinstance(label, str) or not label.strip():
         raise InvalidGeometry(f"feature {k}: the label must be a non-empty string, got {label!r}")
     label = label.strip()
+    if any(ord(c) < 32 or ord(c) == 127 for c in label):
+        raise InvalidGeometry(f"feature {k}: the label {label!r} contains control characters")
     if len(label) > MAX_LABEL_LENGTH:
         raise InvalidGeometry(
             f"feature {k}: the label is {len(label)} characters long; at most "

@@ -15,7 +15,8 @@ process or a Dask worker. Both speak this JSON form, and :func:`build_mission` t
         "flow": {"kind": "synthetic", "discharge": 360.0, "tidal_amplitude": 120.0,
                  "phase": 0.0, "depth": 4.0,
                  "banks": [{"position": [lon, lat], "fraction": 0.0}, ...]}
-             or {"kind": "file", "format": "csv" | "netcdf", "sha256": <hex>, "time": <ISO>?},
+             or {"kind": "file", "format": "csv" | "netcdf", "sha256": <hex>, "time": <ISO>?,
+                 "filename": <as uploaded>?},
     }
 
 ``reach`` is the modelled rectangle whose edges are the open ends of the channel; without one
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -128,17 +130,29 @@ def mission_grid(
 
 
 def read_flow_file(
-    data: bytes, kind: str, grid: Grid, water: np.ndarray, *, time: str | None = None
+    data: bytes,
+    kind: str,
+    grid: Grid,
+    water: np.ndarray,
+    *,
+    time: str | None = None,
+    filename: str | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Current ``(u, v)`` of an uploaded CSV or NetCDF file on the water cells of ``grid``.
 
     The readers take paths (NetCDF backends need a file), so the bytes go to a private
-    temporary file first; it is removed before returning.
+    temporary file first, named like the upload so messages name the file the user sent; it is
+    removed before returning.
     """
     if kind not in FLOW_FORMATS:
         raise InvalidFlow(f"flow file format must be one of {FLOW_FORMATS}, got {kind!r}")
+    default = f"flow.{'nc' if kind == 'netcdf' else 'csv'}"
+    # A safe local name (ASCII, short) that still reads like the upload in messages.
+    name = re.sub(r"[^A-Za-z0-9._-]", "_", Path(filename or default).name)[-100:]
+    if not name.strip("._"):
+        name = default
     with tempfile.TemporaryDirectory(prefix="driftnav-flow-") as tmp:
-        path = Path(tmp) / f"flow.{'nc' if kind == 'netcdf' else 'csv'}"
+        path = Path(tmp) / name
         path.write_bytes(data)
         if kind == "csv":
             return read_csv_flow(path, grid, water)
@@ -172,7 +186,9 @@ def _window(
         if data is None:
             raise InvalidFlow(f"window {name!r}: flow file {flow['sha256'][:12]}… is missing")
         water = rasterize(geometry.water, grid) & reach_cells(grid, reach)
-        u, v = read_flow_file(data, flow["format"], grid, water, time=flow.get("time"))
+        u, v = read_flow_file(
+            data, flow["format"], grid, water, time=flow.get("time"), filename=flow.get("filename")
+        )
         return TidalWindow(name, validity, u, v)
     raise InvalidFlow(f"window {name!r}: flow kind must be 'synthetic' or 'file'")
 

@@ -122,6 +122,7 @@ def window_spec(window: TidalWindow, flow_file: FlowFile | None) -> dict[str, An
             "format": flow_file.format,
             "sha256": flow_file.sha256,
             "time": flow.get("time"),
+            "filename": flow_file.filename,
         }
     return {
         "name": window.name,

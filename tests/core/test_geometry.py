@@ -221,6 +221,7 @@ BAD_REGIONS = {
     "numeric label": (lambda f: f["properties"].update(label=7), "feature 1", "string"),
     "blank label": (lambda f: f["properties"].update(label="  "), "feature 1", "non-empty"),
     "long label": (lambda f: f["properties"].update(label="R" * 65), "feature 1", "65 char"),
+    "NUL in label": (lambda f: f["properties"].update(label="R\x002"), "feature 1", "control"),
     "not a feature": (lambda f: f.update(type="Polygon"), "feature 1", "not a GeoJSON Feature"),
 }
 

@@ -149,7 +149,8 @@ def test_auth_comes_before_validation_and_lookups(service):
     r = call(service, "POST", f"{API}/missions", content=b"{not json",
              headers={"content-type": "application/json"})  # fmt: skip
     assert r.status_code == 422
-    assert r.json()["detail"][0]["type"] == "json_invalid"
+    assert r.json()["errors"][0]["type"] == "json_invalid"
+    assert "JSON" in r.json()["detail"]
 
 
 def test_viewer_cannot_change_regions_or_enqueue_solves(service):

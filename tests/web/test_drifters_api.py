@@ -96,6 +96,11 @@ def test_drifter_registry(service):
     assert client.get(f"{API}/drifters").json() == []
     # The name is free again.
     assert client.post(f"{API}/drifters", json=body).status_code == 201
+    # A path choice with drifters on it is not deleted from under them.
+    r = client.delete(f"{API}/missions/{mid}/path-choices/only")
+    assert r.status_code == 409 and "d-01" in r.json()["detail"]
+    assert [d["name"] for d in client.get(f"{API}/drifters").json()] == ["d-01"]
+    assert client.delete(f"{API}/missions/{mid}/path-choices/alt").status_code == 204
 
 
 def test_manifest_follows_the_solves(service):

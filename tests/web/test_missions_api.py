@@ -45,7 +45,8 @@ def test_bad_missions_are_refused_with_reasons(service):
         (mission_body(spec, water={"type": "Polygon", "coordinates": [[[0, 0], [1, 1]]]}), 422,
          "water"),
         (mission_body(spec, water={"type": "FeatureCollection"}), 422, "features"),
-        (mission_body(spec, name=""), 422, None),
+        (mission_body(spec, name=""), 422, "name: String should have at least 1 character"),
+        (mission_body(spec, title="a\x00b"), 422, "title"),
         ({**mission_body(spec), "surprise": 1}, 422, None),
     ]  # fmt: skip
     for body, code, word in cases:
@@ -95,6 +96,15 @@ def test_malformed_geojson_names_the_feature(service):
         f"{base}/regions", content=b"{not json", headers={"content-type": "application/json"}
     )
     assert r.status_code == 422
+
+
+def test_control_characters_in_labels_are_refused(service):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    regions = copy.deepcopy(channel_spec()["mission"]["regions"])
+    regions["features"][1]["properties"]["label"] = "C\x00"
+    r = client.put(f"{API}/missions/{mission['id']}/regions", json=regions)
+    assert r.status_code == 422 and "control characters" in r.json()["detail"]
 
 
 def test_path_choice_with_unknown_region(service):

@@ -257,7 +257,7 @@ def test_flow_file_upload_dedup_window_and_solve(service):
     with service.client.app.state.sessions() as session:
         spec = session.get(Job, job["id"]).spec
     assert spec["window"]["flow"] == {"kind": "file", "format": "csv", "sha256": sha,
-                                      "time": None}  # fmt: skip
+                                      "time": None, "filename": "flow.csv"}  # fmt: skip
 
 
 def test_format_comes_from_the_form_or_the_name(service):
@@ -280,9 +280,11 @@ def bad_flow_uploads() -> dict[str, tuple[dict, str]]:
     return {
         "south half only": ({"files": {"file": ("f.csv", channel_csv(y_max=480.0))}},
                             "must cover all the water"),
-        "garbage": ({"files": {"file": ("f.csv", b"\x00\xff\xfe\x01garbage")}}, "UTF-8"),
+        "garbage": ({"files": {"file": ("gauge-7.csv", b"\x00\xff\xfe\x01garbage")}},
+                    "'gauge-7.csv' is not UTF-8"),
         "classic NetCDF signature, junk": (
-            {"files": {"file": ("f.nc", b"CDF\x01" + b"junk" * 20)}}, "NetCDF"),
+            {"files": {"file": ("schism-out.nc", b"CDF\x01" + b"junk" * 20)}},
+            "'schism-out.nc'"),
         "HDF5 signature, junk": (
             {"files": {"file": ("f.nc", b"\x89HDF\r\n\x1a\n" + b"junk" * 20)}}, "NetCDF"),
         "unknown format": ({"files": {"file": ("f.csv", channel_csv())},

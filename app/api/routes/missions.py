@@ -23,7 +23,7 @@ from app.api.schemas import (
 from app.core.errors import UnreadableFlowFile
 from app.core.kml import kml_to_geojson
 from app.core.spec import FLOW_FORMATS, build_mission, mission_grid
-from app.db.models import FlowFile, Mission, PathChoice, TidalWindow, utcnow
+from app.db.models import Drifter, FlowFile, Mission, PathChoice, TidalWindow, utcnow
 from app.service.errors import Conflict, NotFound
 from app.service.missions import (
     check_mission,
@@ -207,7 +207,13 @@ def update_path_choice(
 
 @router.delete("/{mission_id}/path-choices/{name}", status_code=status.HTTP_204_NO_CONTENT)
 def delete_path_choice(mission_id: int, name: str, session: DB, _: Planner) -> Response:
-    session.delete(_choice(session, mission_id, name))
+    """Refused while drifters are assigned to it (reassign them first)."""
+    choice = _choice(session, mission_id, name)
+    assigned = session.scalars(select(Drifter.name).where(Drifter.path_choice_id == choice.id))
+    names = sorted(assigned)
+    if names:
+        raise Conflict(f"path choice {name!r} is assigned to drifter(s) {names}; reassign them")
+    session.delete(choice)
     session.commit()
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
@@ -240,7 +246,9 @@ def _flow_format(name: str, head: bytes, declared: str | None) -> str:
 @router.get("/{mission_id}/flow-files", response_model=list[FlowFileOut])
 def list_flow_files(mission_id: int, session: DB, _: Viewer) -> list[FlowFile]:
     get_mission(session, mission_id)
-    return session.scalars(select(FlowFile).where(FlowFile.mission_id == mission_id)).all()
+    return session.scalars(
+        select(FlowFile).where(FlowFile.mission_id == mission_id).order_by(FlowFile.id)
+    ).all()
 
 
 @router.post(
@@ -277,7 +285,7 @@ def upload_flow_file(
     spec = {
         "name": "upload",
         "validity": {"kind": "time_of_day", "start": 0.0, "end": 0.0},
-        "flow": {"kind": "file", "format": kind, "sha256": sha, "time": time},
+        "flow": {"kind": "file", "format": kind, "sha256": sha, "time": time, "filename": name},
     }
     build_mission(
         mission_spec(mission, with_regions=False), [], [spec], flow_files={sha: data},
