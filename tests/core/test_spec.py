@@ -57,7 +57,9 @@ def test_file_flow_reads_uploaded_csv(spec):
     data = "\n".join(lines).encode()
     window = copy.deepcopy(spec["windows"][0])
     window["flow"] = {"kind": "file", "format": "csv", "sha256": "ab" * 32}
-    mission = build_mission(spec["mission"], spec["choices"], [window], flow_files={"ab" * 32: data})
+    mission = build_mission(
+        spec["mission"], spec["choices"], [window], flow_files={"ab" * 32: data}
+    )
     v = mission.windows[0].v
     water = v != 0
     assert water.sum() > 100
