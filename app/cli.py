@@ -196,7 +196,7 @@ def _db_upgrade(args: argparse.Namespace) -> int:
 
 def _token_create(args: argparse.Namespace) -> int:
     from app.db import make_engine, make_sessionmaker
-    from app.service.tokens import create_token
+    from app.services.tokens import create_token
 
     _db_upgrade_quiet(settings := _service_settings(args))
     engine = make_engine(settings.url)
@@ -220,7 +220,7 @@ def _local_admin(settings) -> str:
 
     from app.db import make_engine, make_sessionmaker
     from app.db.models import ApiToken
-    from app.service.tokens import create_token, hash_token
+    from app.services.tokens import create_token, hash_token
 
     path = settings.data_dir / "local-admin.token"
     engine = make_engine(settings.url)

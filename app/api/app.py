@@ -15,7 +15,7 @@ from app.api.routes import drifters, health, missions, policies, solves, tokens
 from app.db import make_engine, make_sessionmaker, upgrade
 from app.jobs.dispatcher import Dispatcher
 from app.jobs.executors import make_executor
-from app.service.demo import seed_demo
+from app.services.demo import seed_demo
 from app.settings import Settings
 from app.store import BlobStore
 

@@ -11,7 +11,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.db.models import ROLES, ApiToken
-from app.service.tokens import hash_token
+from app.services.tokens import hash_token
 
 __all__ = ["DB", "Admin", "Planner", "Viewer", "require"]
 

@@ -9,7 +9,7 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import IntegrityError
 
 from app.core.errors import CoreError
-from app.service.errors import Conflict, NotFound
+from app.services.errors import Conflict, NotFound
 from app.store import CorruptBlob
 
 __all__ = ["Conflict", "NotFound", "install"]

@@ -11,8 +11,8 @@ from webtools import DASK_ENV, create_channel_mission, start_service, wait_for_j
 from app.core.policyfile import decode
 from app.db import make_engine, make_sessionmaker
 from app.db.models import Job, Mission, Policy, utcnow
-from app.service.missions import get_mission
-from app.service.solves import enqueue_solves
+from app.services.missions import get_mission
+from app.services.solves import enqueue_solves
 
 API = "/api/v1"
 

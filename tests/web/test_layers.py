@@ -7,7 +7,7 @@ from test_architecture import imported_modules
 
 APP = Path(__file__).resolve().parents[2] / "app"
 WEB = ("fastapi", "starlette", "uvicorn", "app.api")
-LOWER = sorted(p for layer in ("db", "jobs", "service") for p in (APP / layer).rglob("*.py"))
+LOWER = sorted(p for layer in ("db", "jobs", "services") for p in (APP / layer).rglob("*.py"))
 
 
 @pytest.mark.parametrize("path", LOWER, ids=lambda p: str(p.relative_to(APP)))

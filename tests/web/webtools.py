@@ -12,7 +12,7 @@ from missions import channel_scenario
 from app.api.app import create_app
 from app.core.spec import scenario_spec
 from app.db import make_engine, make_sessionmaker, upgrade
-from app.service.tokens import create_token
+from app.services.tokens import create_token
 from app.settings import Settings
 
 POSTGRES_ENV = "DRIFTNAV_TEST_POSTGRES_URL"

@@ -10,9 +10,9 @@ from app.api.routes.policies import policy_url
 from app.api.schemas import DrifterIn, DrifterOut, DrifterPatch, Manifest, ManifestEntry
 from app.core.reach import METHODS
 from app.db.models import Drifter, Mission, PathChoice, Policy
-from app.service.errors import Conflict, NotFound
-from app.service.missions import get_mission
-from app.service.solves import current_inputs_hash
+from app.services.errors import Conflict, NotFound
+from app.services.missions import get_mission
+from app.services.solves import current_inputs_hash
 
 router = APIRouter(prefix="/drifters", tags=["drifters"])
 

@@ -24,8 +24,8 @@ from app.core.errors import UnreadableFlowFile
 from app.core.kml import kml_to_geojson
 from app.core.spec import FLOW_FORMATS, build_mission, mission_grid
 from app.db.models import Drifter, FlowFile, Mission, PathChoice, TidalWindow, utcnow
-from app.service.errors import Conflict, NotFound
-from app.service.missions import (
+from app.services.errors import Conflict, NotFound
+from app.services.missions import (
     check_mission,
     check_path_choice,
     check_regions,

@@ -12,8 +12,8 @@ from app.api.deps import DB, Viewer
 from app.api.schemas import PolicyOut
 from app.db.models import PathChoice, Policy, TidalWindow
 from app.jobs.task import PREVIEW_LAYERS
-from app.service.errors import NotFound
-from app.service.missions import get_mission
+from app.services.errors import NotFound
+from app.services.missions import get_mission
 from app.store import CorruptBlob, sha256_hex
 
 router = APIRouter(tags=["policies"])

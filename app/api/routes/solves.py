@@ -10,10 +10,10 @@ from sqlalchemy import select
 from app.api.deps import DB, Planner, Viewer
 from app.api.schemas import JobOut, SolveRequest, SolveResponse
 from app.db.models import Job, PathChoice, TidalWindow, utcnow
-from app.service.errors import Conflict, NotFound
-from app.service.missions import get_mission
-from app.service.solves import enqueue_solves, pick
-from app.service.solves import retry_job as requeue
+from app.services.errors import Conflict, NotFound
+from app.services.missions import get_mission
+from app.services.solves import enqueue_solves, pick
+from app.services.solves import retry_job as requeue
 
 router = APIRouter(tags=["solves"])
 

@@ -8,8 +8,8 @@ from sqlalchemy import select
 from app.api.deps import DB, Admin
 from app.api.schemas import TokenIn, TokenOut
 from app.db.models import ApiToken, utcnow
-from app.service.errors import NotFound
-from app.service.tokens import create_token
+from app.services.errors import NotFound
+from app.services.tokens import create_token
 
 router = APIRouter(prefix="/tokens", tags=["tokens"])
 

@@ -10,8 +10,8 @@ from sqlalchemy.orm import Session
 
 from app.core.spec import inputs_hash
 from app.db.models import FlowFile, Job, Mission, PathChoice, Policy, TidalWindow, utcnow
-from app.service.errors import Conflict, NotFound
-from app.service.missions import choice_spec, mission_spec, window_spec
+from app.services.errors import Conflict, NotFound
+from app.services.missions import choice_spec, mission_spec, window_spec
 from app.store import BlobStore, CorruptBlob
 
 __all__ = ["current_inputs_hash", "enqueue_solves", "pick", "retry_job"]

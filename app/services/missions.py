@@ -19,7 +19,7 @@ from app.core.geometry import parse_outline, parse_regions
 from app.core.grid import Grid
 from app.core.spec import build_mission, check_name, mission_grid
 from app.db.models import FlowFile, Mission, PathChoice, Region, TidalWindow
-from app.service.errors import Conflict, NotFound
+from app.services.errors import Conflict, NotFound
 from app.store import BlobStore
 
 __all__ = [

@@ -8,8 +8,8 @@ from sqlalchemy.orm import Session
 from app.core.scenarios import DEMO
 from app.core.spec import scenario_spec
 from app.db.models import Mission, PathChoice, TidalWindow
-from app.service.missions import check_mission, check_regions, regions_rows
-from app.service.solves import enqueue_solves
+from app.services.missions import check_mission, check_regions, regions_rows
+from app.services.solves import enqueue_solves
 from app.store import BlobStore
 
 __all__ = ["seed_demo"]
