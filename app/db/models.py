@@ -12,6 +12,7 @@ from typing import Any
 
 from sqlalchemy import (
     JSON,
+    BigInteger,
     Boolean,
     DateTime,
     Float,
@@ -31,12 +32,14 @@ __all__ = [
     "ApiToken",
     "Base",
     "Drifter",
+    "FleetEvent",
     "FlowFile",
     "Job",
     "Mission",
     "PathChoice",
     "Policy",
     "Region",
+    "TelemetryFix",
     "TidalWindow",
     "UTCDateTime",
     "utcnow",
@@ -227,9 +230,49 @@ class Job(Base):
 
 
 class Drifter(Base):
+    """A drifter in the registry; ``token_hash`` is the SHA-256 of its device secret."""
+
     __tablename__ = "drifters"
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(64), unique=True)
     mission_id: Mapped[int] = mapped_column(ForeignKey("missions.id", ondelete="CASCADE"))
     path_choice_id: Mapped[int] = mapped_column(ForeignKey("path_choices.id", ondelete="CASCADE"))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    token_hash: Mapped[str | None] = mapped_column(String(64), unique=True)
+    token_created_at: Mapped[datetime | None]
+
+
+class TelemetryFix(Base):
+    """One stored fix. ``(drifter, t, seq_key)`` identifies it, so a resent batch changes
+    nothing; ``seq_key`` is the drifter's counter, or -1 when the protocol carries none."""
+
+    __tablename__ = "fixes"
+    __table_args__ = (UniqueConstraint("drifter_id", "t", "seq_key"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    drifter_id: Mapped[int] = mapped_column(ForeignKey("drifters.id", ondelete="CASCADE"))
+    t: Mapped[datetime]
+    seq_key: Mapped[int] = mapped_column(BigInteger)
+    lat: Mapped[float] = mapped_column(Float)
+    lon: Mapped[float] = mapped_column(Float)
+    mode: Mapped[str] = mapped_column(String(8))
+    policy_sha: Mapped[str | None] = mapped_column(String(64))
+    battery_v: Mapped[float | None] = mapped_column(Float)
+    hdop: Mapped[float | None] = mapped_column(Float)
+    sats: Mapped[int | None] = mapped_column(Integer)
+    protocol: Mapped[str] = mapped_column(String(8))
+    received_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class FleetEvent(Base):
+    """Something an operator should know about a drifter, derived from its fixes."""
+
+    __tablename__ = "events"
+    __table_args__ = (UniqueConstraint("drifter_id", "kind", "t"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    drifter_id: Mapped[int] = mapped_column(ForeignKey("drifters.id", ondelete="CASCADE"))
+    kind: Mapped[str] = mapped_column(String(32))
+    t: Mapped[datetime]
+    detail: Mapped[dict[str, Any]]
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    acknowledged_at: Mapped[datetime | None]
+    acknowledged_by: Mapped[str | None] = mapped_column(String(64))
