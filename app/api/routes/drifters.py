@@ -8,11 +8,10 @@ from sqlalchemy import select
 from app.api.deps import DB, Planner, Viewer
 from app.api.routes.policies import policy_url
 from app.api.schemas import DrifterIn, DrifterOut, DrifterPatch, Manifest, ManifestEntry
-from app.core.reach import METHODS
-from app.db.models import Drifter, Mission, PathChoice, Policy
+from app.db.models import Drifter, Mission, PathChoice
 from app.services.errors import Conflict, NotFound
+from app.services.manifest import manifest_policies
 from app.services.missions import get_mission
-from app.services.solves import current_inputs_hash
 
 router = APIRouter(prefix="/drifters", tags=["drifters"])
 
@@ -102,31 +101,20 @@ def get_drifter_manifest(request: Request, drifter_id: int, session: DB, _: View
     drifter = _drifter(session, drifter_id)
     mission = get_mission(session, drifter.mission_id)
     choice = session.get(PathChoice, drifter.path_choice_id)
-    entries, missing = [], []
-    for window in mission.windows:
-        current = [current_inputs_hash(session, window, choice, m) for m in METHODS]
-        newest = (
-            select(Policy)
-            .where(Policy.window_id == window.id, Policy.path_choice_id == choice.id)
-            .order_by(Policy.id.desc())
-            .limit(1)
+    served = manifest_policies(session, mission, choice)
+    entries = [
+        ManifestEntry(
+            window=window.name,
+            validity={"kind": window.validity_kind, "start": window.start, "end": window.end},
+            policy_id=policy.id,
+            sha256=policy.sha256,
+            size=policy.size,
+            url=policy_url(request, policy),
+            created_at=policy.created_at,
         )
-        policy = session.scalar(newest.where(Policy.inputs_hash.in_(current)))
-        policy = policy or session.scalar(newest)
-        if policy is None:
-            missing.append(window.name)
-            continue
-        entries.append(
-            ManifestEntry(
-                window=window.name,
-                validity={"kind": window.validity_kind, "start": window.start, "end": window.end},
-                policy_id=policy.id,
-                sha256=policy.sha256,
-                size=policy.size,
-                url=policy_url(request, policy),
-                created_at=policy.created_at,
-            )
-        )
+        for window, policy in served.values()
+    ]
+    missing = [w.name for w in mission.windows if w.name not in served]
     return Manifest(
         drifter=drifter.name,
         mission=mission.name,
