@@ -1,7 +1,7 @@
 """Policy download under load: a real ``driftnav serve`` and 100 concurrent drifters on loopback.
 
-Usage: ``.venv/bin/python bench/download.py [--clients 100] [--requests 20] [--json]
-[--database-url postgresql+psycopg://user:pw@127.0.0.1:5432/any]``.
+Usage: ``.venv/bin/python bench/download.py [--clients 100] [--requests 20] [--resumes 5]
+[--json] [--database-url postgresql+psycopg://user:pw@127.0.0.1:5432/any]``.
 
 Starts ``driftnav serve --local-admin`` on a temporary data directory and a free loopback port
 (SQLite, or a new database made on ``--database-url``'s server and dropped afterwards), waits
@@ -19,7 +19,8 @@ per simulated client (httpx):
 Latency is per request (send to last body byte); throughput is requests (or body bytes, MB =
 10⁶ B) over the phase's wall time. Client and server share this machine's cores, so the figures
 are a lower bound of what the server alone can do; the server's and the client's CPU seconds
-per phase show how the cores were split. Exits 1 if any check failed.
+per phase show how the cores were split. Exits 1 if any check failed, the server logged a
+traceback, or a phase overran ``--phase-budget`` (then the later phases are skipped).
 """
 
 from __future__ import annotations
@@ -149,41 +150,41 @@ class Server:
             raise
         return self
 
+    def _admin_sql(self, statement: str) -> None:
+        """Run ``statement`` outside a transaction on ``--database-url``'s server."""
+        from sqlalchemy import create_engine, make_url, text
+
+        admin = create_engine(make_url(self.server_url), isolation_level="AUTOCOMMIT")
+        try:
+            with admin.connect() as c:
+                c.execute(text(statement))
+        finally:
+            admin.dispose()
+
     def _database(self) -> str:
         """SQLite in the data directory, or a new database on ``--database-url``'s server."""
         if not self.server_url:
             return ""
-        from sqlalchemy import create_engine, make_url, text
+        from sqlalchemy import make_url
 
-        server = make_url(self.server_url)
         name = f"driftnav_bench_{uuid.uuid4().hex[:12]}"
-        admin = create_engine(server, isolation_level="AUTOCOMMIT")
-        try:
-            with admin.connect() as c:
-                c.execute(text(f'CREATE DATABASE "{name}"'))
-        finally:
-            admin.dispose()
+        self._admin_sql(f'CREATE DATABASE "{name}"')
         self.db_name = name
-        return server.set(database=name).render_as_string(hide_password=False)
+        return make_url(self.server_url).set(database=name).render_as_string(hide_password=False)
 
     def __exit__(self, *_exc) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait()
-        if self.db_name:
-            from sqlalchemy import create_engine, make_url, text
-
-            admin = create_engine(make_url(self.server_url), isolation_level="AUTOCOMMIT")
-            try:
-                with admin.connect() as c:
-                    c.execute(text(f'DROP DATABASE IF EXISTS "{self.db_name}" WITH (FORCE)'))
-            finally:
-                admin.dispose()
-        shutil.rmtree(self.tmp, ignore_errors=True)
+        try:
+            if self.proc is not None and self.proc.poll() is None:
+                self.proc.terminate()
+                try:
+                    self.proc.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    os.killpg(self.proc.pid, signal.SIGKILL)  # the server and its workers
+                    self.proc.wait()
+            if self.db_name:
+                self._admin_sql(f'DROP DATABASE IF EXISTS "{self.db_name}" WITH (FORCE)')
+        finally:
+            shutil.rmtree(self.tmp, ignore_errors=True)
 
     def tail(self, lines: int = 30) -> str:
         text = self.log.read_text(errors="replace") if self.log.exists() else ""
