@@ -33,6 +33,7 @@ bench: install
 	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'
 	$(BIN)/python bench/reach.py
 	$(BIN)/python bench/policy.py
+	$(BIN)/python bench/download.py
 
 clean:
 	.ci/services down

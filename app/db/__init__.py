@@ -9,7 +9,12 @@ from alembic.config import Config
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
-__all__ = ["make_engine", "make_sessionmaker", "upgrade"]
+__all__ = ["POOL_CONNECTIONS", "make_engine", "make_sessionmaker", "upgrade"]
+
+POOL_SIZE, POOL_OVERFLOW = 10, 30
+POOL_CONNECTIONS = POOL_SIZE + POOL_OVERFLOW
+"""Connections one process may open: the API's concurrent sessions plus the dispatcher's and
+the event deriver's, with room to spare."""
 
 
 def make_engine(url: str) -> Engine:
@@ -19,7 +24,12 @@ def make_engine(url: str) -> Engine:
     busy timeout so the dispatcher and request threads wait for each other instead of failing.
     """
     if url.startswith("sqlite"):
-        engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
+        engine = create_engine(
+            url,
+            connect_args={"check_same_thread": False, "timeout": 30},
+            pool_size=POOL_SIZE,
+            max_overflow=POOL_OVERFLOW,
+        )
 
         @event.listens_for(engine, "connect")
         def _sqlite_pragmas(dbapi_connection, _record) -> None:
@@ -30,7 +40,7 @@ def make_engine(url: str) -> Engine:
             cursor.close()
 
         return engine
-    return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20)
+    return create_engine(url, pool_pre_ping=True, pool_size=POOL_SIZE, max_overflow=POOL_OVERFLOW)
 
 
 def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:
