@@ -33,6 +33,10 @@ class Settings(BaseSettings):
         30.0, gt=0, description="A running job not renewed for this long is orphaned."
     )
     job_poll_s: float = Field(0.5, gt=0, description="How often the dispatcher looks for work.")
+    stale_after_s: float = Field(600.0, gt=0, description="A drifter silent this long is stale.")
+    derive_interval_s: float = Field(
+        2.0, gt=0, description="How often new fixes are turned into fleet events, s."
+    )
     tile_url: str = Field(
         "", description="Map tile URL template for the planner (empty: no base map)."
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -11,8 +12,10 @@ from fastapi.routing import APIRoute
 
 from app.api import errors
 from app.api.limits import BodySizeLimit
-from app.api.routes import drifters, health, missions, policies, solves, tokens
+from app.api.live import Broker
+from app.api.routes import drifters, health, missions, policies, solves, telemetry, tokens
 from app.db import make_engine, make_sessionmaker, upgrade
+from app.jobs.deriver import EventDeriver
 from app.jobs.dispatcher import Dispatcher
 from app.jobs.executors import make_executor
 from app.services.demo import seed_demo
@@ -58,15 +61,25 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             lease_s=settings.job_lease_s,
             poll_s=settings.job_poll_s,
         )
+        broker = Broker()
+        broker.bind(asyncio.get_running_loop())
+        deriver = EventDeriver(
+            sessions, store, interval_s=settings.derive_interval_s,
+            stale_after_s=settings.stale_after_s, publish=broker.publish,
+        )  # fmt: skip
+        app.state.broker = broker
+        app.state.deriver = deriver
         app.state.settings = settings
         app.state.sessions = sessions
         app.state.store = store
         app.state.dispatcher = dispatcher
         app.state.verified = set()
         dispatcher.start()
+        deriver.start()
         try:
             yield
         finally:
+            deriver.stop()
             dispatcher.stop()
             engine.dispose()
 
@@ -81,7 +94,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         redoc_url=None,
     )
     errors.install(app)
-    for module in (health, missions, solves, policies, drifters, tokens):
+    for module in (health, missions, solves, policies, drifters, telemetry, tokens):
         app.include_router(module.router, prefix=API_PREFIX)
     app.add_middleware(
         BodySizeLimit,

@@ -9,8 +9,9 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import IntegrityError
 
 from app.core.errors import CoreError
-from app.services.errors import Conflict, NotFound
+from app.services.errors import Conflict, Forbidden, NotFound
 from app.store import CorruptBlob
+from app.telemetry import MalformedTelemetry
 
 __all__ = ["Conflict", "NotFound", "install"]
 
@@ -24,6 +25,8 @@ def install(app: FastAPI) -> None:
 
     app.add_exception_handler(NotFound, reply(status.HTTP_404_NOT_FOUND))
     app.add_exception_handler(Conflict, reply(status.HTTP_409_CONFLICT))
+    app.add_exception_handler(Forbidden, reply(status.HTTP_403_FORBIDDEN))
+    app.add_exception_handler(MalformedTelemetry, reply(status.HTTP_400_BAD_REQUEST))
     app.add_exception_handler(CoreError, reply(status.HTTP_422_UNPROCESSABLE_CONTENT))
     app.add_exception_handler(CorruptBlob, reply(status.HTTP_500_INTERNAL_SERVER_ERROR))
 

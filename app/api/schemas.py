@@ -9,6 +9,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 __all__ = [
     "BankPoint",
+    "DeviceToken",
+    "DrifterCreated",
     "DrifterIn",
     "DrifterOut",
     "DrifterPatch",
@@ -233,6 +235,14 @@ class DrifterOut(_Out):
     mission_id: int
     path_choice: str
     created_at: datetime
+
+
+class DrifterCreated(DrifterOut):
+    token: str = Field(description="The drifter's device secret, shown this once.")
+
+
+class DeviceToken(BaseModel):
+    token: str = Field(description="A new device secret (the old one stops working).")
 
 
 class ManifestEntry(BaseModel):

@@ -1,6 +1,6 @@
 """What the service layer refuses, beyond the core's input errors."""
 
-__all__ = ["Conflict", "NotFound"]
+__all__ = ["Conflict", "Forbidden", "NotFound"]
 
 
 class NotFound(Exception):
@@ -9,3 +9,7 @@ class NotFound(Exception):
 
 class Conflict(Exception):
     """The request contradicts stored state (a duplicate name, a region still in use)."""
+
+
+class Forbidden(Exception):
+    """The caller is known but may not touch this object (another drifter's data)."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import hmac
 import secrets
 import unicodedata
 
@@ -11,7 +12,14 @@ from sqlalchemy.orm import Session
 from app.core.errors import InvalidInput
 from app.db.models import ROLES, ApiToken, utcnow
 
-__all__ = ["create_token", "hash_token"]
+__all__ = [
+    "SIGNATURE_WINDOW_S",
+    "check_signature",
+    "create_token",
+    "hash_token",
+    "issue_device_token",
+    "signature",
+]
 
 PREFIX = "dn_"
 MAX_NAME_LENGTH = 64  # the api_tokens.name column
@@ -39,3 +47,43 @@ def create_token(session: Session, name: str, role: str) -> tuple[ApiToken, str]
     session.add(row)
     session.flush()
     return row, secret
+
+
+# -- drifter (device) secrets -----------------------------------------------------------
+
+SIGNATURE_WINDOW_S = 300
+"""How far a signed request's timestamp may be from the server's clock, s."""
+
+DEVICE_PREFIX = "dd_"
+
+
+def issue_device_token(drifter) -> str:
+    """A new device secret for ``drifter`` (replacing any older one); only its hash is kept."""
+    secret = DEVICE_PREFIX + secrets.token_urlsafe(32)
+    drifter.token_hash = hash_token(secret)
+    drifter.token_created_at = utcnow()
+    return secret
+
+
+def signature(token_hash: str, timestamp: str, method: str, path: str, body: bytes) -> str:
+    """HMAC-SHA256 request signature, hex. The key is the SHA-256 (hex) of the device secret,
+    which the device derives and the server stores; the message binds time, method, path and
+    body, so a captured request cannot be replayed outside the time window or altered."""
+    message = "\n".join((timestamp, method.upper(), path, hashlib.sha256(body).hexdigest()))
+    return hmac.new(token_hash.encode(), message.encode(), hashlib.sha256).hexdigest()
+
+
+def check_signature(
+    token_hash: str, timestamp: str, signed: str, method: str, path: str, body: bytes, now
+) -> str | None:
+    """The reason a signed request is refused, or None when it is genuine and fresh."""
+    try:
+        when = int(timestamp)
+    except ValueError:
+        return "X-Driftnav-Timestamp must be unix seconds"
+    if abs(now.timestamp() - when) > SIGNATURE_WINDOW_S:
+        return f"request timestamp is more than {SIGNATURE_WINDOW_S} s from the server's clock"
+    expected = signature(token_hash, timestamp, method, path, body)
+    if not hmac.compare_digest(expected, signed.strip().lower()):
+        return "request signature does not match"
+    return None

@@ -21,6 +21,9 @@ from app.db.models import ApiToken, FlowFile, Job, Region
 
 API = "/api/v1"
 PUBLIC = {f"{API}/health", f"{API}/openapi.json", f"{API}/docs"}
+# Drifters post telemetry with their own device secrets (tests/web/test_telemetry_api.py).
+DEVICE_ONLY = {f"{API}/telemetry", f"{API}/telemetry/osmand"}
+STREAMS = {f"{API}/stream"}  # an admitted request never ends (test_telemetry_api.py reads it)
 MUTATING = {"POST", "PUT", "PATCH", "DELETE"}
 ROLES = ("viewer", "planner", "admin")
 NO_SUCH_ID = 424242  # no row has it, so an admitted request never changes anything
@@ -32,7 +35,7 @@ def api_routes(app) -> list[tuple[str, str, str]]:
     routes = []
     for context in iter_route_contexts(app.routes):
         route = context.original_route
-        if not isinstance(route, APIRoute) or context.path in PUBLIC:
+        if not isinstance(route, APIRoute) or context.path in PUBLIC | DEVICE_ONLY:
             continue
         assert context.path.startswith(API + "/"), context.path
         values = {
@@ -113,6 +116,8 @@ def test_role_matrix(service):
     for method, path, url in api_routes(service.client.app):
         needed = needed_role(method, path)
         for role in ROLES:
+            if path in STREAMS and ROLES.index(role) >= ROLES.index(needed):
+                continue
             r = call(service, method, url, f"Bearer {service.tokens[role]}")
             if ROLES.index(role) < ROLES.index(needed):
                 assert r.status_code == 403, (method, path, role, r.status_code, r.text)

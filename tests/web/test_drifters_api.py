@@ -36,6 +36,7 @@ def test_drifter_registry(service):
     r = client.post(f"{API}/drifters", json=body)
     assert r.status_code == 201, r.text
     drifter = r.json()
+    assert drifter.pop("token").startswith("dd_")  # the device secret, shown this once
     assert {k: drifter[k] for k in body} == body and drifter["created_at"]
     did = drifter["id"]
 

@@ -36,10 +36,21 @@ OPERATIONS = {
     ("GET", "/policies/{policy_id}/previews/{layer}.png"): "get_policy_preview",
     ("GET", "/drifters"): "list_drifters",
     ("POST", "/drifters"): "register_drifter",
+    ("POST", "/drifters/{drifter_id}/token"): "rotate_drifter_token",
     ("GET", "/drifters/{drifter_id}"): "get_drifter",
     ("PATCH", "/drifters/{drifter_id}"): "assign_drifter",
     ("DELETE", "/drifters/{drifter_id}"): "delete_drifter",
     ("GET", "/drifters/{drifter_id}/manifest"): "get_drifter_manifest",
+    ("POST", "/telemetry"): "post_telemetry",
+    ("GET", "/telemetry/osmand"): "osmand_query",
+    ("POST", "/telemetry/osmand"): "osmand_post",
+    ("GET", "/drifters/{drifter_id}/fixes"): "list_drifter_fixes",
+    ("GET", "/drifters/{drifter_id}/segments"): "list_drifter_segments",
+    ("GET", "/drifters/{drifter_id}/velocities.{extension}"): "export_drift_velocities",
+    ("GET", "/events"): "list_events",
+    ("POST", "/events/{event_id}/acknowledge"): "acknowledge_event",
+    ("GET", "/fleet"): "get_fleet_summary",
+    ("GET", "/stream"): "stream_fleet",
     ("GET", "/tokens"): "list_tokens",
     ("POST", "/tokens"): "create_api_token",
     ("DELETE", "/tokens/{token_id}"): "revoke_token",
@@ -61,7 +72,7 @@ def test_every_route_but_health_documents_bearer_auth(tmp_path):
     schema = create_app(Settings(data_dir=tmp_path)).openapi()
     for path, item in schema["paths"].items():
         for method, op in item.items():
-            if path.endswith("/health"):
+            if path.endswith("/health") or "/telemetry" in path:  # drifters sign their own
                 assert "security" not in op
             else:
                 assert op.get("security") == [{"HTTPBearer": []}], (method, path)

@@ -5,13 +5,22 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, Response, status
 from sqlalchemy import select
 
-from app.api.deps import DB, Planner, Viewer
+from app.api.deps import DB, Planner, Reader, Viewer
 from app.api.routes.policies import policy_url
-from app.api.schemas import DrifterIn, DrifterOut, DrifterPatch, Manifest, ManifestEntry
+from app.api.schemas import (
+    DeviceToken,
+    DrifterCreated,
+    DrifterIn,
+    DrifterOut,
+    DrifterPatch,
+    Manifest,
+    ManifestEntry,
+)
 from app.db.models import Drifter, Mission, PathChoice
-from app.services.errors import Conflict, NotFound
+from app.services.errors import Conflict, Forbidden, NotFound
 from app.services.manifest import manifest_policies
 from app.services.missions import get_mission
+from app.services.tokens import issue_device_token
 
 router = APIRouter(prefix="/drifters", tags=["drifters"])
 
@@ -49,8 +58,9 @@ def list_drifters(session: DB, _: Viewer) -> list[DrifterOut]:
     return [drifter_out(session, d) for d in drifters]
 
 
-@router.post("", response_model=DrifterOut, status_code=status.HTTP_201_CREATED)
-def register_drifter(body: DrifterIn, session: DB, _: Planner) -> DrifterOut:
+@router.post("", response_model=DrifterCreated, status_code=status.HTTP_201_CREATED)
+def register_drifter(body: DrifterIn, session: DB, _: Planner) -> DrifterCreated:
+    """Register a drifter; the answer carries its device secret, shown only this once."""
     if session.scalar(select(Drifter.id).where(Drifter.name == body.name)) is not None:
         raise Conflict(f"a drifter named {body.name!r} is registered already")
     mission = get_mission(session, body.mission_id)
@@ -59,9 +69,19 @@ def register_drifter(body: DrifterIn, session: DB, _: Planner) -> DrifterOut:
         mission_id=mission.id,
         path_choice_id=_choice_id(session, mission, body.path_choice),
     )
+    secret = issue_device_token(drifter)
     session.add(drifter)
     session.commit()
-    return drifter_out(session, drifter)
+    return DrifterCreated(**drifter_out(session, drifter).model_dump(), token=secret)
+
+
+@router.post("/{drifter_id}/token", response_model=DeviceToken)
+def rotate_drifter_token(drifter_id: int, session: DB, _: Planner) -> DeviceToken:
+    """Issue a new device secret; the previous one stops working at once."""
+    drifter = _drifter(session, drifter_id)
+    secret = issue_device_token(drifter)
+    session.commit()
+    return DeviceToken(token=secret)
 
 
 @router.get("/{drifter_id}", response_model=DrifterOut)
@@ -91,13 +111,15 @@ def delete_drifter(drifter_id: int, session: DB, _: Planner) -> Response:
 
 
 @router.get("/{drifter_id}/manifest", response_model=Manifest)
-def get_drifter_manifest(request: Request, drifter_id: int, session: DB, _: Viewer) -> Manifest:
+def get_drifter_manifest(request: Request, drifter_id: int, session: DB, who: Reader) -> Manifest:
     """For each tidal window of the drifter's mission, the policy for its path choice (URL,
     SHA-256, size), so the drifter can sync once and cycle policies through the day.
 
     That is the newest policy built from the current inputs; a solve of older inputs that
     finished later does not displace it. Until a window is re-solved after an edit, its newest
     older policy is listed."""
+    if not who.may_read_drifter(drifter_id):
+        raise Forbidden("a drifter may read only its own manifest")
     drifter = _drifter(session, drifter_id)
     mission = get_mission(session, drifter.mission_id)
     choice = session.get(PathChoice, drifter.path_choice_id)

@@ -8,11 +8,11 @@ from fastapi import APIRouter, Header, Request, Response, status
 from fastapi.responses import FileResponse
 from sqlalchemy import select
 
-from app.api.deps import DB, Viewer
+from app.api.deps import DB, Reader, Viewer
 from app.api.schemas import PolicyOut
 from app.db.models import PathChoice, Policy, TidalWindow
 from app.jobs.task import PREVIEW_LAYERS
-from app.services.errors import NotFound
+from app.services.errors import Forbidden, NotFound
 from app.services.missions import get_mission
 from app.store import CorruptBlob, sha256_hex
 
@@ -89,11 +89,18 @@ def download_policy(
     request: Request,
     policy_id: int,
     session: DB,
-    _: Viewer,
+    who: Reader,
     if_none_match: Annotated[str | None, Header()] = None,
 ) -> Response:
-    """The policy file. ``ETag`` is its SHA-256; ``Range: bytes=N-`` resumes a download."""
+    """The policy file. ``ETag`` is its SHA-256; ``Range: bytes=N-`` resumes a download.
+    Operators (viewer and above) may fetch any; a drifter only those of its manifest's mission
+    and path choice."""
     policy = _policy(session, policy_id)
+    if who.drifter is not None and (
+        (policy.mission_id, policy.path_choice_id)
+        != (who.drifter.mission_id, who.drifter.path_choice_id)
+    ):
+        raise Forbidden("a drifter may download only its own mission and path choice's policies")
     etag = f'"{policy.sha256}"'
     headers = {"ETag": etag, "Cache-Control": CACHE}
     if _etag_matches(if_none_match, etag):

@@ -1,0 +1,290 @@
+"""Telemetry: drifters post fixes (JSON, compact lines, NMEA, OsmAnd); operators read the fleet.
+
+Ingest answers per fix ``accepted | duplicate | rejected: reason`` once the fixes are
+committed. A database failure answers 503 with ``Retry-After`` and acknowledges nothing, so the
+drifter resends and nothing already acknowledged is lost.
+"""
+
+from __future__ import annotations
+
+import json
+from datetime import UTC, datetime
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, HTTPException, Query, Request, Response, status
+from fastapi.responses import JSONResponse, PlainTextResponse, StreamingResponse
+from sqlalchemy import select
+from sqlalchemy.exc import DBAPIError
+from sqlalchemy.orm import Session
+
+from app.api.deps import (
+    DB,
+    Planner,
+    RawBody,
+    Reader,
+    Viewer,
+    authenticate_device,
+    device_by_secret,
+)
+from app.core.track import (
+    drift_velocities,
+    mode_segments,
+    trajectory_netcdf,
+    velocities_csv,
+    velocities_geojson,
+)
+from app.db.models import Drifter, FleetEvent, utcnow
+from app.services.errors import Forbidden, NotFound
+from app.services.telemetry import drifter_fixes, fix_json, fleet_summary, store_fixes
+from app.telemetry import (
+    MalformedTelemetry,
+    decode_json_batch,
+    decode_lines,
+    decode_nmea,
+    decode_osmand,
+)
+
+router = APIRouter(tags=["telemetry"])
+
+RETRY_AFTER_S = "5"
+TEXT_FORMATS = ("lines", "nmea")
+
+
+def _unavailable(error: DBAPIError) -> JSONResponse:
+    return JSONResponse(
+        {"detail": "the database is unavailable; nothing was stored, resend later"},
+        status_code=status.HTTP_503_SERVICE_UNAVAILABLE,
+        headers={"Retry-After": RETRY_AFTER_S},
+    )
+
+
+def _ingest(
+    request: Request, session: Session, drifter: Drifter, items: list, protocol: str
+) -> dict[str, Any]:
+    now = datetime.now(UTC)
+    result = store_fixes(session, drifter, items, protocol=protocol, now=now)
+    session.commit()
+    state = request.app.state
+    if result.accepted:
+        state.deriver.mark(drifter.id)
+        for fix in result.accepted[-50:]:  # the live map needs the newest, not a backlog
+            state.broker.publish("fix", {"drifter_id": drifter.id, "drifter": drifter.name,
+                                         **fix_json(fix)})  # fmt: skip
+    return {**result.counts(), "results": result.results}
+
+
+def _format(request: Request, declared: str | None, body: bytes) -> str:
+    if declared:
+        return declared
+    content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if content_type in ("application/json", ""):
+        return "json"
+    if content_type == "text/plain":
+        return "nmea" if body.lstrip()[:1] == b"$" else "lines"
+    raise MalformedTelemetry(
+        f"content type {content_type!r} is not a telemetry format; send application/json or "
+        "text/plain, or name it with ?format=json|lines|nmea"
+    )
+
+
+def _text_reply(reply: dict[str, Any]) -> PlainTextResponse:
+    """Compact answer for modems: ``OK <accepted> <duplicate> <rejected>``, then one line
+    ``<index> <reason>`` per rejected item."""
+    lines = [f"OK {reply['accepted']} {reply['duplicate']} {reply['rejected']}"]
+    lines += [f"{r['index']} {r['reason']}" for r in reply["results"] if r["status"] == "rejected"]
+    return PlainTextResponse("\n".join(lines) + "\n")
+
+
+@router.post(
+    "/telemetry",
+    responses={
+        200: {"description": "Per-fix results (JSON, or text for text formats)."},
+        503: {"description": "Database unavailable: nothing stored, resend (Retry-After)."},
+    },
+)
+def post_telemetry(
+    request: Request,
+    session: DB,
+    body: RawBody,
+    format: Annotated[Literal["json", "lines", "nmea"] | None, Query()] = None,
+    mode: Annotated[Literal["drift", "actuate"] | None, Query()] = None,
+) -> Response:
+    """Fixes of the authenticated drifter (bearer device secret or HMAC signature), as a
+    JSON batch, compact lines or NMEA 0183 (``docs/telemetry-protocol.md``)."""
+    try:
+        drifter = authenticate_device(session, request, body)
+        kind = _format(request, format, body)
+        now = datetime.now(UTC)
+        if kind == "json":
+            items = decode_json_batch(body, now=now)
+        elif kind == "lines":
+            items = decode_lines(body, now=now)
+        else:
+            items = decode_nmea(body, now=now, mode=mode)
+        reply = _ingest(request, session, drifter, items, kind)
+    except DBAPIError as error:
+        return _unavailable(error)
+    return _text_reply(reply) if kind in TEXT_FORMATS else JSONResponse(reply)
+
+
+def _osmand(request: Request, session: Session, body: bytes) -> Response:
+    try:
+        device_id, items = decode_osmand(dict(request.query_params), body or None,
+                                         now=datetime.now(UTC))  # fmt: skip
+        if request.headers.get("authorization"):
+            drifter = authenticate_device(session, request, body)
+            if device_id != drifter.name:
+                raise Forbidden(f"device id {device_id!r} is not this drifter ({drifter.name!r})")
+        else:
+            drifter = device_by_secret(session, device_id)
+            if drifter is None:
+                raise HTTPException(
+                    status.HTTP_401_UNAUTHORIZED,
+                    "unknown device id: set the client's device identifier to the drifter's secret",
+                )
+        reply = _ingest(request, session, drifter, items, "osmand")
+    except DBAPIError as error:
+        return _unavailable(error)
+    return JSONResponse(reply)
+
+
+@router.get("/telemetry/osmand")
+def osmand_query(request: Request, session: DB) -> Response:
+    """The OsmAnd / Traccar Client protocol (query form). The device id is the drifter's
+    secret (clients that can send headers may use a bearer secret and the drifter's name)."""
+    return _osmand(request, session, b"")
+
+
+@router.post("/telemetry/osmand")
+def osmand_post(request: Request, session: DB, body: RawBody) -> Response:
+    """The OsmAnd / Traccar Client protocol (query, form or JSON body)."""
+    return _osmand(request, session, body)
+
+
+# -- reading ----------------------------------------------------------------------------
+
+
+def _readable_drifter(session: Session, who, drifter_id: int) -> Drifter:
+    if not who.may_read_drifter(drifter_id):
+        raise Forbidden("a drifter may read only its own telemetry")
+    drifter = session.get(Drifter, drifter_id)
+    if drifter is None:
+        raise NotFound(f"no drifter with id {drifter_id}")
+    return drifter
+
+
+@router.get("/drifters/{drifter_id}/fixes")
+def list_drifter_fixes(
+    drifter_id: int,
+    session: DB,
+    who: Reader,
+    since: datetime | None = None,
+    limit: int = Query(10_000, ge=1, le=100_000),
+) -> list[dict[str, Any]]:
+    """Stored fixes in fix-time order (``since``: fixes at or after that time)."""
+    _readable_drifter(session, who, drifter_id)
+    fixes = drifter_fixes(session, drifter_id)
+    if since is not None:
+        since = since if since.utcoffset() is not None else since.replace(tzinfo=UTC)
+        fixes = [f for f in fixes if f.t >= since]
+    return [fix_json(f) for f in fixes[:limit]]
+
+
+@router.get("/drifters/{drifter_id}/segments")
+def list_drifter_segments(drifter_id: int, session: DB, who: Reader) -> list[dict[str, Any]]:
+    """Controller-mode segments in time order."""
+    _readable_drifter(session, who, drifter_id)
+    return [
+        {"mode": s.mode, "start": s.start.isoformat(), "end": s.end.isoformat(),
+         "fixes": len(s.fixes)}
+        for s in mode_segments(drifter_fixes(session, drifter_id))
+    ]  # fmt: skip
+
+
+@router.get(
+    "/drifters/{drifter_id}/velocities.{extension}",
+    response_class=Response,
+    responses={
+        200: {"content": {"text/csv": {}, "application/geo+json": {}, "application/x-netcdf": {}}}
+    },
+)
+def export_drift_velocities(
+    drifter_id: int, extension: Literal["csv", "geojson", "nc"], session: DB, who: Reader
+) -> Response:
+    """Drift-only current estimates (2-element moving average, finite differences inside
+    drift segments) as CSV, GeoJSON or a CF-1.6 trajectory NetCDF for assimilation."""
+    drifter = _readable_drifter(session, who, drifter_id)
+    fixes = drifter_fixes(session, drifter_id)
+    velocities = drift_velocities(fixes) if fixes else None
+    if extension == "nc":
+        if not fixes:
+            raise NotFound(f"drifter {drifter.name!r} has no fixes yet")
+        data = trajectory_netcdf(drifter.name, fixes, velocities)
+        return Response(data, media_type="application/x-netcdf")
+    if velocities is None:
+        raise NotFound(f"drifter {drifter.name!r} has no fixes yet")
+    if extension == "csv":
+        return Response(velocities_csv(velocities), media_type="text/csv")
+    return Response(json.dumps(velocities_geojson(velocities)), media_type="application/geo+json")
+
+
+@router.get("/events")
+def list_events(
+    session: DB,
+    _: Viewer,
+    drifter_id: int | None = None,
+    kind: str | None = Query(None, max_length=32),
+    open_only: bool = Query(False, alias="open"),
+    limit: int = Query(1000, ge=1, le=10_000),
+) -> list[dict[str, Any]]:
+    """Fleet events, newest first; ``open=true``: not acknowledged yet."""
+    query = select(FleetEvent).order_by(FleetEvent.t.desc(), FleetEvent.id.desc()).limit(limit)
+    if drifter_id is not None:
+        query = query.where(FleetEvent.drifter_id == drifter_id)
+    if kind is not None:
+        query = query.where(FleetEvent.kind == kind)
+    if open_only:
+        query = query.where(FleetEvent.acknowledged_at.is_(None))
+    return [_event_json(e) for e in session.scalars(query)]
+
+
+def _event_json(event: FleetEvent) -> dict[str, Any]:
+    return {
+        "id": event.id,
+        "drifter_id": event.drifter_id,
+        "kind": event.kind,
+        "t": event.t.isoformat(),
+        "detail": event.detail,
+        "acknowledged_at": event.acknowledged_at and event.acknowledged_at.isoformat(),
+        "acknowledged_by": event.acknowledged_by,
+    }
+
+
+@router.post("/events/{event_id}/acknowledge")
+def acknowledge_event(event_id: int, session: DB, token: Planner) -> dict[str, Any]:
+    """Mark an event as seen to (it stays in the record)."""
+    event = session.get(FleetEvent, event_id)
+    if event is None:
+        raise NotFound(f"no event with id {event_id}")
+    if event.acknowledged_at is None:
+        event.acknowledged_at, event.acknowledged_by = utcnow(), token.name
+        session.commit()
+    return _event_json(event)
+
+
+@router.get("/fleet")
+def get_fleet_summary(
+    session: DB, _: Viewer, mission_id: int | None = None
+) -> list[dict[str, Any]]:
+    """Per drifter: last fix, mode, battery, path choice, branch reached, open alerts."""
+    return fleet_summary(session, mission_id)
+
+
+@router.get("/stream", response_class=StreamingResponse)
+def stream_fleet(request: Request, _: Viewer) -> StreamingResponse:
+    """Server-sent events: ``fix`` (each accepted fix) and ``event`` (each new fleet event)."""
+    return StreamingResponse(
+        request.app.state.broker.stream(),
+        media_type="text/event-stream",
+        headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"},
+    )

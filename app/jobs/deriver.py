@@ -1,0 +1,100 @@
+"""Background derivation of fleet events from stored fixes.
+
+Ingest only stores fixes and marks the drifter; this thread recomputes the marked drifters'
+events from all their fixes (so the answer depends on the set of fixes, not on when they
+arrived), at most once per ``interval_s`` per drifter, and re-checks every drifter for
+staleness every ``stale_check_s``.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from datetime import UTC, datetime
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.db.models import Drifter
+from app.services.telemetry import derive_events, detail_json
+from app.store import BlobStore
+
+__all__ = ["EventDeriver"]
+
+log = logging.getLogger(__name__)
+
+
+class EventDeriver:
+    def __init__(
+        self,
+        sessions: sessionmaker[Session],
+        store: BlobStore,
+        *,
+        interval_s: float,
+        stale_after_s: float,
+        publish: Callable[[str, dict[str, Any]], None],
+    ) -> None:
+        self.sessions = sessions
+        self.store = store
+        self.interval_s = interval_s
+        self.stale_after_s = stale_after_s
+        self.publish = publish
+        self._dirty: set[int] = set()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._wake = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._last_sweep = 0.0
+
+    def mark(self, drifter_id: int) -> None:
+        with self._lock:
+            self._dirty.add(drifter_id)
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._loop, name="driftnav-events", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout=30)
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.run_once()
+            except Exception:  # keep deriving; logged with its traceback
+                log.exception("event derivation failed")
+            self._wake.wait(self.interval_s)
+
+    def run_once(self, *, sweep: bool | None = None) -> None:
+        """Derive the marked drifters' events (and all drifters' on a staleness sweep)."""
+        now_clock = time.monotonic()
+        if sweep is None:
+            sweep = now_clock - self._last_sweep >= max(self.stale_after_s / 10, self.interval_s)
+        with self._lock:
+            dirty, self._dirty = self._dirty, set()
+        with self.sessions() as s:
+            if sweep:
+                self._last_sweep = now_clock
+                dirty |= set(s.scalars(select(Drifter.id)))
+        for drifter_id in sorted(dirty):
+            with self.sessions.begin() as s:
+                drifter = s.get(Drifter, drifter_id)
+                if drifter is None:
+                    continue
+                added = derive_events(
+                    s, drifter, self.store, now=datetime.now(UTC),
+                    stale_after_s=self.stale_after_s,
+                )  # fmt: skip
+                name = drifter.name
+            for event in added:  # published once committed
+                self.publish(
+                    "event",
+                    {"drifter_id": drifter_id, "drifter": name, "kind": event.kind,
+                     "t": event.t.isoformat(), "detail": detail_json(event.detail)},
+                )  # fmt: skip

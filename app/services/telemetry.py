@@ -1,0 +1,319 @@
+"""Telemetry use cases: store decoded fixes exactly once, derive events, summarise the fleet.
+
+Storage is idempotent: a fix is keyed by ``(drifter, t, seq_key)`` and inserted with
+``ON CONFLICT DO NOTHING``, so a batch resent after a GSM drop changes nothing and reports its
+fixes as duplicates. The request's transaction commits before anything is acknowledged, so an
+acknowledged fix is never lost and a failed request stores nothing.
+
+Derived data (segments, velocities, events) are pure functions of a drifter's stored fixes
+(:mod:`app.core.track`), recomputed from all of them, so late or repeated batches give the same
+answer as timely ones.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from datetime import datetime
+from functools import lru_cache
+from typing import Any
+
+import shapely
+from sqlalchemy import Select, delete, func, select
+from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy.orm import Session
+
+from app.core.fixes import Fix, Rejected
+from app.core.geometry import parse_regions
+from app.core.onboard import OnboardPolicy
+from app.core.track import Event, actuated_fraction, detect_events
+from app.db.models import Drifter, FleetEvent, Mission, PathChoice, Policy, TelemetryFix
+from app.services.errors import NotFound
+from app.services.manifest import manifest_policies
+from app.store import BlobStore
+
+__all__ = [
+    "INSERT_CHUNK",
+    "IngestResult",
+    "branch_regions",
+    "derive_events",
+    "detail_json",
+    "drifter_fixes",
+    "fix_json",
+    "fleet_summary",
+    "store_fixes",
+]
+
+INSERT_CHUNK = 500
+"""Rows per INSERT: keeps a 10,000-fix request under SQLite's bound-parameter limit."""
+
+NO_SEQ = -1
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    """Per input item ``accepted | duplicate | rejected`` (with the reason), and the counts."""
+
+    results: list[dict[str, Any]]
+    accepted: list[Fix]
+
+    def counts(self) -> dict[str, int]:
+        out = {"accepted": 0, "duplicate": 0, "rejected": 0}
+        for r in self.results:
+            out[r["status"]] += 1
+        return out
+
+
+def _row(drifter_id: int, fix: Fix, protocol: str, now: datetime) -> dict[str, Any]:
+    return {
+        "drifter_id": drifter_id,
+        "t": fix.t,
+        "seq_key": NO_SEQ if fix.seq is None else fix.seq,
+        "lat": fix.lat,
+        "lon": fix.lon,
+        "mode": fix.mode,
+        "policy_sha": fix.policy_sha,
+        "battery_v": fix.battery_v,
+        "hdop": fix.hdop,
+        "sats": fix.sats,
+        "protocol": protocol,
+        "received_at": now,
+    }
+
+
+def _insert(session: Session):
+    dialect = session.get_bind().dialect.name
+    return {"postgresql": postgresql.insert, "sqlite": sqlite.insert}[dialect](TelemetryFix)
+
+
+def store_fixes(
+    session: Session,
+    drifter: Drifter,
+    items: Sequence[Fix | Rejected],
+    *,
+    protocol: str,
+    now: datetime,
+) -> IngestResult:
+    """Insert the fixes not stored yet; the caller commits, then acknowledges."""
+    keyed: dict[tuple[datetime, int], int] = {}  # key → index of its first item
+    results: list[dict[str, Any]] = []
+    for index, item in enumerate(items):
+        if isinstance(item, Rejected):
+            results.append({"index": index, "status": "rejected", "reason": item.reason})
+            continue
+        key = (item.t, NO_SEQ if item.seq is None else item.seq)
+        results.append({"index": index, "status": "duplicate"})
+        keyed.setdefault(key, index)
+    fresh: set[tuple[datetime, int]] = set()
+    keys = list(keyed)
+    for start in range(0, len(keys), INSERT_CHUNK):
+        chunk = keys[start : start + INSERT_CHUNK]
+        rows = [_row(drifter.id, items[keyed[k]], protocol, now) for k in chunk]
+        statement = (
+            _insert(session)
+            .values(rows)
+            .on_conflict_do_nothing(index_elements=["drifter_id", "t", "seq_key"])
+            .returning(TelemetryFix.t, TelemetryFix.seq_key)
+        )
+        fresh.update((t, seq) for t, seq in session.execute(statement))
+    accepted = []
+    for key in fresh:
+        index = keyed[key]
+        results[index]["status"] = "accepted"
+        accepted.append(items[index])
+    accepted.sort(key=lambda f: (f.t, NO_SEQ if f.seq is None else f.seq))
+    return IngestResult(results, accepted)
+
+
+def _as_fix(row: TelemetryFix) -> Fix:
+    return Fix(
+        t=row.t,
+        lat=row.lat,
+        lon=row.lon,
+        mode=row.mode,
+        seq=None if row.seq_key == NO_SEQ else row.seq_key,
+        policy_sha=row.policy_sha,
+        battery_v=row.battery_v,
+        hdop=row.hdop,
+        sats=row.sats,
+    )
+
+
+def fixes_query(drifter_id: int) -> Select:
+    return (
+        select(TelemetryFix)
+        .where(TelemetryFix.drifter_id == drifter_id)
+        .order_by(TelemetryFix.t, TelemetryFix.seq_key)
+    )
+
+
+def drifter_fixes(session: Session, drifter_id: int) -> list[Fix]:
+    """All stored fixes of a drifter in fix-time order."""
+    return [_as_fix(row) for row in session.scalars(fixes_query(drifter_id))]
+
+
+# -- regions the fleet is judged by -----------------------------------------------------
+
+
+def _union(regions: dict[str, Any], labels: Iterable[str]):
+    pieces = [regions[label] for label in labels if label in regions]
+    return shapely.union_all(pieces) if pieces else None
+
+
+def branch_regions(mission: Mission) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(branch, wrong)`` per path-choice name, lon/lat polygons (or None).
+
+    A choice's *branch* is its centre regions that are not a centre of every choice (the lane
+    down its own branch); its *wrong* area is its shore regions that are not shore for every
+    choice (the barriers and lanes of the branch not taken).
+    """
+    collection = {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "properties": r.properties, "geometry": r.geometry}
+            for r in mission.regions
+        ],
+    }
+    regions = parse_regions(collection) if mission.regions else {}
+    choices = mission.path_choices
+    shared_center = set.intersection(*(set(c.center) for c in choices)) if choices else set()
+    shared_shore = set.intersection(*(set(c.shore) for c in choices)) if choices else set()
+    branch = {c.name: _union(regions, set(c.center) - shared_center) for c in choices}
+    wrong = {c.name: _union(regions, set(c.shore) - shared_shore) for c in choices}
+    return branch, wrong
+
+
+@lru_cache(maxsize=256)
+def _onboard(data: bytes) -> OnboardPolicy:
+    return OnboardPolicy.decode(data)
+
+
+# -- events -----------------------------------------------------------------------------
+
+
+def derive_events(
+    session: Session, drifter: Drifter, store: BlobStore, *, now: datetime, stale_after_s: float
+) -> list[Event]:
+    """Recompute the drifter's events from all its fixes and bring the stored set in line:
+    new events are added, events no longer raised are removed, acknowledgements are kept.
+    Returns the events added."""
+    fixes = drifter_fixes(session, drifter.id)
+    mission = session.get(Mission, drifter.mission_id)
+    choice = session.get(PathChoice, drifter.path_choice_id)
+    served = manifest_policies(session, mission, choice)
+    policies = [_onboard(store.get("policies", p.sha256)) for _, p in served.values()]
+    events: list[Event] = []
+    if fixes and policies:
+        _, wrong = branch_regions(mission)
+        events = detect_events(
+            fixes,
+            policies=policies,
+            wrong_branch=wrong.get(choice.name),
+            served_sha={name: p.sha256 for name, (_, p) in served.items()},
+            now=now,
+            stale_after_s=stale_after_s,
+        )
+    wanted = {(e.kind, e.t): e for e in events}
+    stored = {
+        (row.kind, row.t): row
+        for row in session.scalars(select(FleetEvent).where(FleetEvent.drifter_id == drifter.id))
+    }
+    gone = [row.id for key, row in stored.items() if key not in wanted]
+    if gone:
+        session.execute(delete(FleetEvent).where(FleetEvent.id.in_(gone)))
+    added = [event for key, event in wanted.items() if key not in stored]
+    for event in added:
+        session.add(
+            FleetEvent(
+                drifter_id=drifter.id, kind=event.kind, t=event.t,
+                detail=detail_json(event.detail), created_at=now,
+            )
+        )  # fmt: skip
+    return added
+
+
+def detail_json(detail: dict[str, Any]) -> dict[str, Any]:
+    """An event's detail as JSON values (no NaN, times as ISO 8601)."""
+    out = {}
+    for key, value in detail.items():
+        if isinstance(value, float) and value != value:  # NaN
+            value = None
+        elif isinstance(value, datetime):
+            value = value.isoformat()
+        out[key] = value
+    return out
+
+
+# -- fleet summary ----------------------------------------------------------------------
+
+
+def fleet_summary(session: Session, mission_id: int | None) -> list[dict[str, Any]]:
+    """Per drifter: last fix (by fix time), mode, battery, path choice, branch reached (the
+    path choice whose own branch holds its latest fix there), time actuated, open alerts."""
+    query = select(Drifter).order_by(Drifter.id)
+    if mission_id is not None:
+        if session.get(Mission, mission_id) is None:
+            raise NotFound(f"no mission with id {mission_id}")
+        query = query.where(Drifter.mission_id == mission_id)
+    branches: dict[int, dict[str, Any]] = {}
+    out = []
+    for drifter in session.scalars(query):
+        if drifter.mission_id not in branches:
+            branches[drifter.mission_id] = branch_regions(session.get(Mission, drifter.mission_id))[
+                0
+            ]
+        fixes = drifter_fixes(session, drifter.id)
+        last = fixes[-1] if fixes else None
+        reached = None
+        for fix in reversed(fixes):
+            point = shapely.Point(fix.lon, fix.lat)
+            hits = [
+                name
+                for name, area in branches[drifter.mission_id].items()
+                if area is not None and area.covers(point)
+            ]
+            if hits:
+                reached = hits[0]
+                break
+        alerts = session.execute(
+            select(FleetEvent.kind, func.count())
+            .where(FleetEvent.drifter_id == drifter.id, FleetEvent.acknowledged_at.is_(None))
+            .group_by(FleetEvent.kind)
+        ).all()
+        out.append(
+            {
+                "drifter_id": drifter.id,
+                "name": drifter.name,
+                "mission_id": drifter.mission_id,
+                "path_choice": session.get(PathChoice, drifter.path_choice_id).name,
+                "fixes": len(fixes),
+                "last_fix": None if last is None else fix_json(last),
+                "mode": None if last is None else last.mode,
+                "battery_v": None if last is None else last.battery_v,
+                "branch_reached": reached,
+                "actuated_fraction": actuated_fraction(fixes),
+                "alerts": dict(sorted(alerts)),
+            }
+        )
+    return out
+
+
+def fix_json(fix: Fix) -> dict[str, Any]:
+    return {
+        "t": fix.t.isoformat(),
+        "lat": fix.lat,
+        "lon": fix.lon,
+        "mode": fix.mode,
+        "seq": fix.seq,
+        "policy_sha": fix.policy_sha,
+        "battery_v": fix.battery_v,
+        "hdop": fix.hdop,
+        "sats": fix.sats,
+    }
+
+
+def policy_of(session: Session, policy_id: int) -> Policy:
+    policy = session.get(Policy, policy_id)
+    if policy is None:
+        raise NotFound(f"no policy with id {policy_id}")
+    return policy
