@@ -45,7 +45,7 @@ __all__ = [
 ]
 
 INSERT_CHUNK = 500
-"""Rows per INSERT: keeps a 10,000-fix request under SQLite's bound-parameter limit."""
+"""Rows per executed INSERT batch: bounds each statement's bound parameters (SQLite's limit)."""
 
 NO_SEQ = -1
 
@@ -82,8 +82,9 @@ def _row(drifter_id: int, fix: Fix, protocol: str, now: datetime) -> dict[str, A
 
 
 def _insert(session: Session):
+    """The dialect's ``insert`` construct, which has ``on_conflict_do_nothing``."""
     dialect = session.get_bind().dialect.name
-    return {"postgresql": postgresql.insert, "sqlite": sqlite.insert}[dialect](TelemetryFix)
+    return {"postgresql": postgresql.insert, "sqlite": sqlite.insert}[dialect]
 
 
 def store_fixes(
@@ -106,16 +107,18 @@ def store_fixes(
         keyed.setdefault(key, index)
     fresh: set[tuple[datetime, int]] = set()
     keys = list(keyed)
+    table = TelemetryFix.__table__
+    # One statement, compiled once and cached, executed with many parameter sets: a
+    # multi-row .values(rows) would be compiled anew for every request (seconds for 10,000).
+    statement = (
+        _insert(session)(table)
+        .on_conflict_do_nothing(index_elements=["drifter_id", "t", "seq_key"])
+        .returning(table.c.t, table.c.seq_key)
+    )
     for start in range(0, len(keys), INSERT_CHUNK):
         chunk = keys[start : start + INSERT_CHUNK]
         rows = [_row(drifter.id, items[keyed[k]], protocol, now) for k in chunk]
-        statement = (
-            _insert(session)
-            .values(rows)
-            .on_conflict_do_nothing(index_elements=["drifter_id", "t", "seq_key"])
-            .returning(TelemetryFix.t, TelemetryFix.seq_key)
-        )
-        fresh.update((t, seq) for t, seq in session.execute(statement))
+        fresh.update((t, seq) for t, seq in session.execute(statement, rows))
     accepted = []
     for key in fresh:
         index = keyed[key]

@@ -43,6 +43,7 @@ from app.telemetry import (
     decode_nmea,
     decode_osmand,
 )
+from app.telemetry.protocols.common import text_lines
 
 router = APIRouter(tags=["telemetry"])
 
@@ -80,7 +81,9 @@ def _format(request: Request, declared: str | None, body: bytes) -> str:
     if content_type in ("application/json", ""):
         return "json"
     if content_type == "text/plain":
-        return "nmea" if body.lstrip()[:1] == b"$" else "lines"
+        # By the first line carrying data: a GPS log may open with comments or AIS (!) lines.
+        first = next(text_lines(body, "text/plain"), None)
+        return "nmea" if first is not None and first[1][:1] in ("$", "!") else "lines"
     raise MalformedTelemetry(
         f"content type {content_type!r} is not a telemetry format; send application/json or "
         "text/plain, or name it with ?format=json|lines|nmea"
