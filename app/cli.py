@@ -3,7 +3,8 @@
 ``driftnav serve`` runs the web service, ``driftnav db upgrade`` migrates its database,
 ``driftnav token create`` makes an operator token; ``driftnav simulate`` rolls a fleet out on a
 scenario, ``driftnav policy build`` writes its policy files, ``driftnav policy inspect`` prints a
-file's header, ``driftnav demo`` solves the analytic reachability cases.
+file's header, ``driftnav demo`` solves the analytic reachability cases; ``driftnav emulate``
+drives emulated drifters against a running server.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import argparse
 import dataclasses
 import datetime as dt
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -180,6 +182,42 @@ def _policy_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _emulate(args: argparse.Namespace) -> int:
+    """Drive emulated drifters against a running server over REST; print what happened."""
+    from app.emulator import EmulatorError, EmulatorOptions, emulate
+
+    try:
+        if args.assign:
+            assignments = {}
+            for item in args.assign:
+                name, _, count = item.partition("=")
+                if not name or not count.isdigit():
+                    raise EmulatorError(f"--assign takes NAME=COUNT, got {item!r}")
+                assignments[name] = int(count)
+        elif 0 <= args.side_branch <= args.drifters:
+            assignments = {"main": args.drifters - args.side_branch, "side": args.side_branch}
+        else:
+            raise EmulatorError("--side-branch must be between 0 and --drifters")
+        if not args.token:
+            raise EmulatorError(
+                "pass an operator token (planner role) with --token or DRIFTNAV_TOKEN"
+            )
+        start = dt.datetime.fromisoformat(args.start) if args.start else None
+        options = EmulatorOptions(
+            url=args.url, token=args.token, mission=args.mission, assignments=assignments,
+            speedup=args.speedup, fix_interval=args.fix_interval, seed=args.seed,
+            duration=args.duration, prefix=args.prefix, start=start,
+            disturbance=args.disturbance, post_interval=args.post_interval,
+            sync_interval=args.sync_interval, flush_timeout=args.flush_timeout,
+        )  # fmt: skip
+        report = emulate(options)
+    except (EmulatorError, ValueError) as error:
+        print(f"driftnav: {error}", file=sys.stderr)
+        return 2
+    print(json.dumps(report.summary(), indent=2) if args.json else report.text())
+    return 0 if report.complete else 1
+
+
 def _service_settings(args: argparse.Namespace):
     from app.settings import Settings
 
@@ -296,6 +334,46 @@ def main(argv: list[str] | None = None) -> int:
     inspect = policy.add_parser("inspect", help="print a policy file's header")
     inspect.add_argument("file")
     inspect.set_defaults(run=_policy_inspect)
+
+    emu = commands.add_parser(
+        "emulate", help="emulated drifters against a running server (REST, DN1 telemetry)"
+    )
+    emu.add_argument("--url", default="http://127.0.0.1:8000", help="the server")
+    emu.add_argument(
+        "--token",
+        default=os.environ.get("DRIFTNAV_TOKEN"),
+        help="operator token with the planner role (default $DRIFTNAV_TOKEN)",
+    )
+    emu.add_argument("--mission", default="demo", help="mission name or id (default demo)")
+    emu.add_argument("--drifters", type=int, default=30)
+    emu.add_argument(
+        "--side-branch", type=int, default=10, help="drifters on path choice 'side', rest 'main'"
+    )
+    emu.add_argument(
+        "--assign", action="append", metavar="NAME=COUNT",
+        help="drifters per path choice, repeatable (instead of --drifters/--side-branch)",
+    )  # fmt: skip
+    emu.add_argument("--speedup", type=float, default=10.0, help="emulated s per wall s")
+    emu.add_argument("--fix-interval", type=float, default=2.0, help="emulated s between fixes")
+    emu.add_argument("--seed", type=int, default=0)
+    emu.add_argument(
+        "--duration", type=float, default=7200.0, help="longest run, emulated s (default 7200)"
+    )
+    emu.add_argument("--prefix", default="emu-", help="drifter names: PREFIX001, PREFIX002, …")
+    emu.add_argument(
+        "--start", help="emulated start, ISO 8601 with offset (default: the latest that keeps "
+        "fix times in the past)",
+    )  # fmt: skip
+    emu.add_argument("--disturbance", default="constant", choices=("constant", "gusty", "worst"))
+    emu.add_argument("--post-interval", type=float, default=1.0, help="wall s between posts")
+    emu.add_argument(
+        "--sync-interval", type=float, default=1800.0, help="emulated s between policy re-syncs"
+    )
+    emu.add_argument(
+        "--flush-timeout", type=float, default=120.0, help="wall s to drain outboxes at the end"
+    )
+    emu.add_argument("--json", action="store_true", help="print the summary as JSON")
+    emu.set_defaults(run=_emulate)
 
     serve = commands.add_parser("serve", help="run the web service (migrates the database)")
     serve.add_argument("--host", help="bind address (DRIFTNAV_HOST, default 127.0.0.1)")

@@ -17,7 +17,7 @@ reached is the last branch region it was in.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,7 +29,16 @@ from app.core.grid import Grid
 from app.core.onboard import Controller, Mode, OnboardPolicy
 from app.core.policyfile import decode
 
-__all__ = ["DISTURBANCES", "FleetConfig", "FleetResult", "simulate_fleet"]
+__all__ = [
+    "DISTURBANCES",
+    "FleetConfig",
+    "FleetResult",
+    "disturbance",
+    "in_mask",
+    "interleave_paths",
+    "rk4_step",
+    "simulate_fleet",
+]
 
 DISTURBANCES = ("constant", "gusty", "worst")
 """``constant``: a random direction and magnitude in ``[b̄/2, b̄]`` per drifter; ``gusty``:
@@ -259,6 +268,48 @@ def simulate_fleet(
         branch=branch,
         motors_off_fraction=off,
     )
+
+
+# Pieces of the rollout for callers that step drifters themselves, one fix at a time, with
+# their own clock and controllers (the drifter emulator, app/emulator): the same dynamics,
+# disturbance, launch order and cell tests as simulate_fleet.
+
+
+def interleave_paths(assignments: Mapping[str, int]) -> list[str]:
+    """Path choice per launch slot, each choice's drifters spread evenly along the line
+    (the order :func:`simulate_fleet` launches them in)."""
+    return _interleave(assignments)
+
+
+def disturbance(
+    config: FleetConfig, grid: Grid, hazard: np.ndarray, n: int, rng: np.random.Generator
+) -> Callable[[np.ndarray, float], np.ndarray]:
+    """The wind of ``config.disturbance`` for ``n`` drifters: ``b(pos, t)``, shape (n, 2), m/s,
+    ``|b| ≤ b̄``; ``pos`` has shape (n, 2) in metres and ``t`` is in seconds, non-decreasing.
+    Draws its random directions from ``rng``."""
+    return _Disturbance(config, grid, hazard, rng, n)
+
+
+def rk4_step(
+    grid: Grid,
+    u: np.ndarray,
+    v: np.ndarray,
+    pos: np.ndarray,
+    thrust: np.ndarray,
+    wind: Callable[[np.ndarray, float], np.ndarray],
+    t: float,
+    dt: float,
+) -> np.ndarray:
+    """Positions, shape (n, 2) in metres, after one RK4 step of ``ẋ = w(x) + a + b`` of
+    ``dt`` seconds from time ``t``; ``thrust`` (n, 2) m/s is held over the step, and a
+    position off the grid becomes NaN."""
+    return _rk4(grid, u, v, pos, thrust, wind, t, dt)
+
+
+def in_mask(grid: Grid, mask: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """Whether the cell nearest each position (n, 2), metres, is set in ``mask`` (ny, nx);
+    False off the grid and for NaN positions."""
+    return _lookup(mask, _cells(grid, pos))
 
 
 def _interleave(assignments: Mapping[str, int]) -> list[str]:

@@ -1,0 +1,342 @@
+"""End to end: the drifter emulator's fleet against a real ``driftnav serve --local-admin``.
+
+A uvicorn subprocess on SQLite (temporary data directory, free loopback port) seeds and solves
+the demo; the emulator drives 30 drifters (10 on the side branch) through the fork over REST.
+The fleet summary must then show the split as assigned, no beaching, and exactly the fixes
+the server acknowledged. A second run loses the server in the middle (killed, restarted on
+the same data) and must still get every fix stored exactly once.
+
+The emulated run is deterministic (seeded, fixed start time of day), so what the server
+derives from it is too. The first tests check the emulator's own rules without a server.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from app.cli import main
+from app.core.grid import Grid
+from app.core.scenarios import DEMO
+from app.core.simulate import FleetConfig, disturbance, in_mask, rk4_step
+from app.core.spec import scenario_spec
+from app.emulator import EmulatorError, EmulatorOptions, emulate, latest_start
+from app.emulator.client import parse_reply
+from app.emulator.fleet import launch_line, mission_from_api, upstream_launch
+
+ROOT = Path(__file__).resolve().parents[2]
+API = "/api/v1"
+QUIET = {"DRIFTNAV_DATABASE_URL", "DRIFTNAV_DASK_SCHEDULER", "DRIFTNAV_PORT", "DRIFTNAV_HOST"}
+
+
+# -- the emulator's rules, no server ------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def demo_spec():
+    spec = scenario_spec(DEMO)
+    regions = spec["mission"]["regions"]
+    return spec["mission"], regions, spec["choices"], spec["windows"]
+
+
+@pytest.mark.parametrize("speedup", [0.5, 1.0, 10.0, 300.0])
+def test_the_emulated_clock_never_runs_ahead_of_the_wall_clock(speedup):
+    now, duration = 1.7e9, 5400.0
+    start = latest_start(now, duration, speedup)
+    for wall in (0.0, 1.0, duration / speedup / 2, duration / speedup):
+        emulated = start + speedup * wall  # at most `duration` emulated seconds in
+        assert emulated <= now + wall + 1e-6
+    if speedup >= 1:  # as late as allowed: a full run's last fix is the wall clock then
+        assert start + duration == pytest.approx(now + duration / speedup)
+    else:  # emulated time runs slower: start now
+        assert start == now
+
+
+def test_a_flow_file_window_is_refused_naming_it(demo_spec):
+    mission, regions, choices, windows = demo_spec
+    filed = [{**windows[0], "flow": {"kind": "file", "format": "csv", "sha256": "ab" * 32}}]
+    with pytest.raises(EmulatorError, match=r"'ebb'.*synthetic currents only"):
+        mission_from_api(mission, regions, choices, filed)
+    phased = [{**windows[0], "validity": {"kind": "tidal_phase", "start": 0.0, "end": 90.0}}]
+    with pytest.raises(EmulatorError, match="UTC time of day"):
+        mission_from_api(mission, regions, choices, phased)
+
+
+def test_launch_lines_scenario_and_upstream(demo_spec):
+    mission = mission_from_api(*demo_spec)
+    window = mission.windows[0]
+    line, source = launch_line(mission, window)
+    assert source == "scenario"
+    (xa, ya), (xb, yb) = line
+    assert (xb - xa, yb - ya) == pytest.approx((120.0, 0.0), abs=0.5)  # DEMO: 120 m across
+    # The upstream line of the same river: across the northern (inflow) edge, 5 % of the
+    # 1550 m reach inside it, over the middle half of the 180 m channel less its bank bands.
+    (ua, va), (ub, vb) = upstream_launch(mission, window)
+    north = mission.reach[3]
+    assert va == vb and north - va == pytest.approx(0.05 * 1550.0, abs=mission.grid.dy)
+    centre = float(mission.grid.from_lonlat(-121.52, 38.24)[0])  # the junction's easting
+    assert (ua - centre, ub - centre) == pytest.approx((-41.0, 41.0), abs=2 * mission.grid.dx)
+    renamed = mission_from_api({**demo_spec[0], "name": "not-a-scenario"}, *demo_spec[1:])
+    assert launch_line(renamed, renamed.windows[0]) == (((ua, va), (ub, vb)), "upstream")
+
+
+def test_the_telemetry_reply_is_read_strictly():
+    reply = parse_reply("OK 2 1 1\n3 line 4: bad checksum\n", 4)
+    assert (reply.accepted, reply.duplicate, reply.rejected) == (2, 1, {3: "line 4: bad checksum"})
+    for text in ("", "ERR", "OK 1 1", "OK 1 0 0 extra", "OK x 0 0", "OK 2 0 1\n", "OK 1 0 0"):
+        with pytest.raises(EmulatorError):
+            parse_reply(text, 3)
+
+
+def test_options_are_checked():
+    base = {"url": "http://x", "token": "t", "mission": "demo", "assignments": {"main": 1}}
+    for bad in ({"speedup": 0}, {"speedup": float("nan")}, {"fix_interval": 0.0005},
+                {"assignments": {}}, {"assignments": {"main": -1}}, {"prefix": "x" * 62},
+                {"start": datetime(2024, 1, 1)}, {"disturbance": "storm"}):  # fmt: skip
+        with pytest.raises(EmulatorError):
+            EmulatorOptions(**{**base, **bad})
+
+
+def test_the_emulator_is_a_client_of_the_service_not_part_of_it():
+    layers = ("fastapi", "starlette", "uvicorn", "sqlalchemy", "alembic", "psycopg", "dask")
+    code = (
+        "import sys, app.emulator, app.cli; print(sorted(m for m in sys.modules if "
+        f"m.split('.')[0] in {layers!r} or m.startswith(('app.api', 'app.db', 'app.services', "
+        "'app.jobs'))))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_the_simulators_step_pieces_move_and_look_up_as_documented():
+    grid = Grid(x0=0.0, y0=0.0, dx=4.0, dy=4.0, nx=50, ny=40, epsg=32610)
+    u, v = np.full(grid.shape, 0.3), np.full(grid.shape, -0.1)
+    config = FleetConfig({"main": 2}, ((0.0, 0.0), (1.0, 0.0)), a_max=0.45, b_max=0.0)
+    calm = disturbance(config, grid, np.zeros(grid.shape, bool), 2, np.random.default_rng(0))
+    pos = np.array([[40.0, 80.0], [195.5, 80.0]])
+    thrust = np.array([[0.1, 0.0], [0.1, 0.0]])
+    moved = rk4_step(grid, u, v, pos, thrust, calm, 0.0, 2.0)
+    assert moved[0] == pytest.approx([40.8, 79.8], abs=1e-12)  # uniform current: exact
+    assert np.isnan(moved[1]).all()  # 196.3 m is past the last cell centre, 196 m
+    mask = np.zeros(grid.shape, bool)
+    mask[20, 10] = True  # the cell centred on (40, 80)
+    near = np.array([[41.9, 78.1], [42.1, 80.0], [np.nan, 80.0], [-1e6, 80.0]])
+    assert in_mask(grid, mask, near).tolist() == [True, False, False, False]
+
+
+# -- against a real server ----------------------------------------------------------------
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Server:
+    """``driftnav serve --local-admin`` on SQLite in ``data_dir``, in its own process group
+    (so a kill takes its worker processes too)."""
+
+    def __init__(self, data_dir: Path) -> None:
+        self.data_dir, self.port = data_dir, _free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.proc: subprocess.Popen | None = None
+        self.log = data_dir.parent / "server.log"
+
+    def start(self) -> None:
+        env = {k: v for k, v in os.environ.items() if k not in QUIET}
+        env |= {"DRIFTNAV_DATA_DIR": str(self.data_dir), "DRIFTNAV_PORT": str(self.port),
+                "DRIFTNAV_DERIVE_INTERVAL_S": "0.5"}  # fmt: skip
+        with self.log.open("ab") as log:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "app.cli", "serve", "--local-admin"],
+                env=env, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+            )  # fmt: skip
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            assert self.proc.poll() is None, self.log.read_text()[-3000:]
+            try:
+                if httpx.get(f"{self.url}{API}/health", timeout=2).status_code == 200:
+                    return
+            except httpx.TransportError:
+                pass
+            time.sleep(0.2)
+        raise AssertionError("the server did not become healthy in 60 s")
+
+    @property
+    def token(self) -> str:
+        return (self.data_dir / "local-admin.token").read_text().strip()
+
+    def get(self, path: str, **params):
+        headers = {"Authorization": f"Bearer {self.token}"}
+        response = httpx.get(f"{self.url}{API}{path}", headers=headers, params=params, timeout=30)
+        response.raise_for_status()
+        return response.json()
+
+    def kill(self) -> None:
+        """SIGKILL, as a power cut would: requests in flight get no answer."""
+        if self.proc is not None and self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait()
+
+    def stop(self) -> None:
+        if self.proc is None or self.proc.poll() is not None:
+            return
+        os.killpg(self.proc.pid, signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.kill()
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    server = Server(tmp_path_factory.mktemp("e2e") / "data")
+    server.start()
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            jobs = server.get("/jobs")
+            assert not any(j["status"] == "failed" for j in jobs), jobs
+            if len(jobs) == 6 and all(j["status"] == "successful" for j in jobs):
+                break
+            time.sleep(0.5)
+        else:
+            raise AssertionError(f"the demo was not solved: {[j['status'] for j in jobs]}")
+        yield server
+    finally:
+        server.stop()
+
+
+def _demo_id(server: Server) -> int:
+    return next(m["id"] for m in server.get("/missions") if m["name"] == "demo")
+
+
+def _stored(server: Server, drifter_id: int) -> list[tuple[str, int]]:
+    return [(f["t"], f["seq"]) for f in server.get(f"/drifters/{drifter_id}/fixes", limit=100_000)]
+
+
+def _derived(server: Server, mission_id: int, prefix: str, deadline_s: float = 90.0):
+    """The fleet summary of ``prefix``'s drifters once events are derived from all their
+    fixes: every fix is old, so each derivation leaves one ``stale`` event at the drifter's
+    newest fix, and the newest fix's is there only after the last derivation."""
+    deadline = time.monotonic() + deadline_s
+    while True:
+        fleet = [d for d in server.get("/fleet", mission_id=mission_id)
+                 if d["name"].startswith(prefix)]  # fmt: skip
+        stale = {e["drifter_id"]: e["t"] for e in server.get("/events", kind="stale", limit=10_000)}
+        behind = [d["name"] for d in fleet if stale.get(d["drifter_id"]) != d["last_fix"]["t"]]
+        if not behind:
+            return fleet
+        assert time.monotonic() < deadline, f"events not derived for {behind}"
+        time.sleep(0.5)
+
+
+def test_thirty_drifters_take_the_branches_they_were_assigned(server):
+    # 02:00 UTC: the ebb window all the way down (deterministic; any day in the past).
+    start = datetime.now(UTC).replace(hour=2, minute=0, second=0, microsecond=0) - timedelta(days=1)
+    options = EmulatorOptions(
+        url=server.url, token=server.token, mission="demo", assignments={"main": 20, "side": 10},
+        speedup=300.0, fix_interval=2.0, seed=0, prefix="e2e-", start=start, sync_interval=1200.0,
+    )  # fmt: skip
+    report = emulate(options, log=lambda _: None)
+
+    summary = report.summary()
+    assert report.launch == "scenario"
+    assert summary["branches"] == {
+        "main": {"assigned": 20, "reached": 20, "beached": 0, "exited": 20},
+        "side": {"assigned": 10, "reached": 10, "beached": 0, "exited": 10},
+    }
+    fixes = summary["fixes"]
+    assert fixes["rejected"] == fixes["unsent"] == 0
+    assert fixes["acknowledged"] == fixes["recorded"] > 30 * 1000
+    assert summary["downloads"] == 30 * 3  # each drifter fetched its three windows' files once
+    assert summary["not_modified"] >= 30 * 3  # and re-synced them with If-None-Match: 304
+
+    fleet = _derived(server, _demo_id(server), "e2e-")
+    outcome = {d.name: d for d in report.drifters}
+    assert sorted(d["name"] for d in fleet) == sorted(outcome)
+    assert sum(d["path_choice"] == "side" for d in fleet) == 10
+    for drifter in fleet:
+        mine = outcome[drifter["name"]]
+        assert drifter["path_choice"] == mine.path_choice
+        assert drifter["branch_reached"] == drifter["path_choice"], drifter
+        # The server replays each track against the drifter's manifest: no beaching, and the
+        # emulator ran the served policies (no mismatch) with the reference controller's
+        # every decision (no mode disagreement), on its own branch.
+        wrong = {"beached", "policy_mismatch", "mode_disagreement", "wrong_branch"}
+        assert not wrong & set(drifter["alerts"]), drifter
+        stored = _stored(server, drifter["drifter_id"])
+        assert drifter["fixes"] == len(stored) == len(set(stored)) == mine.acknowledged
+
+
+def test_the_command_line_reruns_on_the_same_names_and_says_what_is_wrong(server, capsys):
+    run = ["emulate", "--url", server.url, "--token", server.token, "--assign", "side=1",
+           "--speedup", "100", "--duration", "60", "--prefix", "cli-", "--json"]  # fmt: skip
+    for _ in range(2):  # the second run finds the name taken (409) and re-keys the drifter
+        assert main(run) == 0
+        fixes = json.loads(capsys.readouterr().out)["fixes"]
+        assert fixes["acknowledged"] == fixes["recorded"] == 31  # t = 0, 2, …, 60 s
+    assert [d["name"] for d in server.get("/drifters") if d["name"].startswith("cli-")] == [
+        "cli-001"
+    ]
+    assert main([*run, "--mission", "atlantis"]) == 2
+    assert "no mission 'atlantis'; it has ['demo']" in capsys.readouterr().err
+    assert main(["emulate", "--url", server.url, "--token", "dn_not_a_token"]) == 2
+    assert "operator token was refused" in capsys.readouterr().err
+    assert main(["emulate", "--token", "x", "--drifters", "5", "--side-branch", "6"]) == 2
+    assert "--side-branch must be between 0 and --drifters" in capsys.readouterr().err
+
+
+def test_fixes_buffered_through_a_server_outage_are_stored_exactly_once(server):
+    # The default clock (the latest start that keeps fix times in the past) this time.
+    options = EmulatorOptions(
+        url=server.url, token=server.token, mission="demo", assignments={"main": 4, "side": 2},
+        speedup=200.0, fix_interval=2.0, seed=1, duration=2400.0, prefix="outage-",
+        post_interval=0.5,
+    )  # fmt: skip
+    result: dict = {}
+
+    def run() -> None:
+        try:
+            result["report"] = emulate(options, log=lambda _: None)
+        except BaseException as error:  # re-raised in the test's thread
+            result["error"] = error
+
+    emulator = threading.Thread(target=run)
+    emulator.start()
+    mission_id = _demo_id(server)
+    deadline = time.monotonic() + 60
+    while not any(d["fixes"] for d in server.get("/fleet", mission_id=mission_id)
+                  if d["name"].startswith("outage-")):  # fmt: skip
+        assert time.monotonic() < deadline and emulator.is_alive(), result
+        time.sleep(0.2)
+    server.kill()  # mid-run, with posts in flight
+    time.sleep(3.0)
+    server.start()  # same data directory and port
+    emulator.join(timeout=120)
+    assert not emulator.is_alive(), "the emulator did not finish"
+    if "error" in result:
+        raise result["error"]
+    report = result["report"]
+
+    assert report.complete
+    assert sum(d.failed_posts for d in report.drifters) > 0, "the outage was not noticed"
+    assert report.end <= datetime.now(UTC)
+    for drifter in report.drifters:
+        assert drifter.rejected == 0
+        stored = _stored(server, drifter.id)
+        assert len(stored) == len(set(stored)) == drifter.recorded == drifter.acknowledged
+        assert sorted(seq for _, seq in stored) == list(range(drifter.recorded))
