@@ -214,6 +214,9 @@ def _emulate(args: argparse.Namespace) -> int:
     except (EmulatorError, ValueError) as error:
         print(f"driftnav: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("driftnav: interrupted; fixes still buffered were not sent", file=sys.stderr)
+        return 130
     print(json.dumps(report.summary(), indent=2) if args.json else report.text())
     return 0 if report.complete else 1
 

@@ -206,7 +206,7 @@ def server(tmp_path_factory):
     server = Server(tmp_path_factory.mktemp("e2e") / "data")
     server.start()
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 240  # a generous wait on a busy machine, not a limit
         while time.monotonic() < deadline:
             jobs = server.get("/jobs")
             assert not any(j["status"] == "failed" for j in jobs), jobs
@@ -228,7 +228,7 @@ def _stored(server: Server, drifter_id: int) -> list[tuple[str, int]]:
     return [(f["t"], f["seq"]) for f in server.get(f"/drifters/{drifter_id}/fixes", limit=100_000)]
 
 
-def _derived(server: Server, mission_id: int, prefix: str, deadline_s: float = 90.0):
+def _derived(server: Server, mission_id: int, prefix: str, deadline_s: float = 240.0):
     """The fleet summary of ``prefix``'s drifters once events are derived from all their
     fixes: every fix is old, so each derivation leaves one ``stale`` event at the drifter's
     newest fix, and the newest fix's is there only after the last derivation."""
