@@ -105,18 +105,24 @@ RawBody = Annotated[bytes, Depends(raw_body)]
 
 def authenticate_device(session: Session, request: Request, body: bytes) -> Drifter:
     """The drifter sending ``request``: by its bearer device secret, or by an HMAC signature
-    (``X-Driftnav-Drifter`` name, ``X-Driftnav-Timestamp``, ``X-Driftnav-Signature``)."""
+    (``X-Driftnav-Drifter`` name, ``X-Driftnav-Timestamp``, ``X-Driftnav-Signature``) of the
+    timestamp, method, path with query, and body (``docs/telemetry-protocol.md``)."""
     headers = request.headers
     if "x-driftnav-signature" in headers:
-        drifter = session.scalar(
-            select(Drifter).where(Drifter.name == headers.get("x-driftnav-drifter", ""))
+        name = headers.get("x-driftnav-drifter", "")
+        # Names are printable (NUL, which PostgreSQL text cannot hold, never reaches a query).
+        drifter = (
+            session.scalar(select(Drifter).where(Drifter.name == name))
+            if name.isprintable()
+            else None
         )
         if drifter is None or drifter.token_hash is None:
             raise _unauthorized("unknown drifter in X-Driftnav-Drifter, or it has no secret")
+        query = request.url.query
         problem = check_signature(
             drifter.token_hash, headers.get("x-driftnav-timestamp", ""),
-            headers["x-driftnav-signature"], request.method, request.url.path, body,
-            datetime.now(UTC),
+            headers["x-driftnav-signature"], request.method,
+            request.url.path + (f"?{query}" if query else ""), body, datetime.now(UTC),
         )  # fmt: skip
         if problem:
             raise _unauthorized(problem)

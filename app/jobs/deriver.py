@@ -16,6 +16,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 from sqlalchemy import select
+from sqlalchemy.exc import DBAPIError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.db.models import Drifter
@@ -43,7 +44,8 @@ class EventDeriver:
         self.stale_after_s = stale_after_s
         self.publish = publish
         self._dirty: set[int] = set()
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # guards _dirty
+        self._running = threading.Lock()  # one run_once at a time
         self._stop = threading.Event()
         self._wake = threading.Event()
         self._thread: threading.Thread | None = None
@@ -72,29 +74,57 @@ class EventDeriver:
             self._wake.wait(self.interval_s)
 
     def run_once(self, *, sweep: bool | None = None) -> None:
-        """Derive the marked drifters' events (and all drifters' on a staleness sweep)."""
-        now_clock = time.monotonic()
-        if sweep is None:
-            sweep = now_clock - self._last_sweep >= max(self.stale_after_s / 10, self.interval_s)
-        with self._lock:
-            dirty, self._dirty = self._dirty, set()
-        with self.sessions() as s:
+        """Derive the marked drifters' events (and all drifters' on a staleness sweep).
+
+        One run at a time in this process (the thread's and a direct call, as in tests or an
+        admin command, would otherwise insert the same events twice). A drifter whose
+        derivation fails does not hold up the others: on a database error it is marked again
+        for the next run, on any other error (logged) the next sweep retries it.
+        """
+        with self._running:
+            now_clock = time.monotonic()
+            if sweep is None:
+                sweep = now_clock - self._last_sweep >= max(
+                    self.stale_after_s / 10, self.interval_s
+                )
+            with self._lock:
+                dirty, self._dirty = self._dirty, set()
             if sweep:
+                try:
+                    with self.sessions() as s:
+                        dirty |= set(s.scalars(select(Drifter.id)))
+                except DBAPIError:
+                    self._remark(dirty)
+                    raise
                 self._last_sweep = now_clock
-                dirty |= set(s.scalars(select(Drifter.id)))
-        for drifter_id in sorted(dirty):
-            with self.sessions.begin() as s:
-                drifter = s.get(Drifter, drifter_id)
-                if drifter is None:
-                    continue
-                added = derive_events(
-                    s, drifter, self.store, now=datetime.now(UTC),
-                    stale_after_s=self.stale_after_s,
-                )  # fmt: skip
-                name = drifter.name
-            for event in added:  # published once committed
-                self.publish(
-                    "event",
-                    {"drifter_id": drifter_id, "drifter": name, "kind": event.kind,
-                     "t": event.t.isoformat(), "detail": detail_json(event.detail)},
-                )  # fmt: skip
+            failed: list[int] = []
+            for drifter_id in sorted(dirty):
+                try:
+                    self._derive(drifter_id)
+                except DBAPIError:
+                    self.mark(drifter_id)
+                    failed.append(drifter_id)
+                except Exception:
+                    log.exception("deriving the events of drifter %s failed", drifter_id)
+            if failed:
+                log.warning("database error deriving drifters %s; retrying next run", failed)
+
+    def _remark(self, drifter_ids: set[int]) -> None:
+        with self._lock:
+            self._dirty |= drifter_ids
+
+    def _derive(self, drifter_id: int) -> None:
+        with self.sessions.begin() as s:
+            drifter = s.get(Drifter, drifter_id)
+            if drifter is None:
+                return
+            added = derive_events(
+                s, drifter, self.store, now=datetime.now(UTC), stale_after_s=self.stale_after_s
+            )
+            name = drifter.name
+        for event in added:  # published once committed
+            self.publish(
+                "event",
+                {"drifter_id": drifter_id, "drifter": name, "kind": event.kind,
+                 "t": event.t.isoformat(), "detail": detail_json(event.detail)},
+            )  # fmt: skip

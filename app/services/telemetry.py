@@ -224,15 +224,24 @@ def derive_events(
     gone = [row.id for key, row in stored.items() if key not in wanted]
     if gone:
         session.execute(delete(FleetEvent).where(FleetEvent.id.in_(gone)))
-    added = [event for key, event in wanted.items() if key not in stored]
-    for event in added:
-        session.add(
-            FleetEvent(
-                drifter_id=drifter.id, kind=event.kind, t=event.t,
-                detail=detail_json(event.detail), created_at=now,
-            )
-        )  # fmt: skip
-    return added
+    new = [event for key, event in wanted.items() if key not in stored]
+    if not new:
+        return []
+    # ON CONFLICT DO NOTHING: another process deriving the same drifter at the same time
+    # inserts the same events; each is added (and published) once.
+    table = FleetEvent.__table__
+    statement = (
+        _insert(session)(table)
+        .on_conflict_do_nothing(index_elements=["drifter_id", "kind", "t"])
+        .returning(table.c.kind, table.c.t)
+    )
+    rows = [
+        {"drifter_id": drifter.id, "kind": e.kind, "t": e.t, "detail": detail_json(e.detail),
+         "created_at": now, "acknowledged_at": None, "acknowledged_by": None}
+        for e in new
+    ]  # fmt: skip
+    inserted = {(kind, t) for kind, t in session.execute(statement, rows)}
+    return [event for event in new if (event.kind, event.t) in inserted]
 
 
 def detail_json(detail: dict[str, Any]) -> dict[str, Any]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import re
 import secrets
 import unicodedata
 
@@ -55,6 +56,7 @@ SIGNATURE_WINDOW_S = 300
 """How far a signed request's timestamp may be from the server's clock, s."""
 
 DEVICE_PREFIX = "dd_"
+_UNIX_SECONDS = re.compile(r"[0-9]{1,12}", re.ASCII)
 
 
 def issue_device_token(drifter) -> str:
@@ -65,25 +67,26 @@ def issue_device_token(drifter) -> str:
     return secret
 
 
-def signature(token_hash: str, timestamp: str, method: str, path: str, body: bytes) -> str:
+def signature(token_hash: str, timestamp: str, method: str, target: str, body: bytes) -> str:
     """HMAC-SHA256 request signature, hex. The key is the SHA-256 (hex) of the device secret,
-    which the device derives and the server stores; the message binds time, method, path and
-    body, so a captured request cannot be replayed outside the time window or altered."""
-    message = "\n".join((timestamp, method.upper(), path, hashlib.sha256(body).hexdigest()))
+    which the device derives and the server stores; the message binds time, method, target
+    (path, and ``?query`` when there is one, as sent) and body, so a captured request cannot
+    be replayed outside the time window or altered (its ``?mode=`` included)."""
+    message = "\n".join((timestamp, method.upper(), target, hashlib.sha256(body).hexdigest()))
     return hmac.new(token_hash.encode(), message.encode(), hashlib.sha256).hexdigest()
 
 
 def check_signature(
-    token_hash: str, timestamp: str, signed: str, method: str, path: str, body: bytes, now
+    token_hash: str, timestamp: str, signed: str, method: str, target: str, body: bytes, now
 ) -> str | None:
     """The reason a signed request is refused, or None when it is genuine and fresh."""
-    try:
-        when = int(timestamp)
-    except ValueError:
+    if not _UNIX_SECONDS.fullmatch(timestamp):
         return "X-Driftnav-Timestamp must be unix seconds"
-    if abs(now.timestamp() - when) > SIGNATURE_WINDOW_S:
+    if abs(now.timestamp() - int(timestamp)) > SIGNATURE_WINDOW_S:
         return f"request timestamp is more than {SIGNATURE_WINDOW_S} s from the server's clock"
-    expected = signature(token_hash, timestamp, method, path, body)
-    if not hmac.compare_digest(expected, signed.strip().lower()):
+    expected = signature(token_hash, timestamp, method, target, body)
+    given = signed.strip().lower()
+    # compare_digest refuses non-ASCII text (a TypeError, so a 500) rather than comparing it.
+    if not given.isascii() or not hmac.compare_digest(expected, given):
         return "request signature does not match"
     return None

@@ -134,7 +134,7 @@ def _osmand(request: Request, session: Session, body: bytes) -> Response:
     try:
         device_id, items = decode_osmand(dict(request.query_params), body or None,
                                          now=datetime.now(UTC))  # fmt: skip
-        if request.headers.get("authorization"):
+        if request.headers.get("authorization") or "x-driftnav-signature" in request.headers:
             drifter = authenticate_device(session, request, body)
             if device_id != drifter.name:
                 raise Forbidden(f"device id {device_id!r} is not this drifter ({drifter.name!r})")
@@ -154,7 +154,8 @@ def _osmand(request: Request, session: Session, body: bytes) -> Response:
 @router.get("/telemetry/osmand")
 def osmand_query(request: Request, session: DB) -> Response:
     """The OsmAnd / Traccar Client protocol (query form). The device id is the drifter's
-    secret (clients that can send headers may use a bearer secret and the drifter's name)."""
+    secret; clients that can send headers may instead authenticate (bearer secret or HMAC
+    signature) and give the drifter's name as the id."""
     return _osmand(request, session, b"")
 
 

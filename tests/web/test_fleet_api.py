@@ -1,0 +1,335 @@
+"""Fleet events, the fleet summary and the live stream through the API (issue 5, items 4-5),
+on SQLite and PostgreSQL.
+
+The channel mission gets a second branch: a west lane ``W`` in the south, the centre of path
+choice ``west`` and a shore region of ``only`` (so entering it is the wrong branch for a drifter
+on ``only``). Only ``only`` is solved. Drifters then post synthetic tracks (positions in metres
+across and along the channel, as in tests/core/test_track.py, whose regions at y = 700 m are
+L |x| <= 12.8 m, D |x| >= 19.6 m, T_shore |x| >= 54 m) and the deriver runs synchronously.
+"""
+
+import json
+import queue
+import threading
+from datetime import timedelta
+
+from test_telemetry_api import (
+    API,
+    as_json,
+    derive,
+    device,
+    events,
+    fix_at,
+    lonlat,
+    post_json,
+    register,
+    seconds_ago,
+    served_sha,
+    solve,
+    statuses,
+    track,
+)
+from webtools import channel_spec, create_channel_mission, window_body
+
+from app.jobs.deriver import EventDeriver
+
+
+def box(x0: float, y0: float, x1: float, y1: float) -> dict:
+    """A lon/lat polygon of a channel-local box (m)."""
+    ring = [lonlat(x, y) for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0))]
+    return {"type": "Polygon", "coordinates": [[list(p) for p in ring]]}
+
+
+def forked_mission(service) -> dict:
+    """The channel with a west lane W (x -50..-15 m, y 20..150 m): centre of 'west', shore of
+    'only'; 'only' solved."""
+    client = service.as_("planner")
+    mission = create_channel_mission(client, name="fork")
+    base = f"{API}/missions/{mission['id']}"
+    regions = channel_spec()["mission"]["regions"]
+    lane = {"type": "Feature", "properties": {"label": "W"}, "geometry": box(-50, 20, -15, 150)}
+    regions = {**regions, "features": [*regions["features"], lane]}
+    assert client.put(f"{base}/regions", json=regions).status_code == 200
+    west = {"name": "west", "shore": ["R1"], "center": ["W"]}
+    assert client.post(f"{base}/path-choices", json=west).status_code == 201
+    only = {"name": "only", "shore": ["R1", "W"], "center": ["C"]}
+    assert client.put(f"{base}/path-choices/only", json=only).status_code == 200
+    solve(service, mission["id"], path_choices=["only"])
+    return mission
+
+
+def kinds(events_json) -> list[str]:
+    return sorted(e["kind"] for e in events_json)
+
+
+def post_all(service, drifter, fixes) -> None:
+    reply = post_json(service, drifter["token"], [as_json(f) for f in fixes]).json()
+    assert reply["accepted"] == len(fixes), reply
+
+
+def test_events_summary_and_acknowledgement(service):
+    mission = forked_mission(service)
+    mid = mission["id"]
+    names = ("rescue", "beached", "stale", "foreign", "astray")
+    drifters = {name: register(service, mid, name) for name in names}
+    served = served_sha(service, drifters["rescue"])
+    recent = seconds_ago(200)
+    # Drifts into danger at x = 36 m, actuates back to the centre line (target).
+    rescue = track([0, 0, 16, 36, 36, 30, 15, 4, 0, 0], "dddaaaaddd", recent,
+                   policy_sha=served[:8], battery_v=12.4)  # fmt: skip
+    # Into the east bank and out and in again: beached twice.
+    beaching = track([0, 0, 30, 44, 50, 56, 58, 50, 56], "dddaaaaaa", recent, y0=600)
+    # Drifting in the centre an hour ago, nothing since.
+    old = track([0] * 5, "ddddd", seconds_ago(3600), y0=800)
+    # In the centre, reporting a policy the manifest does not serve.
+    foreign = track([0] * 5, "ddddd", recent, y0=800, policy_sha="deadbeef")
+    # Down the west lane: the branch not assigned.
+    astray = track([-30] * 4, "dddd", recent, y0=140)
+    post_all(service, drifters["rescue"], rescue[5:])  # the later half first
+    post_all(service, drifters["rescue"], rescue[:5])
+    for name, fixes in (("beached", beaching), ("stale", old), ("foreign", foreign),
+                        ("astray", astray)):  # fmt: skip
+        post_all(service, drifters[name], fixes)
+    assert events(service) == []  # derived in the background, not by the request
+    derive(service)
+
+    by_drifter = {name: events(service, drifter_id=d["id"]) for name, d in drifters.items()}
+    assert kinds(by_drifter["rescue"]) == ["danger", "target"]
+    assert kinds(by_drifter["beached"]) == ["beached", "beached", "danger"]
+    assert kinds(by_drifter["stale"]) == ["stale"]
+    assert kinds(by_drifter["foreign"]) == ["policy_mismatch"]
+    assert "wrong_branch" in kinds(by_drifter["astray"])
+    danger, = (e for e in by_drifter["rescue"] if e["kind"] == "danger")  # fmt: skip
+    assert danger["t"] == rescue[3].t.isoformat()
+    assert danger["detail"]["window"] == "all-day" and danger["detail"]["outside_grid"] is False
+    assert (danger["detail"]["lon"], danger["detail"]["lat"]) == (rescue[3].lon, rescue[3].lat)
+    (mismatch,) = by_drifter["foreign"]
+    assert mismatch["detail"]["reported"] == "deadbeef" and mismatch["detail"]["served"] == served
+    (stale,) = by_drifter["stale"]
+    assert stale["t"] == old[-1].t.isoformat() and stale["detail"]["age_s"] > 3000
+    assert all(e["acknowledged_at"] is None for e in events(service))
+
+    # Newest first; kind and drifter filters.
+    everything = events(service)
+    assert [e["t"] for e in everything] == sorted((e["t"] for e in everything), reverse=True)
+    assert {e["kind"] for e in events(service, kind="danger")} == {"danger"}
+    assert len(events(service, kind="danger")) == sum(e["kind"] == "danger" for e in everything)
+    assert events(service, kind="nonsense") == []
+    assert events(service, limit=2) == everything[:2]
+
+    # Acknowledging: planners, once, and the open filter leaves it out.
+    viewer = service.as_("viewer")
+    assert viewer.post(f"{API}/events/{danger['id']}/acknowledge").status_code == 403
+    planner = service.as_("planner")
+    assert planner.post(f"{API}/events/424242/acknowledge").status_code == 404
+    r = planner.post(f"{API}/events/{danger['id']}/acknowledge")
+    assert r.status_code == 200
+    acked = r.json()
+    assert acked["acknowledged_by"] == "planner" and acked["acknowledged_at"]
+    assert {k: v for k, v in acked.items() if not k.startswith("acknowledged")} == {
+        k: v for k, v in danger.items() if not k.startswith("acknowledged")
+    }
+    admin = service.client.post(
+        f"{API}/events/{danger['id']}/acknowledge", headers=service.auth("admin")
+    )
+    assert admin.json() == acked  # the first acknowledgement stands
+    still_open = events(service, open="true")
+    assert danger["id"] not in {e["id"] for e in still_open}
+    assert len(still_open) == len(everything) - 1
+
+    # Fleet summary.
+    summary = {s["name"]: s for s in service.as_("viewer").get(f"{API}/fleet").json()}
+    assert list(summary) == list(names)
+    rs = summary["rescue"]
+    assert (rs["drifter_id"], rs["mission_id"], rs["path_choice"]) == (
+        drifters["rescue"]["id"],
+        mid,
+        "only",
+    )
+    assert rs["fixes"] == 10 and rs["last_fix"]["t"] == rescue[-1].t.isoformat()  # by fix time
+    assert (rs["mode"], rs["battery_v"], rs["last_fix"]["seq"]) == ("drift", 12.4, 9)
+    assert rs["branch_reached"] == "only"
+    assert rs["actuated_fraction"] == 4 / 9  # 4 of 9 intervals start actuating
+    assert rs["alerts"] == {"target": 1}  # the danger is acknowledged
+    assert summary["beached"]["alerts"] == {"beached": 2, "danger": 1}
+    assert summary["beached"]["mode"] == "actuate" and summary["beached"]["battery_v"] is None
+    assert summary["stale"]["alerts"] == {"stale": 1}
+    assert summary["astray"]["branch_reached"] == "west"
+    assert summary["astray"]["alerts"]["wrong_branch"] == 1
+
+    # A later recompute keeps the acknowledgement; a stale drifter that reports is not stale.
+    post_all(
+        service,
+        drifters["rescue"],
+        track([0, 0], "dd", rescue[-1].t + timedelta(seconds=2), y0=680),
+    )
+    post_all(service, drifters["stale"], [fix_at(0, 700, seconds_ago(5))])
+    derive(service)
+    after = {e["id"]: e for e in events(service)}
+    assert after[danger["id"]] == acked
+    assert kinds(events(service, drifter_id=drifters["stale"]["id"])) == []
+    summary = {s["name"]: s for s in service.as_("viewer").get(f"{API}/fleet").json()}
+    assert summary["rescue"]["fixes"] == 12 and summary["stale"]["alerts"] == {}
+
+
+def test_fleet_summary_filters_by_mission(service):
+    mission = forked_mission(service)
+    other = create_channel_mission(service.as_("planner"), name="other")
+    a = register(service, mission["id"], "a")
+    register(service, other["id"], "b")
+    post_all(service, a, [fix_at(-30, 100, seconds_ago(60), battery_v=11.9)])
+    viewer = service.as_("viewer")
+    (only,) = viewer.get(f"{API}/fleet", params={"mission_id": mission["id"]}).json()
+    assert only["name"] == "a" and only["branch_reached"] == "west" and only["battery_v"] == 11.9
+    (b,) = viewer.get(f"{API}/fleet", params={"mission_id": other["id"]}).json()
+    assert (b["fixes"], b["last_fix"], b["mode"], b["branch_reached"]) == (0, None, None, None)
+    assert b["actuated_fraction"] == 0.0 and b["alerts"] == {}
+    assert len(viewer.get(f"{API}/fleet").json()) == 2
+    r = viewer.get(f"{API}/fleet", params={"mission_id": 424242})
+    assert r.status_code == 404 and "424242" in r.json()["detail"]
+
+
+class Subscriber:
+    """An SSE client on ``/stream``: a thread reads lines into a queue, so every wait has a
+    timeout instead of blocking the test."""
+
+    def __init__(self, service) -> None:
+        self._stream = service.client.stream("GET", f"{API}/stream", headers=service.auth("viewer"))
+        self.response = self._stream.__enter__()
+        self.lines: queue.Queue = queue.Queue()
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        try:
+            for line in self.response.iter_lines():
+                self.lines.put(line)
+        except Exception as error:  # closed under the reader: the test is over
+            self.lines.put(error)
+
+    def next_message(self, timeout: float = 20.0) -> tuple[str, dict | str]:
+        """The next message: ``(event type, data)``, or ``("comment", text)``."""
+        fields: dict[str, str] = {}
+        while True:
+            line = self.lines.get(timeout=timeout)
+            assert not isinstance(line, Exception), line
+            if line == "":
+                if fields:
+                    kind = fields.get("event", "message")
+                    return kind, json.loads(fields["data"])
+                continue
+            if line.startswith(":"):
+                return "comment", line[1:].strip()
+            name, _, value = line.partition(":")
+            fields[name] = value.removeprefix(" ")
+
+    def close(self) -> None:
+        self._stream.__exit__(None, None, None)
+        self._thread.join(timeout=10)
+
+
+def test_the_live_stream_carries_fixes_and_events(service):
+    mission = create_channel_mission(service.as_("planner"))
+    solve(service, mission["id"])
+    drifter = register(service, mission["id"], "live")
+    subscriber = Subscriber(service)
+    try:
+        assert subscriber.response.status_code == 200
+        assert subscriber.response.headers["content-type"].startswith("text/event-stream")
+        assert subscriber.next_message() == ("comment", "connected")
+        fixes = track([0, 0, 16, 36], "ddda", seconds_ago(120), battery_v=12.0)
+        r = post_json(
+            service, drifter["token"], [as_json(f) for f in reversed(fixes)] + [as_json(fixes[0])]
+        )
+        assert statuses(r.json()) == ["accepted"] * 4 + ["duplicate"]
+        received = [subscriber.next_message() for _ in fixes]
+        assert [k for k, _ in received] == ["fix"] * 4
+        assert [d["t"] for _, d in received] == [f.t.isoformat() for f in fixes]  # fix-time order
+        first = received[0][1]
+        assert (first["drifter_id"], first["drifter"], first["seq"]) == (drifter["id"], "live", 0)
+        assert (first["lat"], first["lon"], first["mode"], first["battery_v"]) == (
+            fixes[0].lat, fixes[0].lon, "drift", 12.0,
+        )  # fmt: skip
+        # A resend is not news.
+        assert statuses(post_json(service, drifter["token"], [as_json(fixes[1])]).json()) == [
+            "duplicate"
+        ]
+        derive(service)
+        kind, data = subscriber.next_message()
+        assert kind == "event", (kind, data)
+        assert (data["drifter_id"], data["drifter"], data["kind"]) == (
+            drifter["id"],
+            "live",
+            "danger",
+        )
+        assert data["t"] == fixes[3].t.isoformat()
+        (stored,) = events(service)
+        assert (stored["kind"], stored["t"]) == (data["kind"], data["t"])
+        # Derived again with nothing new: no second message.
+        derive(service)
+        latest = fix_at(0, 500, fixes[-1].t + timedelta(seconds=2))
+        post_json(service, drifter["token"], [as_json(latest)])
+        assert subscriber.next_message() == (
+            "fix",
+            {**received[0][1], **as_json(latest), "seq": None, "battery_v": None},
+        )
+    finally:
+        subscriber.close()
+    assert service.client.app.state.broker.subscribers == 0
+    # Device secrets cannot subscribe.
+    r = service.client.get(f"{API}/stream", headers=device(drifter["token"]))
+    assert r.status_code == 401
+
+
+def test_derivation_is_once_per_event_and_a_failing_drifter_holds_up_no_other(service):
+    # A mission whose only window is valid by tidal phase: the event replay (which selects
+    # policies by time of day) refuses its drifters.
+    client = service.as_("planner")
+    tidal = create_channel_mission(client, name="tidal")
+    window = window_body(channel_spec()["windows"][0])
+    window["validity"] = {"kind": "tidal_phase", "start": 0.0, "end": 0.0}
+    r = client.put(f"{API}/missions/{tidal['id']}/windows/all-day", json=window)
+    assert r.status_code == 200, r.text
+    solve(service, tidal["id"])
+    first = register(service, tidal["id"], "tidal")  # derived first: the lowest id
+    channel = create_channel_mission(service.as_("planner"), name="channel")
+    solve(service, channel["id"])
+    fleet = [register(service, channel["id"], f"d{k:02d}") for k in range(12)]
+    rescue = track([0, 0, 16, 36, 36, 30, 15, 4, 0, 0], "dddaaaaddd", seconds_ago(300))
+    for drifter in (first, *fleet):
+        post_all(service, drifter, rescue)
+
+    # Two derivers at once, as two server processes would run them (each with its own lock).
+    app = service.client.app.state
+    published: list[dict] = []
+    derivers = [
+        EventDeriver(app.sessions, app.store, interval_s=3600.0, stale_after_s=600.0,
+                     publish=lambda kind, data: published.append(data))
+        for _ in range(2)
+    ]  # fmt: skip
+    start = threading.Barrier(2)
+    failures: list[BaseException] = []
+
+    def run(deriver):
+        start.wait()
+        try:
+            deriver.run_once(sweep=True)
+        except BaseException as error:
+            failures.append(error)
+
+    threads = [threading.Thread(target=run, args=(d,)) for d in derivers]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(timeout=60)
+    assert failures == []
+    stored = events(service)
+    assert len(stored) == 2 * len(fleet)
+    assert sorted((e["drifter_id"], e["kind"]) for e in stored) == sorted(
+        (d["id"], kind) for d in fleet for kind in ("danger", "target")
+    )
+    # Each event published once, by whichever deriver inserted it.
+    assert sorted((p["drifter_id"], p["kind"]) for p in published) == sorted(
+        (e["drifter_id"], e["kind"]) for e in stored
+    )
+    assert events(service, drifter_id=first["id"]) == []
