@@ -34,6 +34,7 @@ bench: install
 	$(BIN)/python bench/reach.py
 	$(BIN)/python bench/policy.py
 	$(BIN)/python bench/download.py
+	$(BIN)/python bench/ingest.py
 
 clean:
 	.ci/services down

@@ -23,9 +23,12 @@ compared by sequence number with what the replies acknowledged (``OK <accepted> 
 <rejected>``: accepted + duplicate): an acknowledged fix missing from the database is lost.
 Exits 1 if a fix was lost, the database holds a fix that was never acknowledged (a request cut
 by a timeout), any request failed (5xx, other non-200, transport error, unfinished), a fix was
-rejected, or the server logged a traceback. Client and server share this machine's cores, so
-the figures are a lower bound of what the server alone can do; the server's and the client's
-CPU seconds show how the cores were split.
+rejected, or the server logged a traceback. Whether the server *kept up* (achieved ≥ 98 % of
+offered and p99 ≤ the interval between a drifter's requests) is printed, not a failure. Replies
+are awaited up to ``--drain-timeout`` s after the schedule ends, so an overloaded server's
+backlog is still answered and checked. Client and server share this machine's cores, so the
+figures are a lower bound of what the server alone can do; the server's and the client's CPU
+seconds show how the cores were split.
 """
 
 from __future__ import annotations
@@ -320,6 +323,12 @@ def figures(args, drifters: list[Drifter], run: dict, stored: list[list[int]], e
         "server_errors": dict(errors),
         "series": series(tally, run["elapsed_s"]),
     }
+    # kept up: (nearly) every offered fix acknowledged within the schedule, and 99 % of the
+    # replies back before the drifter's next request is due
+    result["kept_up"] = bool(
+        result["achieved_fixes_per_s"] >= 0.98 * result["offered_fixes_per_s"]
+        and p99 <= args.batch * FIX_INTERVAL_S * 1e3
+    )
     server_5xx = sum(v for k, v in tally.statuses.items() if k >= 500)
     result["ok"] = (
         lost == 0 and unacked == 0 and foreign == 0 and doubled == 0 and in_db == acked
@@ -349,6 +358,8 @@ def report(r: dict) -> str:
                       f"acknowledged: {r['lost']} lost, {r['stored_unacknowledged']} stored "
                       f"unacknowledged, {r['stored_never_sent']} never sent, "
                       f"{r['stored_twice']} twice"),
+        ("kept up", "yes" if r["kept_up"] else "NO: achieved < 98 % of offered or p99 > the "
+                    "interval between a drifter's requests"),
         ("CPU s", f"server {r['server_cpu_s']}, client {r['client_cpu_s']} "
                   f"(of {r['cpus']} × {r['elapsed_s']} s)"),
     ]  # fmt: skip
@@ -377,7 +388,7 @@ def main() -> int:
     parser.add_argument("--connections", type=int, default=100, help="client connection pool")
     parser.add_argument("--timeout", type=float, default=60, help="s a request may take once sent")
     parser.add_argument(
-        "--drain-timeout", type=float, default=120, help="s to wait for replies after the schedule"
+        "--drain-timeout", type=float, default=300, help="s to wait for replies after the schedule"
     )
     parser.add_argument(
         "--database-url",
