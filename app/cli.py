@@ -4,7 +4,7 @@
 ``driftnav token create`` makes an operator token; ``driftnav simulate`` rolls a fleet out on a
 scenario, ``driftnav policy build`` writes its policy files, ``driftnav policy inspect`` prints a
 file's header, ``driftnav demo`` solves the analytic reachability cases; ``driftnav emulate``
-drives emulated drifters against a running server.
+drives emulated drifters against a running server; ``driftnav openapi`` prints the API schema.
 """
 
 from __future__ import annotations
@@ -221,6 +221,25 @@ def _emulate(args: argparse.Namespace) -> int:
     return 0 if report.complete else 1
 
 
+def openapi_json() -> str:
+    """The service's OpenAPI schema as sorted, indented JSON (``frontend/openapi.json``)."""
+    from app.api.app import create_app
+    from app.settings import Settings
+
+    schema = create_app(Settings(seed_demo=False)).openapi()
+    return json.dumps(schema, indent=2, sort_keys=True, ensure_ascii=False) + "\n"
+
+
+def _openapi(args: argparse.Namespace) -> int:
+    """Print the OpenAPI schema, or write it to --output (the frontend's client is made from it)."""
+    text = openapi_json()
+    if args.output:
+        Path(args.output).write_text(text, encoding="utf-8")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
 def _service_settings(args: argparse.Namespace):
     from app.settings import Settings
 
@@ -385,6 +404,9 @@ def main(argv: list[str] | None = None) -> int:
         "--local-admin", action="store_true", help="make or reuse a local admin token, print it"
     )
     serve.set_defaults(run=_serve)
+    api = commands.add_parser("openapi", help="print the API's OpenAPI schema as JSON")
+    api.add_argument("--output", help="write it to this file instead (frontend/openapi.json)")
+    api.set_defaults(run=_openapi)
     db = commands.add_parser("db", help="database").add_subparsers(dest="action", required=True)
     db.add_parser("upgrade", help="run the migrations up to head").set_defaults(run=_db_upgrade)
     token = commands.add_parser("token", help="operator tokens").add_subparsers(

@@ -1,8 +1,14 @@
 """The OpenAPI contract: every route has a stable, unique operation id (generated clients
 and the planner depend on them), and the schema itself is valid JSON Schema for clients."""
 
+import json
+from pathlib import Path
+
 from app.api.app import API_PREFIX, create_app
+from app.cli import main, openapi_json
 from app.settings import Settings
+
+SNAPSHOT = Path(__file__).resolve().parents[2] / "frontend" / "openapi.json"
 
 OPERATIONS = {
     ("GET", "/health"): "health",
@@ -76,3 +82,26 @@ def test_every_route_but_health_documents_bearer_auth(tmp_path):
                 assert "security" not in op
             else:
                 assert op.get("security") == [{"HTTPBearer": []}], (method, path)
+
+
+def test_the_committed_snapshot_is_the_live_schema():
+    """The frontend's typed client is generated from frontend/openapi.json."""
+    assert SNAPSHOT.is_file(), "run `driftnav openapi --output frontend/openapi.json`"
+    committed = json.loads(SNAPSHOT.read_text(encoding="utf-8"))
+    live = json.loads(openapi_json())
+    assert committed == live, "run `driftnav openapi --output frontend/openapi.json`"
+    assert SNAPSHOT.read_text(encoding="utf-8") == openapi_json(), (
+        "frontend/openapi.json is not formatted as the command writes it: "
+        "run `driftnav openapi --output frontend/openapi.json`"
+    )
+
+
+def test_openapi_command_prints_or_writes_sorted_indented_json(tmp_path, capsys):
+    assert main(["openapi"]) == 0
+    printed = capsys.readouterr().out
+    schema = json.loads(printed)
+    assert schema["info"]["title"] == "driftnav"
+    assert printed == json.dumps(schema, indent=2, sort_keys=True, ensure_ascii=False) + "\n"
+    out = tmp_path / "openapi.json"
+    assert main(["openapi", "--output", str(out)]) == 0
+    assert out.read_text(encoding="utf-8") == printed
