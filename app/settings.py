@@ -11,6 +11,7 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 __all__ = ["Settings"]
 
 MIGRATIONS_DIR = Path(__file__).resolve().parent.parent / "migrations"
+FRONTEND_DIR = Path(__file__).resolve().parent.parent / "frontend" / "dist"
 
 
 class Settings(BaseSettings):
@@ -41,6 +42,9 @@ class Settings(BaseSettings):
         "", description="Map tile URL template for the planner (empty: no base map)."
     )
     migrations_dir: Path = MIGRATIONS_DIR
+    frontend_dir: Path = Field(
+        FRONTEND_DIR, description="The built browser app served at / (`make run` builds it)."
+    )
 
     @cached_property
     def url(self) -> str:

@@ -10,7 +10,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.routing import APIRoute
 
-from app.api import errors
+from app.api import errors, frontend
 from app.api.limits import BodySizeLimit
 from app.api.live import Broker
 from app.api.routes import drifters, health, missions, policies, solves, telemetry, tokens
@@ -96,6 +96,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     errors.install(app)
     for module in (health, missions, solves, policies, drifters, telemetry, tokens):
         app.include_router(module.router, prefix=API_PREFIX)
+    frontend.install(app, settings.frontend_dir, settings.tile_url)
     app.add_middleware(
         BodySizeLimit,
         default=settings.max_body_bytes,
