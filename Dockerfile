@@ -1,6 +1,14 @@
 # syntax=docker/dockerfile:1
 # One image for the API, the Dask scheduler and the Dask workers (docker-compose.yml).
 
+# The browser app, built with the same npm commands as `make install` (tests/deploy checks).
+FROM node:20-slim AS frontend
+WORKDIR /src
+COPY frontend/package.json frontend/package-lock.json ./frontend/
+RUN --mount=type=cache,target=/root/.npm npm ci --prefix frontend --no-audit --no-fund
+COPY frontend ./frontend
+RUN npm run build --prefix frontend
+
 FROM python:3.11-slim AS builder
 ENV PIP_DISABLE_PIP_VERSION_CHECK=1
 RUN python -m venv /opt/venv
@@ -20,9 +28,12 @@ RUN useradd --create-home --uid 10001 --user-group driftnav \
 COPY --from=builder /opt/venv /opt/venv
 # The migrations live beside the package, not in it; serve runs them at start.
 COPY migrations /opt/driftnav/migrations
+# The built browser app, served at / (DRIFTNAV_FRONTEND_DIR).
+COPY --from=frontend /src/frontend/dist /opt/driftnav/frontend
 ENV PATH=/opt/venv/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     DRIFTNAV_MIGRATIONS_DIR=/opt/driftnav/migrations \
+    DRIFTNAV_FRONTEND_DIR=/opt/driftnav/frontend \
     NUMBA_CACHE_DIR=/home/driftnav/.cache/numba \
     DRIFTNAV_DATA_DIR=/data \
     DRIFTNAV_HOST=0.0.0.0 \

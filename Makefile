@@ -4,7 +4,18 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | sha1sum | cut -c1-12)
 
-.PHONY: install run test lint bench clean
+# The browser app (frontend/, TypeScript + Vite) is built into frontend/dist, which the API
+# serves at /. `npm ci` reruns only when the lockfile changes, the build only when a source
+# does. Until frontend/package.json exists there is nothing to build and the steps are skipped.
+FRONTEND := frontend
+ifneq ($(wildcard $(FRONTEND)/package.json),)
+FRONTEND_DEPS    := $(FRONTEND)/node_modules/.driftnav-npm-ci
+FRONTEND_BUILD   := $(FRONTEND)/dist/index.html
+FRONTEND_SOURCES := $(shell find $(FRONTEND) \( -name node_modules -o -name dist \) -prune \
+                      -o -type f -print)
+endif
+
+.PHONY: install frontend run test lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -12,9 +23,21 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	rm -f $(VENV)/.installed-* && touch $@
 
-install: $(STAMP)
+$(FRONTEND_DEPS): $(FRONTEND)/package-lock.json
+	.ci/ensure-node
+	npm ci --prefix $(FRONTEND) --no-audit --no-fund
+	touch $@
 
-# Migrates the database, seeds the demo mission and prints the URL to open with a local admin token.
+$(FRONTEND_BUILD): $(FRONTEND_DEPS) $(FRONTEND_SOURCES)
+	npm run build --prefix $(FRONTEND)
+	touch $@
+
+frontend: $(FRONTEND_BUILD)
+
+install: $(STAMP) frontend
+
+# Migrates the database, seeds the demo mission and prints the URL to open (it carries a
+# local admin token, so the browser app opens logged in).
 run: install
 	$(BIN)/driftnav serve --local-admin
 
@@ -22,9 +45,12 @@ lint: install
 	$(BIN)/ruff check app tests bench
 	$(BIN)/ruff format --check app tests bench
 
-# The tests use a real PostgreSQL and Dask (.ci/services). They are stopped again whatever
-# happens; the target's status is pytest's (or 1 if only stopping them failed).
+# The tests use a real PostgreSQL and Dask (.ci/services) and Debian's chromium for the browser
+# tests (tests/ui). The services are stopped again whatever happens; the target's status is
+# that of the tests (or 1 if only stopping the services failed).
 test: lint
+	.ci/ensure-chromium
+	$(if $(FRONTEND_BUILD),npm test --prefix $(FRONTEND))
 	@trap 'status=$$?; .ci/services down || [ $$status -ne 0 ] || status=1; exit $$status' EXIT; \
 	trap 'exit 130' INT TERM; \
 	.ci/services up && eval "$$(.ci/services env)" && $(BIN)/python -m pytest
@@ -38,4 +64,4 @@ bench: install
 
 clean:
 	.ci/services down
-	rm -rf $(VENV) .pytest_cache .ruff_cache .ci/.state
+	rm -rf $(VENV) .pytest_cache .ruff_cache .ci/.state $(FRONTEND)/node_modules $(FRONTEND)/dist

@@ -164,14 +164,69 @@ def test_runtime_image_runs_as_a_non_root_user_owning_the_data_volume() -> None:
     assert f"data:{data_dir}" in compose()["services"]["api"]["volumes"]
 
 
+def stage_named(name: str) -> list[tuple[str, str]]:
+    (stage,) = [s for s in dockerfile_stages() if instructions(s, "FROM")[0].split()[-1] == name]
+    return stage
+
+
+def python_stages() -> list[list[tuple[str, str]]]:
+    return [s for s in dockerfile_stages() if instructions(s, "FROM")[0].startswith("python:")]
+
+
+def run_commands(stage: list[tuple[str, str]]) -> list[str]:
+    """The stage's RUN commands without their ``--mount=…`` style options."""
+    return [
+        " ".join(word for word in shlex.split(arguments) if not word.startswith("--mount"))
+        for arguments in instructions(stage, "RUN")
+    ]
+
+
+def makefile_npm_commands() -> list[str]:
+    """The Makefile's npm commands with ``$(FRONTEND)`` filled in."""
+    makefile = (ROOT / "Makefile").read_text()
+    (frontend,) = re.findall(r"^FRONTEND\s*:=\s*(\S+)$", makefile, re.MULTILINE)
+    return [
+        line.replace("$(FRONTEND)", frontend)
+        for line in re.findall(r"^\t(npm (?:ci|run build) .+)$", makefile, re.MULTILINE)
+    ]
+
+
 def test_the_venv_is_built_and_run_on_the_same_python() -> None:
     # The runtime stage copies the builder's venv, whose interpreter is a link into the base.
-    stages = dockerfile_stages()
+    stages = python_stages()
     assert len(stages) >= 2, "a builder and a runtime stage"
+    assert stages[-1] == runtime_stage()
     assert {instructions(s, "FROM")[0].split()[0] for s in stages} == {"python:3.11-slim"}
     assert "COPY --from=builder /opt/venv /opt/venv" in [
         f"COPY {a}" for a in instructions(stages[-1], "COPY")
     ]
+
+
+def test_the_frontend_is_built_as_make_builds_it() -> None:
+    # Same lockfile install and same build script as `make install`, on a Node that Vite 8
+    # accepts (20.19+; the node:20 images are past it).
+    stage = stage_named("frontend")
+    assert instructions(stage, "FROM")[0].split()[0] == "node:20-slim"
+    (workdir,) = instructions(stage, "WORKDIR")
+    npm = makefile_npm_commands()
+    assert [c.split()[:3] for c in npm] == [["npm", "ci", "--prefix"], ["npm", "run", "build"]]
+    assert run_commands(stage) == npm
+    # The lockfile is copied before `npm ci` (a cached layer), the sources before the build.
+    steps = [(k, a) for k, a in stage if k in ("COPY", "RUN")]
+    assert steps[0] == ("COPY", "frontend/package.json frontend/package-lock.json ./frontend/")
+    assert steps[2] == ("COPY", "frontend ./frontend")
+    # The runtime image serves what that build wrote, from where DRIFTNAV_FRONTEND_DIR says.
+    copies = [a.split() for a in instructions(runtime_stage(), "COPY")]
+    target = runtime_env()["DRIFTNAV_FRONTEND_DIR"]
+    assert ["--from=frontend", f"{workdir}/frontend/dist", target] in copies
+    assert "frontend_dir" in Settings.model_fields
+
+
+def test_the_build_context_has_the_frontend_sources_but_not_its_outputs() -> None:
+    for path in ("frontend/package.json", "frontend/package-lock.json", "frontend/src/main.ts"):
+        assert not dockerignored(path), f"{path} is left out of the build context"
+    for path in ("frontend/node_modules", "frontend/node_modules/vite", "frontend/dist"):
+        assert dockerignored(path), f"{path} (a build output) is sent to the Docker daemon"
 
 
 def test_every_command_is_an_executable_the_project_installs() -> None:
