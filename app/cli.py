@@ -313,6 +313,7 @@ def _serve(args: argparse.Namespace) -> int:
     if args.local_admin:
         secret = _local_admin(settings)
         base = f"http://{settings.host}:{settings.port}"
+        print(f"driftnav: open the app at {base}/#token={secret}", flush=True)
         print(f"driftnav: API docs {base}/api/v1/docs", flush=True)
         print(f"driftnav: local admin token (kept in {settings.data_dir}/local-admin.token):")
         print(f"  {secret}", flush=True)
