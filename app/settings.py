@@ -41,6 +41,15 @@ class Settings(BaseSettings):
     tile_url: str = Field(
         "", description="Map tile URL template for the planner (empty: no base map)."
     )
+    flow_max_arrows: int = Field(
+        2000, ge=1, le=100_000, description="Most flow-preview arrows one request may ask for."
+    )
+    sim_max_drifters: int = Field(
+        100, ge=1, le=10_000, description="Most drifters in one simulation from the planner."
+    )
+    sim_max_duration_s: float = Field(
+        4 * 3600.0, gt=0, description="Longest simulation from the planner, simulated s."
+    )
     migrations_dir: Path = MIGRATIONS_DIR
     frontend_dir: Path = Field(
         FRONTEND_DIR, description="The built browser app served at / (`make run` builds it)."

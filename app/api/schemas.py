@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 __all__ = [
     "BankPoint",
+    "ConfigOut",
     "DeviceToken",
     "DrifterCreated",
     "DrifterIn",
@@ -275,3 +276,17 @@ class TokenOut(_Out):
     created_at: datetime
     revoked_at: datetime | None
     token: str | None = Field(None, description="Shown once, when created.")
+
+
+class ConfigOut(BaseModel):
+    """Public settings for the browser app (nothing secret)."""
+
+    version: str = Field(description="driftnav's version.")
+    tile_url: str = Field(description="XYZ tile URL template; empty: no base map.")
+    stale_after_s: float = Field(description="A drifter silent this long is stale, s.")
+    max_cells: int = Field(description="Largest mission grid, cells.")
+    max_body_bytes: int = Field(description="Largest JSON request body, bytes.")
+    max_upload_bytes: int = Field(description="Largest flow-file or KML upload, bytes.")
+    max_flow_arrows: int = Field(description="Most arrows one flow preview may ask for.")
+    max_sim_drifters: int = Field(description="Most drifters in one simulation.")
+    max_sim_duration_s: float = Field(description="Longest simulation, simulated s.")

@@ -20,7 +20,8 @@ from webtools import channel_spec, create_channel_mission
 from app.db.models import ApiToken, FlowFile, Job, Region
 
 API = "/api/v1"
-PUBLIC = {f"{API}/health", f"{API}/openapi.json", f"{API}/docs"}
+# /config: the tile URL and input limits, which the page needs before login (test_config_api.py).
+PUBLIC = {f"{API}/health", f"{API}/config", f"{API}/openapi.json", f"{API}/docs"}
 # Drifters post telemetry with their own device secrets (tests/web/test_telemetry_api.py).
 DEVICE_ONLY = {f"{API}/telemetry", f"{API}/telemetry/osmand"}
 STREAMS = {f"{API}/stream"}  # an admitted request never ends (test_telemetry_api.py reads it)

@@ -12,6 +12,7 @@ SNAPSHOT = Path(__file__).resolve().parents[2] / "frontend" / "openapi.json"
 
 OPERATIONS = {
     ("GET", "/health"): "health",
+    ("GET", "/config"): "get_config",
     ("GET", "/missions"): "list_missions",
     ("POST", "/missions"): "create_mission",
     ("GET", "/missions/{mission_id}"): "get_mission_by_id",
@@ -78,7 +79,8 @@ def test_every_route_but_health_documents_bearer_auth(tmp_path):
     schema = create_app(Settings(data_dir=tmp_path)).openapi()
     for path, item in schema["paths"].items():
         for method, op in item.items():
-            if path.endswith("/health") or "/telemetry" in path:  # drifters sign their own
+            public = path.endswith(("/health", "/config"))
+            if public or "/telemetry" in path:  # drifters sign their own
                 assert "security" not in op
             else:
                 assert op.get("security") == [{"HTTPBearer": []}], (method, path)
