@@ -66,7 +66,7 @@ class UiServer:
     def app_url(self, route: str = "") -> str:
         """The browser app's address that logs in with the admin token (``#token=…``), then
         goes to ``route`` (e.g. ``/missions/1/fleet``)."""
-        suffix = f"&route={route}" if route else ""
+        suffix = f"&{route}" if route else ""
         return f"{self.base_url}/#token={self.token}{suffix}"
 
 
