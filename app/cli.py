@@ -70,7 +70,8 @@ def _build(mission, window, method: str):
 
 def _simulate(args: argparse.Namespace) -> int:
     """Build the policies of one window, roll the fleet out controlled and passive."""
-    from app.core.simulate import FleetConfig, simulate_fleet
+    from app.core.planner import simulate_mission
+    from app.core.simulate import FleetConfig
 
     if not 0 <= args.side_branch <= args.drifters:
         raise SystemExit("--side-branch must be between 0 and --drifters")
@@ -86,18 +87,9 @@ def _simulate(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     files = {name: p.encode() for name, p in policies.items()}
-    hazard, branches = mission.hazard(), mission.branch_masks()
     runs = {
-        controlled: simulate_fleet(
-            mission.grid,
-            window.u,
-            window.v,
-            files,
-            hazard,
-            branches,
-            config,
-            beyond=mission.beyond_reach(),
-            controlled=controlled,
+        controlled: simulate_mission(
+            mission, window, files, config, controlled=controlled
         ).metrics()
         for controlled in (True, False)
     }

@@ -162,6 +162,20 @@ class Mission:
         """Cells of each branch region, by branch (path choice) name."""
         return {name: rasterize(geom, self.grid) for name, geom in self.branches.items()}
 
+    def lane_masks(self) -> dict[str, np.ndarray]:
+        """Cells of each path choice's own lane: its centre regions that are not a centre of
+        every choice (the lane down the branch it must take). A mission drawn in the planner
+        has no branch polygons; this is how its branches are told apart (the fleet summary's
+        ``branch_reached`` uses the same regions)."""
+        choices = list(self.path_choices.values())
+        if not choices:
+            return {}
+        shared = set.intersection(*(set(c.center) for c in choices))
+        return {
+            c.name: rasterize(self.geometry.union(sorted(set(c.center) - shared)), self.grid)
+            for c in choices
+        }
+
     @classmethod
     def from_scenario(
         cls, scenario: Scenario, *, resolution: float | None = None, max_cells: int | None = None

@@ -25,7 +25,6 @@ from typing import Any
 import numpy as np
 
 from app.core.fixes import Fix
-from app.core.geometry import rasterize
 from app.core.mission import Mission, TidalWindow, reach_cells
 from app.core.onboard import Controller, Mode, OnboardPolicy, seconds_of_day, select_policy
 from app.core.onboard.utm import utm_forward
@@ -223,12 +222,7 @@ def branch_masks(mission: Mission) -> dict[str, np.ndarray]:
     """Cells of each path choice's own branch: its centre regions that are not a centre of
     every choice (the lane down the branch it must take), the regions the server's fleet
     summary judges ``branch_reached`` by."""
-    choices = list(mission.path_choices.values())
-    shared = set.intersection(*(set(c.center) for c in choices))
-    return {
-        c.name: rasterize(mission.geometry.union(sorted(set(c.center) - shared)), mission.grid)
-        for c in choices
-    }
+    return mission.lane_masks()
 
 
 class Fleet:

@@ -1,0 +1,405 @@
+"""What the planner's map asks of a mission: flow arrows, a policy readout at a point, the
+feasibility report's failing cells, and a fleet rollout as GeoJSON.
+
+Pure numerics over :class:`~app.core.mission.Mission`, the decoded on-board policy and
+:func:`~app.core.simulate.simulate_fleet`; the web layer only turns rows into these inputs.
+Positions come in and go out as WGS84 lon/lat; vectors and bearings on the map are relative
+to *true* north (the grid's axes differ by the meridian convergence, about a degree).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import pyproj
+import shapely
+
+from app.core.errors import InvalidInput
+from app.core.geometry import parse_outline, project, rasterize
+from app.core.grid import Grid
+from app.core.mission import Mission, TidalWindow, reach_cells
+from app.core.onboard import OnboardPolicy, grid_to_true_bearing, utm_forward
+from app.core.simulate import FleetConfig, FleetResult, in_mask, simulate_fleet
+
+__all__ = [
+    "MAX_FAILING_POINTS",
+    "OUTCOMES",
+    "check_launch",
+    "failing_cells",
+    "fleet_config",
+    "fleet_geojson",
+    "flow_arrows",
+    "grid_of",
+    "point_readout",
+    "simulate_mission",
+    "water_cells",
+]
+
+MAX_FAILING_POINTS = 5000
+"""Most failing cells :func:`failing_cells` lists (the summary always has the full count)."""
+
+OUTCOMES = ("reached", "beached", "exited", "timeout")
+"""A simulated drifter's end: reached its own branch lane (and was not beached), beached,
+left the reach without reaching it, or still in the reach when the time ran out."""
+
+_DECIMALS = 7  # lon/lat digits out (about a centimetre)
+
+
+def grid_of(policy: OnboardPolicy) -> Grid:
+    """The mission grid a decoded policy file was built on."""
+    g = policy.meta.grid
+    return Grid(g.epsg, g.x0, g.y0, g.dx, g.dy, g.nx, g.ny)
+
+
+def water_cells(mission: Mission) -> np.ndarray:
+    """Water cells inside the modelled reach, shape (ny, nx)."""
+    return rasterize(mission.geometry.water, mission.grid) & reach_cells(
+        mission.grid, mission.reach
+    )
+
+
+def _true_components(
+    lon: np.ndarray, lat: np.ndarray, u: np.ndarray, v: np.ndarray, epsg: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Grid-axis vectors → true east/north components (rotation by the meridian convergence;
+    the length is kept)."""
+    if lon.size == 0:
+        return u, v
+    gamma = np.radians(
+        np.asarray(pyproj.Proj(f"EPSG:{epsg}").get_factors(lon, lat).meridian_convergence)
+    )
+    cos, sin = np.cos(gamma), np.sin(gamma)
+    return u * cos + v * sin, v * cos - u * sin
+
+
+def _stride(water: np.ndarray, max_arrows: int) -> tuple[int, np.ndarray, np.ndarray]:
+    """The smallest stride whose regular subgrid (offset half a stride) has at most
+    ``max_arrows`` water cells, and those cells' rows and columns."""
+    count = int(water.sum())
+    stride = max(1, math.isqrt(max(count // max_arrows, 1)))
+    while True:
+        offset = stride // 2
+        sub = water[offset::stride, offset::stride]
+        if sub.sum() <= max_arrows:
+            rows, cols = np.nonzero(sub)
+            return stride, rows * stride + offset, cols * stride + offset
+        stride += 1
+
+
+def flow_arrows(mission: Mission, window: TidalWindow, *, max_arrows: int) -> dict[str, Any]:
+    """The window's current as GeoJSON Points on a coarse regular subgrid of the water.
+
+    Parameters
+    ----------
+    mission : Mission
+        Geometry and grid.
+    window : TidalWindow
+        Its steady current ``(u, v)``, m/s, grid axes.
+    max_arrows : int
+        At most this many points (≥ 1): the stride is the smallest that keeps the water
+        cells of the subgrid within it.
+
+    Returns
+    -------
+    dict
+        A FeatureCollection of Points at cell centres (lon/lat) with ``u``, ``v`` (true
+        east/north, m/s), ``speed`` (m/s) and ``bearing_deg`` (where the water goes, degrees
+        clockwise from true north; None in still water); the collection carries ``stride``
+        (cells) and ``spacing_m`` between arrows.
+    """
+    if isinstance(max_arrows, bool) or not isinstance(max_arrows, int) or max_arrows < 1:
+        raise InvalidInput(f"max_arrows must be a whole number ≥ 1, got {max_arrows!r}")
+    grid = mission.grid
+    stride, rows, cols = _stride(water_cells(mission), max_arrows)
+    x, y = grid.xs[cols], grid.ys[rows]
+    lon, lat = grid.to_lonlat(x, y)
+    u_grid, v_grid = window.u[rows, cols], window.v[rows, cols]
+    east, north = _true_components(np.asarray(lon), np.asarray(lat), u_grid, v_grid, grid.epsg)
+    speed = np.hypot(u_grid, v_grid)
+    bearing = np.degrees(np.arctan2(east, north)) % 360.0
+    features = [
+        {
+            "type": "Feature",
+            "geometry": {
+                "type": "Point",
+                "coordinates": [round(float(lon[k]), _DECIMALS), round(float(lat[k]), _DECIMALS)],
+            },
+            "properties": {
+                "u": float(east[k]),
+                "v": float(north[k]),
+                "speed": float(speed[k]),
+                "bearing_deg": float(bearing[k]) if speed[k] > 0 else None,
+            },
+        }
+        for k in range(rows.size)
+    ]
+    return {
+        "type": "FeatureCollection",
+        "stride": stride,
+        "spacing_m": stride * grid.dx,
+        "features": features,
+    }
+
+
+def _time(value: float) -> float | None:
+    return None if math.isinf(value) else value
+
+
+def point_readout(policy: OnboardPolicy, lon: float, lat: float) -> dict[str, Any]:
+    """What a policy says at a WGS84 point, for the map's hover readout.
+
+    ``v_shore_s``, ``v_center_s`` and ``heading_deg`` are those of the nearest cell (the
+    decoded file's arrays, as the heatmaps draw them): seconds, None where infinite (never
+    pushed ashore / centre unreachable) or outside the grid; the heading as a compass bearing
+    (true north), None where the cell has none. ``in_danger`` and ``in_target`` are the
+    on-board controller's own tests at the exact point (bilinear and conservative: outside
+    the grid a drifter is in danger). ``cell`` is ``[row, col]`` or None.
+    """
+    for name, value, limit in (("lon", lon, 180.0), ("lat", lat, 90.0)):
+        if not isinstance(value, int | float) or not math.isfinite(value) or abs(value) > limit:
+            raise InvalidInput(f"{name} must be a finite number within ±{limit:g}°, got {value!r}")
+    grid = policy.meta.grid
+    try:
+        x, y = utm_forward(lon, lat, grid.epsg)
+    except (ValueError, ZeroDivisionError, OverflowError):
+        x = y = math.nan
+    out: dict[str, Any] = {
+        "inside_grid": False, "cell": None, "v_shore_s": None, "v_center_s": None,
+        "heading_deg": None, "in_danger": True, "in_target": False,
+    }  # fmt: skip
+    if not (math.isfinite(x) and math.isfinite(y)):
+        return out
+    out["in_danger"] = policy.in_danger(x, y)
+    out["in_target"] = policy.in_target(x, y)
+    col = round((x - grid.x0) / grid.dx)
+    row = round((y - grid.y0) / grid.dy)
+    if not (0 <= row < grid.ny and 0 <= col < grid.nx):
+        return out
+    heading = policy.cell_heading(row, col)
+    out.update(
+        inside_grid=True,
+        cell=[row, col],
+        v_shore_s=_time(policy.cell_v_shore(row, col)),
+        v_center_s=_time(policy.cell_v_center(row, col)),
+        heading_deg=None
+        if heading is None
+        else grid_to_true_bearing(heading[0], heading[1], lon, lat, grid.epsg),
+    )
+    return out
+
+
+def failing_cells(
+    policy: OnboardPolicy, contours: Mapping[str, Any], *, limit: int = MAX_FAILING_POINTS
+) -> tuple[dict[str, Any], bool]:
+    """The feasibility report's failing cells as GeoJSON Points (cell centres, lon/lat).
+
+    They are read back from the policy's stored contours (the ``infeasible`` outline,
+    :meth:`~app.core.policy.Policy.contours`): that outline is the 0.5 level of the failing
+    mask, so a cell centre lies strictly inside it exactly when the cell fails. Each point
+    carries ``row``, ``col``, ``v_shore_s``, ``v_center_s`` (decoded file; None = ∞) and
+    ``deficit_s`` = ``V_center − center_s − V_shore`` (None when the centre is unreachable).
+
+    Returns the FeatureCollection (at most ``limit`` points, row-major) and whether it was cut.
+    """
+    grid = grid_of(policy)
+    outlines = [
+        parse_outline(f["geometry"], name="infeasible outline")
+        for f in contours.get("features", [])
+        if (f.get("properties") or {}).get("role") == "infeasible"
+        and (f.get("geometry") or {}).get("coordinates")
+    ]
+    features: list[dict[str, Any]] = []
+    if not outlines:
+        return {"type": "FeatureCollection", "features": features}, False
+    area = project(shapely.union_all(outlines), grid.epsg)
+    xmin, ymin, xmax, ymax = area.bounds
+    c0 = max(0, math.floor((xmin - grid.x0) / grid.dx))
+    c1 = min(grid.nx - 1, math.ceil((xmax - grid.x0) / grid.dx))
+    r0 = max(0, math.floor((ymin - grid.y0) / grid.dy))
+    r1 = min(grid.ny - 1, math.ceil((ymax - grid.y0) / grid.dy))
+    cols, rows = np.meshgrid(np.arange(c0, c1 + 1), np.arange(r0, r1 + 1))
+    x, y = grid.x0 + cols * grid.dx, grid.y0 + rows * grid.dy
+    inside = shapely.contains_xy(area, x, y)
+    rows, cols = rows[inside], cols[inside]
+    cut = rows.size > limit
+    rows, cols = rows[:limit], cols[:limit]
+    lon, lat = grid.to_lonlat(grid.x0 + cols * grid.dx, grid.y0 + rows * grid.dy)
+    center_s = policy.meta.center_s
+    for k in range(rows.size):
+        j, i = int(rows[k]), int(cols[k])
+        shore, center = policy.cell_v_shore(j, i), policy.cell_v_center(j, i)
+        deficit = center - center_s - shore
+        features.append(
+            {
+                "type": "Feature",
+                "geometry": {
+                    "type": "Point",
+                    "coordinates": [
+                        round(float(lon[k]), _DECIMALS),
+                        round(float(lat[k]), _DECIMALS),
+                    ],
+                },
+                "properties": {
+                    "row": j,
+                    "col": i,
+                    "v_shore_s": _time(shore),
+                    "v_center_s": _time(center),
+                    "deficit_s": _time(deficit),
+                },
+            }
+        )
+    return {"type": "FeatureCollection", "features": features}, cut
+
+
+# -- fleet rollouts -----------------------------------------------------------------------
+
+
+def simulate_mission(
+    mission: Mission,
+    window: TidalWindow,
+    policies: Mapping[str, bytes],
+    config: FleetConfig,
+    *,
+    controlled: bool = True,
+) -> FleetResult:
+    """:func:`simulate_fleet` on a mission: its hazard cells, the cells past its open ends,
+    and its branches — the scenario's branch polygons when it has them (``driftnav simulate``),
+    otherwise each path choice's own lane (:meth:`Mission.lane_masks`, what the fleet
+    summary judges ``branch_reached`` by)."""
+    branches = mission.branch_masks() if mission.branches else mission.lane_masks()
+    return simulate_fleet(
+        mission.grid, window.u, window.v, policies, mission.hazard(), branches, config,
+        beyond=mission.beyond_reach(), controlled=controlled,
+    )  # fmt: skip
+
+
+def check_launch(
+    mission: Mission, launch: Sequence[Sequence[float]]
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The launch line ``[[lon, lat], [lon, lat]]`` in metres, if it lies in open water of the
+    reach (not on land, a bank region or past the open ends); else :class:`InvalidInput`
+    naming the point or saying the line crosses land."""
+    grid = mission.grid
+    free = reach_cells(grid, mission.reach) & ~mission.hazard()
+    ends = []
+    for k, point in enumerate(launch):
+        lon, lat = (float(c) for c in point)
+        if not (math.isfinite(lon) and math.isfinite(lat) and abs(lon) <= 180 and abs(lat) <= 90):
+            raise InvalidInput(f"launch point {k + 1} must be a finite [lon, lat], got {point!r}")
+        x, y = grid.from_lonlat(lon, lat)
+        if not in_mask(grid, free, np.array([[float(x), float(y)]]))[0]:
+            raise InvalidInput(
+                f"launch point {k + 1} ({lon:.6f}, {lat:.6f}) is not in open water of mission "
+                f"{mission.name!r}: put both ends of the launch line in the river, off the banks"
+            )
+        ends.append((float(x), float(y)))
+    (xa, ya), (xb, yb) = ends
+    s = np.linspace(0.0, 1.0, max(2, math.ceil(math.hypot(xb - xa, yb - ya) / grid.dx) + 1))
+    along = np.column_stack([xa + s * (xb - xa), ya + s * (yb - ya)])
+    if not in_mask(grid, free, along).all():
+        raise InvalidInput(
+            "the launch line crosses land or a bank region between its two points; draw it "
+            "across open water"
+        )
+    return ends[0], ends[1]
+
+
+def _outcome(result: FleetResult, d: int) -> str:
+    if result.beached[d]:
+        return "beached"
+    if result.branch[d] == result.paths[d]:
+        return "reached"
+    return "exited" if math.isfinite(result.exit_time[d]) else "timeout"
+
+
+def fleet_geojson(result: FleetResult, grid: Grid, *, tolerance_m: float | None = None) -> dict:
+    """Per drifter: its path choice, outcome and track as LineString segments by mode.
+
+    Each segment runs between fixes with the motors in one mode (``"drift"`` or
+    ``"actuate"``, the mode of the interval after each fix); consecutive segments share the
+    fix where the mode changed. Tracks end at the last fix inside the reach (a beached
+    drifter's at its first fix ashore) and are simplified to within ``tolerance_m`` (default
+    half a cell) so a long rollout stays a small document.
+
+    Returns ``{"drifters": [...], "trajectories": FeatureCollection}``; each feature has the
+    properties ``drifter`` (launch index), ``path_choice`` and ``mode``.
+    """
+    tolerance = grid.dx / 2 if tolerance_m is None else tolerance_m
+    drifters, features = [], []
+    positions, acting = result.positions, result.actuating
+    for d, path in enumerate(result.paths):
+        track = positions[:, d, :]
+        keep = np.isfinite(track).all(axis=1)
+        last = int(np.flatnonzero(keep)[-1]) if keep.any() else -1
+        if result.beached[d] and last > 0:  # a beached drifter's position repeats: trim
+            same = np.all(track[: last + 1] == track[last], axis=1)
+            last = int(np.flatnonzero(~same)[-1]) + 1 if (~same).any() else 0
+        segments = 0
+        start = 0
+        while 0 <= start < last:
+            mode = bool(acting[start, d])
+            end = start + 1
+            while end < last and bool(acting[end, d]) == mode:
+                end += 1
+            piece = track[start : end + 1]
+            line = shapely.simplify(shapely.linestrings(piece), tolerance)
+            xy = shapely.get_coordinates(line)
+            lon, lat = grid.to_lonlat(xy[:, 0], xy[:, 1])
+            coordinates = [
+                [round(float(a), _DECIMALS), round(float(b), _DECIMALS)]
+                for a, b in zip(np.atleast_1d(lon), np.atleast_1d(lat), strict=True)
+            ]
+            features.append(
+                {
+                    "type": "Feature",
+                    "geometry": {"type": "LineString", "coordinates": coordinates},
+                    "properties": {
+                        "drifter": d,
+                        "path_choice": path,
+                        "mode": "actuate" if mode else "drift",
+                    },
+                }
+            )
+            segments += 1
+            start = end
+        exit_time = result.exit_time[d]
+        drifters.append(
+            {
+                "drifter": d,
+                "path_choice": path,
+                "outcome": _outcome(result, d),
+                "branch": result.branch[d],
+                "exit_time_s": float(exit_time) if math.isfinite(exit_time) else None,
+                "motors_off_fraction": float(result.motors_off_fraction[d]),
+                "segments": segments,
+            }
+        )
+    return {
+        "drifters": drifters,
+        "trajectories": {"type": "FeatureCollection", "features": features},
+    }
+
+
+def fleet_config(
+    mission: Mission,
+    launch: tuple[tuple[float, float], tuple[float, float]],
+    counts: Mapping[str, int],
+    *,
+    seed: int,
+    duration_s: float,
+    disturbance: str = "constant",
+) -> FleetConfig:
+    """The :class:`FleetConfig` of a planner's request: the mission's speeds, the drifters
+    per path choice (choices given 0 are left out), ``duration_s`` of simulated time."""
+    return FleetConfig(
+        assignments={name: int(n) for name, n in counts.items() if int(n) > 0},
+        launch=launch,
+        a_max=mission.a_max,
+        b_max=mission.b_max,
+        disturbance=disturbance,
+        seed=seed,
+        max_time=duration_s,
+    )
