@@ -1,0 +1,162 @@
+/** The dashboard's map layers: a marker per drifter (an arrow turned to its heading, coloured
+ * by controller mode, labelled with the age of its last fix), its track with drift and actuated
+ * legs styled apart, and the danger/target contours of the policies the drifters run. */
+import { COLORS, L, OVERLAY, type MissionMap } from "../map";
+import { formatAge, freshness, type Freshness } from "./format";
+import type { DrifterState } from "./model";
+import { headingOf, segmentTrack } from "./track";
+
+const ARROW = '<svg viewBox="-12 -12 24 24" width="24" height="24" aria-hidden="true"><path class="dn-drifter-arrow" d="M0,-10 L7,8 L0,4 L-7,8 Z"/><circle class="dn-drifter-dot" r="5"/></svg>';
+
+interface DrifterLayer {
+  marker: L.Marker;
+  track: L.LayerGroup;
+  drawnTrack: unknown;
+  drawnSelected: boolean;
+}
+
+export class FleetLayers {
+  private readonly layers = new Map<number, DrifterLayer>();
+  private readonly contours = new Map<number, L.GeoJSON>();
+  private readonly trackRenderer: L.Canvas;
+  private selected: number | null = null;
+  private labelsAlways = true;
+
+  constructor(
+    private readonly mm: MissionMap,
+    private readonly onSelect: (id: number) => void,
+  ) {
+    this.trackRenderer = L.canvas({ pane: "tracks", padding: 0.2 });
+  }
+
+  /** Draw or update every drifter; `now` in ms for the ages. */
+  sync(drifters: Iterable<DrifterState>, now: number, staleAfterS: number): void {
+    const seen = new Set<number>();
+    let count = 0;
+    for (const d of drifters) {
+      seen.add(d.id);
+      count += 1;
+      this.update(d, now, staleAfterS);
+    }
+    for (const [id, layer] of this.layers) {
+      if (!seen.has(id)) {
+        layer.marker.remove();
+        layer.track.remove();
+        this.layers.delete(id);
+      }
+    }
+    const always = count <= 12;
+    if (always !== this.labelsAlways) {
+      this.labelsAlways = always;
+      this.mm.el.classList.toggle("dn-fleet-many", !always);
+    }
+  }
+
+  private update(d: DrifterState, now: number, staleAfterS: number): void {
+    let layer = this.layers.get(d.id);
+    if (!d.last) {
+      if (layer) {
+        layer.marker.remove();
+        layer.track.remove();
+        this.layers.delete(d.id);
+      }
+      return;
+    }
+    const latlng = L.latLng(d.last.lat, d.last.lon);
+    if (!layer) {
+      const icon = L.divIcon({ className: "dn-drifter-icon", html: `<div class="dn-drifter" data-testid="drifter-marker">${ARROW}<span class="dn-drifter-label"></span></div>`, iconSize: [24, 24], iconAnchor: [12, 12] });
+      const marker = L.marker(latlng, { ...OVERLAY, icon, pane: "drifters", keyboard: true, title: d.name, riseOnHover: true });
+      marker.on("click", () => this.onSelect(d.id));
+      marker.addTo(this.mm.map);
+      layer = { marker, track: L.layerGroup().addTo(this.mm.map), drawnTrack: null, drawnSelected: false };
+      this.layers.set(d.id, layer);
+    } else if (!layer.marker.getLatLng().equals(latlng, 0)) {
+      layer.marker.setLatLng(latlng);
+    }
+    const el = layer.marker.getElement()?.querySelector<HTMLElement>(".dn-drifter");
+    if (el) {
+      const ageS = (now - d.last.tMs) / 1000;
+      const fresh: Freshness = freshness(ageS, staleAfterS);
+      const heading = headingOf(d.track);
+      el.dataset.drifterId = String(d.id);
+      el.dataset.name = d.name;
+      el.dataset.mode = d.last.mode;
+      el.dataset.freshness = fresh;
+      el.dataset.lat = d.last.lat.toFixed(7);
+      el.dataset.lon = d.last.lon.toFixed(7);
+      el.dataset.heading = heading === null ? "" : heading.toFixed(0);
+      el.classList.toggle("dn-drifter--selected", d.id === this.selected);
+      el.classList.toggle("dn-drifter--still", heading === null);
+      const svg = el.querySelector("svg");
+      if (svg) svg.style.transform = heading === null ? "" : `rotate(${heading.toFixed(1)}deg)`;
+      const label = el.querySelector<HTMLElement>(".dn-drifter-label");
+      if (label) label.textContent = `${d.name} · ${formatAge(ageS)}`;
+      layer.marker.options.title = `${d.name}: ${d.last.mode}, last fix ${formatAge(ageS)} ago`;
+      layer.marker.getElement()?.setAttribute("title", layer.marker.options.title);
+      layer.marker.setZIndexOffset(d.id === this.selected ? 1000 : 0);
+    }
+    const isSelected = d.id === this.selected;
+    if (layer.drawnTrack !== d.track || layer.drawnSelected !== isSelected) this.drawTrack(layer, d, isSelected);
+  }
+
+  private drawTrack(layer: DrifterLayer, d: DrifterState, selected: boolean): void {
+    layer.track.clearLayers();
+    const dim = this.selected !== null && !selected;
+    for (const seg of segmentTrack(d.track)) {
+      if (seg.points.length < 2) continue;
+      const actuate = seg.mode === "actuate";
+      L.polyline(seg.points, {
+        ...OVERLAY,
+        renderer: this.trackRenderer,
+        interactive: false,
+        color: actuate ? COLORS.actuate : COLORS.drift,
+        weight: (actuate ? 3.5 : 2) + (selected ? 1 : 0),
+        opacity: dim ? 0.35 : actuate ? 0.95 : 0.75,
+        lineCap: "round",
+      }).addTo(layer.track);
+    }
+    layer.drawnTrack = d.track;
+    layer.drawnSelected = selected;
+  }
+
+  select(id: number | null): void {
+    this.selected = id;
+    for (const layer of this.layers.values()) layer.drawnTrack = null; // redraw: dimming changes
+  }
+
+  /** Show the contours of the policies in `wanted` (id → GeoJSON), highlighting `focus`. */
+  showContours(wanted: Map<number, unknown>, focus: number | null): void {
+    for (const [id, layer] of this.contours) {
+      if (!wanted.has(id)) {
+        layer.remove();
+        this.contours.delete(id);
+      }
+    }
+    for (const [id, geojson] of wanted) {
+      let layer = this.contours.get(id);
+      if (!layer) {
+        layer = L.geoJSON(geojson as GeoJSON.GeoJsonObject, {
+          ...OVERLAY,
+          pane: "contours",
+          interactive: false,
+          filter: (f) => f.properties?.role === "danger" || f.properties?.role === "target",
+        }).addTo(this.mm.map);
+        this.contours.set(id, layer);
+      }
+      const faded = focus !== null && focus !== id;
+      layer.setStyle((f) => ({
+        color: f?.properties?.role === "danger" ? COLORS.danger : COLORS.target,
+        weight: faded ? 1.2 : 2.2,
+        opacity: faded ? 0.35 : 0.9,
+        fill: false,
+      }));
+    }
+  }
+
+  /** Bring a drifter into view (without changing the zoom) if it is off screen. */
+  panTo(d: DrifterState): void {
+    if (!d.last) return;
+    const at = L.latLng(d.last.lat, d.last.lon);
+    if (!this.mm.map.getBounds().pad(-0.05).contains(at)) this.mm.map.panTo(at, { animate: false });
+  }
+}
