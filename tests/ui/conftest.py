@@ -26,16 +26,18 @@ QUIET = ("DRIFTNAV_DATABASE_URL", "DRIFTNAV_DASK_SCHEDULER", "DRIFTNAV_TILE_URL"
 @pytest.fixture(scope="session")
 def ui_server() -> Iterator[UiServer]:
     """A real server on SQLite (temporary data directory, free port) serving the built
-    frontend, with the demo mission seeded; its solves may still be running."""
-    if not (DIST / "index.html").is_file():
+    frontend (``frontend/dist``, or ``$DRIFTNAV_FRONTEND_DIR`` when set), with the demo
+    mission seeded; its solves may still be running."""
+    dist = Path(os.environ.get("DRIFTNAV_FRONTEND_DIR") or DIST).resolve()
+    if not (dist / "index.html").is_file():
         pytest.fail(
-            f"{DIST / 'index.html'} is missing: run `npm run build --prefix frontend` "
+            f"{dist / 'index.html'} is missing: run `npm run build --prefix frontend` "
             "(or `make install`) before the browser tests"
         )
     with pytest.MonkeyPatch.context() as env:
         for name in QUIET:
             env.delenv(name, raising=False)
-        for name, value in {**SERVER_ENV, "DRIFTNAV_FRONTEND_DIR": str(DIST)}.items():
+        for name, value in {**SERVER_ENV, "DRIFTNAV_FRONTEND_DIR": str(dist)}.items():
             env.setenv(name, value)
         server = Server(None)
         server.__enter__()

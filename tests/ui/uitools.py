@@ -54,11 +54,13 @@ class UiServer:
     server: object  # bench/_server.py Server
     base_url: str
     token: str
-    client: httpx.Client  # base_url set, admin token on every request
+    client: httpx.Client  # base_url .../api/v1, admin token on every request
 
     def wait_solved(self, timeout: float = 240.0) -> None:
         """Wait until the demo's solves are done (the emulator and the contours need them)."""
-        wait_solved(self.client, timeout)
+        headers = {"Authorization": f"Bearer {self.token}"}
+        with httpx.Client(base_url=self.base_url, headers=headers, timeout=30) as client:
+            wait_solved(client, timeout)
 
     def log_tail(self, lines: int = 40) -> str:
         return self.server.tail(lines)
