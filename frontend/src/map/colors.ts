@@ -1,5 +1,18 @@
 /** Colour scales that match the server's preview PNGs (app/core/preview.py), and legend ticks. */
 
+/** The map's fixed colours (planner and dashboard). */
+export const COLORS = {
+  land: "#e8e4da",
+  water: "#bcd5e6",
+  waterEdge: "#6f9dbd",
+  reach: "#8a8171",
+  danger: "#d62828",
+  target: "#2a9d3f",
+  drift: "#1f5fa8",
+  actuate: "#f07f13",
+} as const;
+
+
 /** The nine viridis stops the server renders `V_shore`, `V_center` and flow speed with. */
 export const VIRIDIS: readonly (readonly [number, number, number])[] = [
   [0x44, 0x01, 0x54],

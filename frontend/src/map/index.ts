@@ -8,6 +8,9 @@
 import L from "leaflet";
 import "leaflet/dist/leaflet.css";
 import { boundsOf, formatLatLon } from "./geo";
+import { COLORS } from "./colors";
+
+export { COLORS } from "./colors";
 
 export { boundsOf, formatLatLon } from "./geo";
 
@@ -24,16 +27,6 @@ export const PANES = {
 } as const;
 export type PaneName = keyof typeof PANES;
 
-export const COLORS = {
-  land: "#e8e4da",
-  water: "#bcd5e6",
-  waterEdge: "#6f9dbd",
-  reach: "#8a8171",
-  danger: "#d62828",
-  target: "#2a9d3f",
-  drift: "#1f5fa8",
-  actuate: "#f07f13",
-} as const;
 
 /** Options for overlay layers that Geoman (the planner's drawing tool) must neither edit nor
  * snap to: spread into every overlay's options. */

@@ -15,6 +15,7 @@ import { resultsSection } from "./sections/results";
 import { simulateSection } from "./sections/simulate";
 import { publishSection } from "./sections/publish";
 import { regionsLayer } from "./regionsLayer";
+import { jobPoller } from "./poller";
 
 export { mountNewMission } from "./newMission";
 
@@ -62,9 +63,10 @@ export function mountPlanner(el: HTMLElement, ctx: ViewContext, section: PlanSec
     location.hash = formatRoute({ view: "plan", missionId: ctx.missionId, section: s });
   };
   const regions = regionsLayer({ map, data, ctx });
-  const env: SectionEnv = { ctx, data, map, overlay, go, hooks, regions };
-  const built = new Map<PlanSection, Section>();
   let current: PlanSection | null = null;
+  const poller = jobPoller(data, () => current === "solve" || current === "results", ctx.signal);
+  const env: SectionEnv = { ctx, data, map, overlay, go, hooks, regions, kickJobs: () => poller.kick() };
+  const built = new Map<PlanSection, Section>();
 
   const tabEls = PLAN_SECTIONS.map((s, i) =>
     h(
@@ -113,6 +115,7 @@ export function mountPlanner(el: HTMLElement, ctx: ViewContext, section: PlanSec
     setSection,
     unmount() {
       resize.disconnect();
+      poller.stop();
       for (const s of built.values()) s.destroy?.();
       regions.destroy();
       map.destroy();

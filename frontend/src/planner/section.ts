@@ -14,6 +14,8 @@ export interface SectionEnv {
   go(section: PlanSection): void;
   /** the regions drawn on the map (shared by the Regions and Paths steps) */
   regions: RegionsLayer;
+  /** poll the jobs now (after enqueueing or retrying) */
+  kickJobs(): void;
   hooks: PlannerHooks;
 }
 

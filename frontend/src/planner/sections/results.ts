@@ -1,7 +1,313 @@
-import { h } from "../../ui/dom";
+/** Step 6: results per (window, path choice): V_shore / V_center heatmaps with a legend in
+ * seconds, the danger (red) and target (green) lines as in the paper's Figs. 6–7, heading
+ * arrows, a hover readout, and the feasibility report's failing cells. */
+import { problemOf, unwrap, type Policy } from "../../api/client";
+import { COLORS, L, OVERLAY } from "../../map";
+import { arrowsLayer, colorLegend } from "../../map/layers";
+import { compass } from "../../map/arrows";
+import { formatDuration } from "../../map/colors";
+import { CornerOverlay, imagePointLonLat } from "../../map/cornerOverlay";
+import { sampleHeadings, strideFor } from "../../map/heading";
+import { clear, download, h, statusLine } from "../../ui/dom";
+import { throttleLatest } from "../../ui/throttle";
 import type { Section, SectionEnv } from "../section";
 
-export function resultsSection(_env: SectionEnv): Section {
-  const el = h("section", null, h("h2", null, "results"), h("p", null, "Not built yet."));
-  return { title: "results", el, show() {}, hide() {} };
+type Layer = "v_shore" | "v_center" | "heading" | "flow" | "none";
+const LAYER_NAMES: Record<Layer, string> = { v_shore: "V_shore", v_center: "V_center", heading: "Heading", flow: "Current speed", none: "None" };
+
+interface Preview {
+  bounds: [[number, number], [number, number]];
+  corners: [number, number][];
+  scales: Record<string, [number, number, string]>;
+}
+
+/** The newest policy of each (window, path choice). */
+export function latestPolicies(policies: readonly Policy[]): Map<string, Policy> {
+  const out = new Map<string, Policy>();
+  for (const p of policies) {
+    const k = `${p.window}\u0000${p.path_choice}`;
+    const cur = out.get(k);
+    if (!cur || p.id > cur.id) out.set(k, p);
+  }
+  return out;
+}
+
+export function resultsSection(env: SectionEnv): Section {
+  const { ctx, data, map } = env;
+  const lmap = map.map;
+  const winSel = h("select", { id: "dn-res-window" });
+  const choiceSel = h("select", { id: "dn-res-choice" });
+  const layerRadios = h("div", { class: "dn-checks", role: "radiogroup", "aria-label": "Heatmap" });
+  let layer: Layer = "v_center";
+  const show = { contours: true, arrows: false, failing: true };
+  const opacity = h("input", { type: "range", min: 0.2, max: 1, step: 0.05, value: "0.85", id: "dn-res-opacity" });
+  const info = h("div", { class: "dn-policy-info" });
+  const status = statusLine();
+  const legendCard = h("div", { class: "dn-card", "data-testid": "results-legend" });
+  const readout = h("div", { class: "dn-card dn-readout", "aria-live": "polite", "data-testid": "hover-readout" }, "Hover over the map for V_shore, V_center and the heading.");
+  let active = false;
+  let policy: Policy | null = null;
+  const blobs = new Map<string, string>();
+  const layers: { raster?: CornerOverlay; contours?: L.GeoJSON; arrows?: L.LayerGroup; failing?: L.LayerGroup } = {};
+  let token = 0; // drops responses for a policy no longer shown
+
+  const pngUrl = async (p: Policy, l: Exclude<Layer, "none">): Promise<string> => {
+    const key = `${p.id}/${l}`;
+    const have = blobs.get(key);
+    if (have) return have;
+    const blob = await unwrap(ctx.api.GET("/api/v1/policies/{policy_id}/previews/{layer}.png", { params: { path: { policy_id: p.id, layer: l } }, parseAs: "blob" })) as unknown as Blob;
+    const url = URL.createObjectURL(blob);
+    blobs.set(key, url);
+    return url;
+  };
+
+  const removeLayers = () => {
+    for (const k of Object.keys(layers) as (keyof typeof layers)[]) {
+      layers[k]?.remove();
+      delete layers[k];
+    }
+  };
+
+  const attach = () => {
+    if (!active) return;
+    for (const [k, l] of Object.entries(layers) as [keyof typeof layers, L.Layer | undefined][]) {
+      const on = k === "raster" ? layer !== "none" : k === "contours" ? show.contours : k === "arrows" ? show.arrows : show.failing;
+      if (l && on && !lmap.hasLayer(l)) l.addTo(lmap);
+      if (l && !on && lmap.hasLayer(l)) l.remove();
+    }
+  };
+
+  const renderLegend = () => {
+    const p = policy;
+    clear(legendCard);
+    if (!p) {
+      legendCard.append("No policy for this window and path choice yet: run the solve.");
+      return;
+    }
+    const pv = p.preview as unknown as Preview;
+    if (layer !== "none" && layer !== "heading") {
+      const [, vmax, unit] = pv.scales[layer] ?? [0, 1, ""];
+      const bar = colorLegend(LAYER_NAMES[layer], vmax, unit, (v) => (unit === "m/s" ? v.toFixed(1) : String(v)));
+      bar.classList.remove("dn-card");
+      legendCard.append(bar);
+      if (layer === "v_shore" || layer === "v_center") legendCard.append(h("p", { class: "dn-hint" }, `transparent: unreachable within ${formatDuration(vmax)}`));
+    } else if (layer === "heading") {
+      legendCard.append(h("div", { class: "dn-legend-title" }, "Heading (hue = bearing)"), h("div", { class: "dn-legend-bar", style: { background: "linear-gradient(to right, hsl(0,100%,50%), hsl(90,100%,50%), hsl(180,100%,50%), hsl(270,100%,50%), hsl(360,100%,50%))" } }),
+        h("div", { class: "dn-legend-ticks" }, ...["N", "E", "S", "W", "N"].map((t, i) => h("span", { style: { left: `${i * 25}%` } }, t))));
+    }
+    const m = data.get("mission") ?? ctx.mission;
+    legendCard.append(h("div", { class: "dn-legend-lines" },
+      h("div", { class: "dn-legend-line" }, h("i", { style: { borderColor: COLORS.danger } }), `danger: V_shore = ${m.shore_s} s`),
+      h("div", { class: "dn-legend-line" }, h("i", { style: { borderColor: COLORS.target } }), `target: V_center = ${m.center_s} s`),
+      h("div", { class: "dn-legend-line" }, h("i", { style: { borderColor: "#ff2fb3", borderTopStyle: "dotted" } }), "failing cells (infeasible)")));
+  };
+
+  const renderInfo = () => {
+    const p = policy;
+    if (!p) {
+      clear(info, h("p", { class: "dn-empty" }, "No policy yet for this pair. Run it in step 5 (Solve)."));
+      return;
+    }
+    const f = p.feasibility as Record<string, number | boolean | null>;
+    const t = p.timings as Record<string, number>;
+    const solve = Object.values(t).reduce((a, b) => a + (Number(b) || 0), 0);
+    clear(info,
+      h("dl", { class: "dn-summary" },
+        h("dt", null, "Policy"), h("dd", null, `#${p.id} · ${(p.size / 1024).toFixed(1)} kB · ${p.sha256.slice(0, 12)}…`),
+        h("dt", null, "Solved"), h("dd", null, `${new Date(p.created_at).toLocaleString("en-GB", { timeZone: "UTC" })} UTC in ${formatDuration(solve)} (${p.method})`),
+        h("dt", null, "Feasibility"), h("dd", { "data-testid": "feasibility" }, f.ok ? "every entry cell can reach the centre in time" : `${f.failing_cells} of ${f.entry_cells} entry cells fail (${(100 * Number(f.failing_fraction)).toFixed(1)} %)`),
+        f.worst_deficit_s !== null && f.worst_deficit_s !== undefined ? [h("dt", null, "Worst deficit"), h("dd", null, formatDuration(Number(f.worst_deficit_s)))] : null),
+      h("button", { type: "button", class: "dn-button", onclick: () => void downloadFile(p) }, "Download policy file"));
+  };
+
+  const downloadFile = async (p: Policy) => {
+    try {
+      const blob = await unwrap(ctx.api.GET("/api/v1/policies/{policy_id}/file", { params: { path: { policy_id: p.id } }, parseAs: "blob" })) as unknown as Blob;
+      download(`${ctx.mission.name}-${p.window}-${p.path_choice}.dnp`, blob, "application/vnd.driftnav.policy");
+    } catch (err) {
+      status.set(problemOf(err).message, "error");
+    }
+  };
+
+  const loadRaster = async (p: Policy, my: number) => {
+    layers.raster?.remove();
+    delete layers.raster;
+    if (layer === "none") return;
+    const url = await pngUrl(p, layer);
+    if (my !== token) return;
+    const pv = p.preview as unknown as Preview;
+    layers.raster = new CornerOverlay(url, pv.corners, { pane: "raster", opacity: Number(opacity.value), className: "dn-heatmap", alt: `${LAYER_NAMES[layer]} heatmap` });
+    attach();
+  };
+
+  const loadHeading = async (p: Policy, my: number) => {
+    const url = await pngUrl(p, "heading");
+    const bmp = await createImageBitmap(await (await fetch(url)).blob());
+    if (my !== token) return;
+    const canvas = document.createElement("canvas");
+    canvas.width = bmp.width;
+    canvas.height = bmp.height;
+    const g = canvas.getContext("2d", { willReadFrequently: true })!;
+    g.drawImage(bmp, 0, 0);
+    const px = g.getImageData(0, 0, bmp.width, bmp.height).data;
+    const stride = strideFor(bmp.width, bmp.height, 900);
+    const pv = p.preview as unknown as Preview;
+    // the hue is the bearing from grid north (within ~1° of true north in a UTM zone)
+    const pts = sampleHeadings(px, bmp.width, bmp.height, stride).map((s) => {
+      const [lon, lat] = imagePointLonLat(pv.corners, (s.col + 0.5) / bmp.width, (s.row + 0.5) / bmp.height);
+      const r = (s.bearing * Math.PI) / 180;
+      return { lon, lat, u: Math.sin(r), v: Math.cos(r) };
+    });
+    const dx = (data.get("mission") ?? ctx.mission).grid.dx;
+    layers.arrows = arrowsLayer(pts, { spacingM: stride * dx, vmax: 1, renderer: map.renderer, color: "#13263b", weight: 1.3 });
+    attach();
+  };
+
+  const loadVectors = async (p: Policy, my: number) => {
+    const [contours, feas] = await Promise.all([
+      unwrap(ctx.api.GET("/api/v1/policies/{policy_id}/contours", { params: { path: { policy_id: p.id } }, parseAs: "json" })) as unknown as Promise<GeoJSON.FeatureCollection>,
+      unwrap(ctx.api.GET("/api/v1/policies/{policy_id}/feasibility", { params: { path: { policy_id: p.id } } })).catch(() => null),
+    ]);
+    if (my !== token) return;
+    const lines = { ...contours, features: contours.features.filter((f) => f.properties?.role !== "infeasible") };
+    layers.contours = L.geoJSON(lines, {
+      ...OVERLAY,
+      pane: "contours",
+      interactive: false,
+      style: (f) => ({ color: f?.properties?.role === "danger" ? COLORS.danger : COLORS.target, weight: 2.4, opacity: 1, className: `dn-contour dn-contour--${f?.properties?.role}` }),
+    } as L.GeoJSONOptions);
+    const failing = L.layerGroup([], { pane: "contours" });
+    const bad = contours.features.filter((f) => f.properties?.role === "infeasible");
+    if (bad.length) failing.addLayer(L.geoJSON({ type: "FeatureCollection", features: bad } as GeoJSON.FeatureCollection, { ...OVERLAY, pane: "contours", interactive: false, style: { color: "#ff2fb3", weight: 1.5, dashArray: "2 3", fillColor: "#ff2fb3", fillOpacity: 0.35 } } as L.GeoJSONOptions));
+    for (const c of feas?.cells.features ?? []) {
+      const [lon, lat] = c.geometry.coordinates as [number, number];
+      const d = c.properties.deficit_s;
+      failing.addLayer(L.circleMarker([lat, lon], { ...OVERLAY, pane: "contours", radius: 3.5, color: "#ff2fb3", weight: 1.5, fillColor: "#fff", fillOpacity: 1 } as L.CircleMarkerOptions)
+        .bindTooltip(`failing cell [${c.properties.row}, ${c.properties.col}]: short by ${d === null ? "∞" : formatDuration(d)}`));
+    }
+    layers.failing = failing;
+    if (feas?.truncated) status.set(`Showing the first ${feas.cells.features.length} failing cells.`, "info");
+    attach();
+  };
+
+  const choose = async () => {
+    const my = ++token;
+    removeLayers();
+    const all = latestPolicies(data.get("policies") ?? []);
+    policy = all.get(`${winSel.value}\u0000${choiceSel.value}`) ?? null;
+    renderInfo();
+    renderLegend();
+    if (!policy) return;
+    const p = policy;
+    status.set("Loading the maps…", "busy");
+    try {
+      await Promise.all([loadRaster(p, my), loadVectors(p, my), show.arrows ? loadHeading(p, my) : Promise.resolve()]);
+      if (my === token) status.set(`${p.window} × ${p.path_choice}: policy #${p.id}.`, "ok");
+    } catch (err) {
+      if (my === token) status.set(problemOf(err).message, "error");
+    }
+  };
+
+  const renderSelectors = () => {
+    const pick = sessionStorage.getItem("dn.results.pick");
+    if (pick) sessionStorage.removeItem("dn.results.pick");
+    const [pw, pc] = pick ? pick.split("\u0000") : [winSel.value, choiceSel.value];
+    const ws = (data.get("windows") ?? []).map((w) => w.name);
+    const cs = (data.get("choices") ?? []).map((c) => c.name);
+    const have = latestPolicies(data.get("policies") ?? []);
+    clear(winSel, ...ws.map((w) => h("option", { value: w, selected: w === pw }, w)));
+    clear(choiceSel, ...cs.map((c) => h("option", { value: c, selected: c === pc }, c)));
+    // prefer a pair that has a policy
+    if (!have.has(`${winSel.value}\u0000${choiceSel.value}`)) {
+      const first = [...have.values()].find((p) => ws.includes(p.window) && cs.includes(p.path_choice));
+      if (first && !pick) {
+        winSel.value = first.window;
+        choiceSel.value = first.path_choice;
+      }
+    }
+  };
+  const refresh = () => {
+    const before = `${winSel.value}/${choiceSel.value}/${policy?.id}`;
+    renderSelectors();
+    const now = latestPolicies(data.get("policies") ?? []).get(`${winSel.value}\u0000${choiceSel.value}`);
+    if (`${winSel.value}/${choiceSel.value}/${now?.id}` !== before) void choose();
+  };
+  winSel.addEventListener("change", () => void choose());
+  choiceSel.addEventListener("change", () => void choose());
+  opacity.addEventListener("input", () => layers.raster?.setOpacity(Number(opacity.value)));
+
+  clear(layerRadios, ...(["v_shore", "v_center", "heading", "flow", "none"] as Layer[]).map((l) => {
+    const r = h("input", { type: "radio", name: "dn-res-layer", value: l, checked: l === layer, onchange: () => { layer = l; renderLegend(); if (policy) void loadRaster(policy, token); } });
+    return h("label", { class: "dn-check" }, r, LAYER_NAMES[l]);
+  }));
+  const toggle = (label: string, key: keyof typeof show) => {
+    const cb = h("input", { type: "checkbox", checked: show[key], onchange: () => {
+      show[key] = cb.checked;
+      if (key === "arrows" && cb.checked && !layers.arrows && policy) void loadHeading(policy, token).catch((e) => status.set(problemOf(e).message, "error"));
+      attach();
+    } });
+    return h("label", { class: "dn-check" }, cb, label);
+  };
+
+  // hover readout (throttled; one request in flight)
+  const sample = throttleLatest(async (lat: number, lon: number) => {
+    const p = policy;
+    if (!p || !active) return;
+    try {
+      const s = await unwrap(ctx.api.GET("/api/v1/policies/{policy_id}/sample", { params: { path: { policy_id: p.id }, query: { lon, lat } } }));
+      if (p !== policy) return;
+      if (!s.inside_grid) {
+        clear(readout, "Outside the policy's grid.");
+        return;
+      }
+      const t = (v: number | null | undefined) => (v === null || v === undefined ? "unreachable" : formatDuration(v));
+      const mode = s.in_danger ? "danger: motors on" : s.in_target ? "in the target: motors off" : "drifting";
+      clear(readout, h("dl", null,
+        h("dt", null, "V_shore"), h("dd", { "data-testid": "readout-v-shore" }, t(s.v_shore_s)),
+        h("dt", null, "V_center"), h("dd", { "data-testid": "readout-v-center" }, t(s.v_center_s)),
+        h("dt", null, "Heading"), h("dd", null, s.heading_deg === null || s.heading_deg === undefined ? "—" : `${Math.round(s.heading_deg)}° ${compass(s.heading_deg)}`),
+        h("dt", null, "Controller"), h("dd", { class: s.in_danger ? "dn-bad" : s.in_target ? "dn-good" : "" }, mode)));
+    } catch {
+      /* keep the last readout */
+    }
+  }, 150);
+  const onMove = (e: L.LeafletMouseEvent) => sample.call(e.latlng.lat, e.latlng.lng);
+
+  const el = h("section", null,
+    h("h2", null, "Results"),
+    h("p", { class: "dn-lead" }, "Per window and path choice: the time to be pushed onto the bank (V_shore), the time to reach the centre (V_center), and the lines where the controller switches the motors on (red) and off (green)."),
+    h("div", { class: "dn-grid2" },
+      h("div", { class: "dn-field" }, h("label", { for: "dn-res-window" }, "Window"), winSel),
+      h("div", { class: "dn-field" }, h("label", { for: "dn-res-choice" }, "Path choice"), choiceSel)),
+    h("fieldset", null, h("legend", null, "Map layers"),
+      h("div", { class: "dn-field" }, h("span", { class: "dn-field-label" }, "Heatmap"), layerRadios),
+      h("div", { class: "dn-checks" }, toggle("Danger and target lines", "contours"), toggle("Heading arrows", "arrows"), toggle("Failing cells", "failing")),
+      h("div", { class: "dn-field" }, h("label", { for: "dn-res-opacity" }, "Heatmap opacity"), opacity)),
+    status.el,
+    info);
+  const offs = [data.watch("policies", refresh), data.watch("windows", refresh), data.watch("choices", refresh)];
+  return {
+    title: "Results",
+    el,
+    show() {
+      active = true;
+      env.overlay.append(legendCard, readout);
+      lmap.on("mousemove", onMove);
+      refresh();
+      attach();
+    },
+    hide() {
+      active = false;
+      legendCard.remove();
+      readout.remove();
+      lmap.off("mousemove", onMove);
+      sample.cancel();
+      for (const l of Object.values(layers)) l?.remove();
+    },
+    destroy() {
+      offs.forEach((f) => f());
+      removeLayers();
+      for (const u of blobs.values()) URL.revokeObjectURL(u);
+    },
+  };
 }
