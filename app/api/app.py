@@ -13,7 +13,17 @@ from fastapi.routing import APIRoute
 from app.api import errors, frontend
 from app.api.limits import BodySizeLimit
 from app.api.live import Broker
-from app.api.routes import config, drifters, health, missions, policies, solves, telemetry, tokens
+from app.api.routes import (
+    config,
+    drifters,
+    health,
+    missions,
+    planner,
+    policies,
+    solves,
+    telemetry,
+    tokens,
+)
 from app.db import make_engine, make_sessionmaker, upgrade
 from app.jobs.deriver import EventDeriver
 from app.jobs.dispatcher import Dispatcher
@@ -94,7 +104,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         redoc_url=None,
     )
     errors.install(app)
-    for module in (health, config, missions, solves, policies, drifters, telemetry, tokens):
+    routers = (health, config, missions, solves, policies, planner, drifters, telemetry, tokens)
+    for module in routers:
         app.include_router(module.router, prefix=API_PREFIX)
     frontend.install(app, settings.frontend_dir, settings.tile_url)
     app.add_middleware(

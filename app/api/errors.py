@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 from fastapi import FastAPI, Request, status
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
@@ -10,10 +13,23 @@ from sqlalchemy.exc import IntegrityError
 
 from app.core.errors import CoreError
 from app.services.errors import Conflict, Forbidden, NotFound
+from app.services.planner import Busy
 from app.store import CorruptBlob
 from app.telemetry import MalformedTelemetry
 
 __all__ = ["Conflict", "NotFound", "install"]
+
+
+def _finite(value: Any) -> Any:
+    """``value`` with non-finite floats as strings: a refused NaN or infinity echoed back in
+    a validation error must not make the error itself unencodable (a 500)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
 
 
 def install(app: FastAPI) -> None:
@@ -30,6 +46,15 @@ def install(app: FastAPI) -> None:
     app.add_exception_handler(CoreError, reply(status.HTTP_422_UNPROCESSABLE_CONTENT))
     app.add_exception_handler(CorruptBlob, reply(status.HTTP_500_INTERNAL_SERVER_ERROR))
 
+    async def busy(request: Request, exc: Exception) -> JSONResponse:
+        return JSONResponse(
+            {"detail": str(exc)},
+            status_code=status.HTTP_429_TOO_MANY_REQUESTS,
+            headers={"Retry-After": "10"},
+        )
+
+    app.add_exception_handler(Busy, busy)
+
     async def invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
         """One sentence per problem, naming the field; the structured list stays in ``errors``."""
         problems = []
@@ -37,7 +62,7 @@ def install(app: FastAPI) -> None:
             where = ".".join(str(part) for part in error["loc"] if part != "body") or "body"
             problems.append(f"{where}: {error['msg']}")
         return JSONResponse(
-            {"detail": "; ".join(problems), "errors": jsonable_encoder(exc.errors())},
+            {"detail": "; ".join(problems), "errors": _finite(jsonable_encoder(exc.errors()))},
             status_code=status.HTTP_422_UNPROCESSABLE_CONTENT,
         )
 

@@ -15,7 +15,9 @@ __all__ = [
     "DrifterIn",
     "DrifterOut",
     "DrifterPatch",
+    "FeasibilityOut",
     "FileFlow",
+    "FlowArrows",
     "FlowFileOut",
     "JobOut",
     "Manifest",
@@ -26,6 +28,9 @@ __all__ = [
     "PathChoiceIn",
     "PathChoiceOut",
     "PolicyOut",
+    "PolicySample",
+    "SimulationIn",
+    "SimulationOut",
     "SolveRequest",
     "SolveResponse",
     "SyntheticFlow",
@@ -290,3 +295,164 @@ class ConfigOut(BaseModel):
     max_flow_arrows: int = Field(description="Most arrows one flow preview may ask for.")
     max_sim_drifters: int = Field(description="Most drifters in one simulation.")
     max_sim_duration_s: float = Field(description="Longest simulation, simulated s.")
+
+
+# -- the planner's map queries (app/services/planner.py) ----------------------------------
+
+Lon = Annotated[
+    float, Field(strict=True, ge=-180, le=180, allow_inf_nan=False, description="Degrees.")
+]
+Lat = Annotated[
+    float, Field(strict=True, ge=-90, le=90, allow_inf_nan=False, description="Degrees.")
+]
+Seconds = Annotated[float | None, Field(description="Seconds; null: infinite.")]
+
+
+class PointGeometry(BaseModel):
+    type: Literal["Point"]
+    coordinates: tuple[float, float] = Field(description="[lon, lat], WGS84.")
+
+
+class LineGeometry(BaseModel):
+    type: Literal["LineString"]
+    coordinates: list[tuple[float, float]] = Field(description="[[lon, lat], ...], WGS84.")
+
+
+class FlowArrowProperties(BaseModel):
+    u: float = Field(description="Current towards true east, m/s.")
+    v: float = Field(description="Current towards true north, m/s.")
+    speed: float = Field(description="m/s.")
+    bearing_deg: float | None = Field(
+        description="Where the water goes, degrees clockwise from true north; null if still."
+    )
+
+
+class FlowArrow(BaseModel):
+    type: Literal["Feature"]
+    geometry: PointGeometry
+    properties: FlowArrowProperties
+
+
+class FlowArrows(BaseModel):
+    """A window's current at water cells of a regular subgrid of the mission grid."""
+
+    type: Literal["FeatureCollection"]
+    window: str
+    t: float = Field(description="Seconds into the window, as asked.")
+    steady: bool = Field(description="The current does not change within the window.")
+    stride: int = Field(description="Grid cells between arrows.")
+    spacing_m: float = Field(description="Metres between arrows.")
+    features: list[FlowArrow]
+
+
+class PolicySample(BaseModel):
+    """The hover readout: the nearest cell's values and the controller's test at the point."""
+
+    policy_id: int
+    lon: float
+    lat: float
+    inside_grid: bool
+    cell: tuple[int, int] | None = Field(description="[row, col] of the nearest cell.")
+    v_shore_s: Seconds = Field(description="Time until the current can beach it, s.")
+    v_center_s: Seconds = Field(description="Time to reach the centre target, s.")
+    heading_deg: float | None = Field(
+        description="Optimal heading, compass degrees (true north); null where none."
+    )
+    in_danger: bool = Field(description="The on-board controller would switch the motors on.")
+    in_target: bool = Field(description="Inside L: the controller would switch them off.")
+
+
+class FailingCellProperties(BaseModel):
+    row: int
+    col: int
+    v_shore_s: Seconds
+    v_center_s: Seconds
+    deficit_s: Seconds = Field(description="V_center − center_s − V_shore, s; null: ∞.")
+
+
+class FailingCell(BaseModel):
+    type: Literal["Feature"]
+    geometry: PointGeometry
+    properties: FailingCellProperties
+
+
+class FailingCells(BaseModel):
+    type: Literal["FeatureCollection"]
+    features: list[FailingCell]
+
+
+class FeasibilityOut(BaseModel):
+    policy_id: int
+    summary: dict[str, Any] = Field(description="The feasibility report (counts, worst deficit).")
+    truncated: bool = Field(description="More cells fail than are listed.")
+    cells: FailingCells
+
+
+Count = Annotated[int, Field(strict=True, ge=0, le=10_000)]
+
+
+class SimulationIn(_In):
+    window: Name
+    launch: tuple[tuple[Lon, Lat], tuple[Lon, Lat]] = Field(
+        description="Launch line [[lon, lat], [lon, lat]] across open water."
+    )
+    counts: dict[Name, Count] = Field(
+        min_length=1, max_length=100, description="Drifters per path choice."
+    )
+    seed: int = Field(0, strict=True, ge=0, le=2**31 - 1)
+    duration_s: float | None = Field(
+        None, gt=0, allow_inf_nan=False, description="Simulated time, s (default 7200)."
+    )
+    disturbance: Literal["constant", "gusty", "worst"] = "constant"
+    controlled: bool = Field(
+        True, strict=True, description="False: motors never on (passive drift)."
+    )
+    compare_passive: bool = Field(False, strict=True, description="Also run the passive baseline.")
+
+
+class ServedPolicy(BaseModel):
+    path_choice: str
+    policy_id: int
+    sha256: str
+    current: bool = Field(description="Built from the mission's current inputs.")
+
+
+class SimulatedDrifter(BaseModel):
+    drifter: int = Field(description="Launch index along the line.")
+    path_choice: str
+    outcome: Literal["reached", "beached", "exited", "timeout"]
+    branch: str | None = Field(description="The last branch lane it was in.")
+    exit_time_s: float | None
+    motors_off_fraction: float
+    segments: int
+
+
+class TrackProperties(BaseModel):
+    drifter: int
+    path_choice: str
+    mode: Literal["drift", "actuate"]
+
+
+class TrackSegment(BaseModel):
+    type: Literal["Feature"]
+    geometry: LineGeometry
+    properties: TrackProperties
+
+
+class Tracks(BaseModel):
+    type: Literal["FeatureCollection"]
+    features: list[TrackSegment]
+
+
+class SimulationOut(BaseModel):
+    mission_id: int
+    window: str
+    seed: int
+    duration_s: float
+    disturbance: str
+    controlled: bool
+    policies: list[ServedPolicy]
+    drifters: list[SimulatedDrifter]
+    trajectories: Tracks
+    metrics: dict[str, Any]
+    passive_metrics: dict[str, Any] | None

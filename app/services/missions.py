@@ -34,6 +34,7 @@ __all__ = [
     "mission_spec",
     "region_collection",
     "regions_rows",
+    "storable",
     "utm_zone",
     "window_spec",
 ]
@@ -47,6 +48,12 @@ MISSION_FIELDS = (
 def utm_zone(epsg: int) -> str:
     zone, hemisphere = epsg % 100, "N" if epsg // 100 == 326 else "S"
     return f"{zone}{hemisphere}"
+
+
+def storable(name: str) -> bool:
+    """Whether a name from a URL can be looked up at all: PostgreSQL text cannot hold NUL, so
+    a name with one is unknown (a 404) rather than a database error."""
+    return "\x00" not in name
 
 
 def get_mission(session: Session, mission_id: int) -> Mission:

@@ -10,11 +10,12 @@ from __future__ import annotations
 import os
 import uuid
 from collections.abc import Iterator
+from contextlib import contextmanager
 
 import pytest
 from sqlalchemy import create_engine, text
 from sqlalchemy.engine import make_url
-from webtools import POSTGRES_ENV, start_service
+from webtools import POSTGRES_ENV, start_service, wait_for_jobs
 
 
 def postgres_server_url() -> str:
@@ -27,11 +28,12 @@ def postgres_server_url() -> str:
     return url
 
 
-@pytest.fixture(params=["sqlite", "postgresql"])
-def database_url(request, tmp_path) -> Iterator[str]:
-    """A new, empty database: a SQLite file, or a PostgreSQL database made for this test."""
-    if request.param == "sqlite":
-        yield f"sqlite:///{tmp_path / 'test.sqlite3'}"
+@contextmanager
+def fresh_database(kind: str, directory) -> Iterator[str]:
+    """A new, empty database: a SQLite file in ``directory``, or a PostgreSQL database made
+    for the caller and dropped afterwards."""
+    if kind == "sqlite":
+        yield f"sqlite:///{directory / 'test.sqlite3'}"
         return
     server = make_url(postgres_server_url())
     name = f"driftnav_t_{uuid.uuid4().hex[:12]}"
@@ -44,6 +46,30 @@ def database_url(request, tmp_path) -> Iterator[str]:
         with admin.connect() as c:
             c.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
         admin.dispose()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def database_url(request, tmp_path) -> Iterator[str]:
+    """A new, empty database: a SQLite file, or a PostgreSQL database made for this test."""
+    with fresh_database(request.param, tmp_path) as url:
+        yield url
+
+
+@pytest.fixture(scope="module", params=["sqlite", "postgresql"])
+def solved_demo(request, tmp_path_factory):
+    """One service per module and database with the demo seeded and all 6 solves finished,
+    for tests that only read it (or restore what they change)."""
+    directory = tmp_path_factory.mktemp(f"demo-{request.param}")
+    with fresh_database(request.param, directory) as url:
+        service = start_service(url, directory / "data", seed_demo=True)
+        try:
+            client = service.as_("viewer")
+            jobs = client.get("/api/v1/jobs").json()
+            done = wait_for_jobs(client, [j["id"] for j in jobs], timeout=240)
+            assert {j["status"] for j in done} == {"successful"}, done
+            yield service
+        finally:
+            service.stop()
 
 
 @pytest.fixture

@@ -35,6 +35,7 @@ from app.services.missions import (
     mission_spec,
     region_collection,
     regions_rows,
+    storable,
     utm_zone,
     window_spec,
 )
@@ -164,10 +165,10 @@ def import_regions_kml(
 
 
 def _choice(session, mission_id: int, name: str) -> PathChoice:
-    choice = session.scalar(
+    choice = storable(name) and session.scalar(
         select(PathChoice).where(PathChoice.mission_id == mission_id, PathChoice.name == name)
     )
-    if choice is None:
+    if not choice:
         raise NotFound(f"mission {mission_id} has no path choice {name!r}")
     return choice
 
@@ -304,10 +305,10 @@ def upload_flow_file(
 
 
 def _window(session, mission_id: int, name: str) -> TidalWindow:
-    window = session.scalar(
+    window = storable(name) and session.scalar(
         select(TidalWindow).where(TidalWindow.mission_id == mission_id, TidalWindow.name == name)
     )
-    if window is None:
+    if not window:
         raise NotFound(f"mission {mission_id} has no tidal window {name!r}")
     return window
 

@@ -1,0 +1,91 @@
+"""The planner's map: flow arrows of a tidal window, a policy's hover readout and failing
+cells, and fleet simulations run from the map (app/services/planner.py)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query, Request
+from fastapi.concurrency import run_in_threadpool
+
+from app.api.deps import DB, Planner, Viewer
+from app.api.schemas import FeasibilityOut, FlowArrows, PolicySample, SimulationIn, SimulationOut
+from app.core.errors import InvalidInput
+from app.services import planner
+
+router = APIRouter(tags=["planner"])
+
+
+@router.get("/missions/{mission_id}/windows/{name}/flow", response_model=FlowArrows)
+def get_window_flow(
+    request: Request,
+    mission_id: int,
+    name: str,
+    session: DB,
+    _: Viewer,
+    t: Annotated[
+        float, Query(ge=0, le=86_400, allow_inf_nan=False, description="Seconds into the window.")
+    ] = 0.0,
+    max_arrows: Annotated[
+        int, Query(ge=1, le=100_000, description="At most this many arrows (see /config).")
+    ] = 400,
+) -> dict[str, Any]:
+    """The window's current as GeoJSON Points (lon/lat) with ``u``/``v`` (true east/north,
+    m/s), ``speed`` and ``bearing_deg``, on a regular subgrid of the water cells."""
+    settings = request.app.state.settings
+    if max_arrows > settings.flow_max_arrows:
+        raise InvalidInput(
+            f"max_arrows: {max_arrows} is more than the limit of {settings.flow_max_arrows}"
+        )
+    return planner.window_flow(
+        session, request.app.state.store, mission_id, name,
+        t=t, max_arrows=max_arrows, max_cells=settings.max_cells,
+    )  # fmt: skip
+
+
+@router.get("/policies/{policy_id}/sample", response_model=PolicySample)
+def sample_policy(
+    request: Request,
+    policy_id: int,
+    session: DB,
+    _: Viewer,
+    lon: Annotated[float, Query(ge=-180, le=180, allow_inf_nan=False, description="Degrees.")],
+    lat: Annotated[float, Query(ge=-90, le=90, allow_inf_nan=False, description="Degrees.")],
+) -> dict[str, Any]:
+    """V_shore, V_center and heading of the cell under a point, and whether the on-board
+    controller would be in danger or in the target there. Outside the grid: ``inside_grid``
+    false."""
+    return planner.policy_sample(session, request.app.state.store, policy_id, lon, lat)
+
+
+@router.get("/policies/{policy_id}/feasibility", response_model=FeasibilityOut)
+def get_policy_feasibility(
+    request: Request, policy_id: int, session: DB, _: Viewer
+) -> dict[str, Any]:
+    """The feasibility report and its failing cells as GeoJSON Points (lon/lat), each with
+    its times and deficit."""
+    return planner.policy_failing_cells(session, request.app.state.store, policy_id)
+
+
+@router.post("/missions/{mission_id}/simulations", response_model=SimulationOut)
+async def run_fleet_simulation(
+    request: Request, mission_id: int, body: SimulationIn, session: DB, _: Planner
+) -> dict[str, Any]:
+    """Roll a fleet out from a launch line with the policies the manifest serves for the
+    window, and return per drifter its track (segments by mode) and outcome, with the
+    metrics (and the passive baseline's when ``compare_passive``). Synchronous; bounded by
+    ``max_sim_drifters`` and ``max_sim_duration_s`` (see /config)."""
+    settings = request.app.state.settings
+
+    def prepare() -> planner.SimulationInputs:
+        try:
+            return planner.prepare_simulation(
+                session, request.app.state.store, mission_id, body.model_dump(),
+                max_drifters=settings.sim_max_drifters,
+                max_duration_s=settings.sim_max_duration_s, max_cells=settings.max_cells,
+            )  # fmt: skip
+        finally:
+            session.close()  # no connection is held while the fleet rolls out
+
+    prepared = await run_in_threadpool(prepare)
+    return await run_in_threadpool(planner.run_simulation, prepared)

@@ -1,0 +1,364 @@
+"""The planner's map queries over stored missions: flow arrows of a tidal window, the hover
+readout and failing cells of a policy, and fleet simulations from the map.
+
+Rows become the core's inputs here (``mission_spec``/``window_spec`` → ``build_mission``, the
+manifest's policies → decoded files); the numerics are :mod:`app.core.planner`. The current of
+a window and decoded policy files are cached in-process (small LRUs keyed by their inputs
+hash / SHA-256), so hovering and re-simulating do not rebuild them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.core.errors import InvalidInput
+from app.core.mission import Mission as CoreMission
+from app.core.onboard import OnboardPolicy
+from app.core.planner import (
+    check_launch,
+    failing_cells,
+    fleet_config,
+    fleet_geojson,
+    flow_arrows,
+    point_readout,
+    simulate_mission,
+)
+from app.core.spec import build_mission
+from app.db.models import FlowFile, Mission, Policy, TidalWindow
+from app.services.errors import Conflict, NotFound
+from app.services.manifest import manifest_policies
+from app.services.missions import choice_spec, get_mission, mission_spec, storable, window_spec
+from app.services.solves import current_inputs_hash
+from app.store import BlobStore
+
+__all__ = [
+    "Busy",
+    "SimulationInputs",
+    "decoded_policy",
+    "get_policy",
+    "get_window",
+    "policy_failing_cells",
+    "policy_sample",
+    "prepare_simulation",
+    "run_simulation",
+    "window_flow",
+]
+
+
+class Busy(Exception):
+    """Too many simulations are running in this process; retry in a moment."""
+
+
+class _LRU:
+    """A small thread-safe least-recently-used cache (values computed outside the lock)."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self._items: OrderedDict[Any, Any] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: Any, make: Callable[[], Any]) -> Any:
+        with self._lock:
+            if key in self._items:
+                self._items.move_to_end(key)
+                return self._items[key]
+        value = make()
+        with self._lock:
+            self._items[key] = value
+            self._items.move_to_end(key)
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+        return value
+
+
+_MISSIONS = _LRU(4)  # a built core Mission holds a few fields of the grid's size
+_POLICIES = _LRU(32)  # decoded files, ~7 bytes a cell
+_SIMULATIONS = threading.BoundedSemaphore(2)  # two cores: at most two rollouts at once
+SIMULATION_WAIT_S = 30.0
+
+
+def get_window(session: Session, mission: Mission, name: str) -> TidalWindow:
+    window = storable(name) and session.scalar(
+        select(TidalWindow).where(TidalWindow.mission_id == mission.id, TidalWindow.name == name)
+    )
+    if not window:
+        raise NotFound(f"mission {mission.id} has no tidal window {name!r}")
+    return window
+
+
+def get_policy(session: Session, policy_id: int) -> Policy:
+    policy = session.get(Policy, policy_id)
+    if policy is None:
+        raise NotFound(f"no policy with id {policy_id}")
+    return policy
+
+
+@dataclass(frozen=True)
+class _MissionInputs:
+    """Everything :func:`build_mission` needs for one window, detached from the session."""
+
+    mission: dict[str, Any]
+    choices: list[dict[str, Any]]
+    window: dict[str, Any]
+    flow_files: dict[str, bytes]
+
+    @property
+    def key(self) -> str:
+        text = json.dumps(
+            [self.mission, self.choices, self.window], sort_keys=True, separators=(",", ":")
+        )
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _inputs(
+    session: Session, mission: Mission, window: TidalWindow, store: BlobStore
+) -> _MissionInputs:
+    flow_file = session.get(FlowFile, window.flow_file_id) if window.flow_file_id else None
+    files = {flow_file.sha256: store.get("flows", flow_file.sha256)} if flow_file else {}
+    return _MissionInputs(
+        mission=mission_spec(mission),
+        choices=[choice_spec(c) for c in mission.path_choices],
+        window=window_spec(window, flow_file),
+        flow_files=files,
+    )
+
+
+def _built(inputs: _MissionInputs, max_cells: int) -> CoreMission:
+    """The core mission with its path choices and this one window's current (cached)."""
+    return _MISSIONS.get(
+        (inputs.key, max_cells),
+        lambda: build_mission(
+            inputs.mission,
+            inputs.choices,
+            [inputs.window],
+            flow_files=inputs.flow_files,
+            max_cells=max_cells,
+        ),
+    )
+
+
+def window_flow(
+    session: Session,
+    store: BlobStore,
+    mission_id: int,
+    name: str,
+    *,
+    t: float,
+    max_arrows: int,
+    max_cells: int,
+) -> dict[str, Any]:
+    """Flow arrows of a stored window (synthetic or uploaded file) at ``t`` seconds into it.
+
+    A window's current is steady, so ``t`` does not change the arrows; it is echoed so a
+    client animating through a window needs no special case when currents vary in time."""
+    mission = get_mission(session, mission_id)
+    window = get_window(session, mission, name)
+    inputs = _inputs(session, mission, window, store)
+    built = _built(inputs, max_cells)
+    out = flow_arrows(built, built.windows[0], max_arrows=max_arrows)
+    return {**out, "window": window.name, "t": t, "steady": True}
+
+
+def decoded_policy(store: BlobStore, sha256: str) -> OnboardPolicy:
+    """The on-board decoding of a stored policy file (cached per SHA-256)."""
+    return _POLICIES.get(sha256, lambda: OnboardPolicy.decode(store.get("policies", sha256)))
+
+
+def _policy_file(store: BlobStore, policy: Policy) -> OnboardPolicy:
+    try:
+        return decoded_policy(store, policy.sha256)
+    except FileNotFoundError:
+        raise NotFound(f"policy {policy.id}'s file is missing from the data directory") from None
+
+
+def policy_sample(
+    session: Session, store: BlobStore, policy_id: int, lon: float, lat: float
+) -> dict[str, Any]:
+    policy = get_policy(session, policy_id)
+    return {"policy_id": policy.id, "lon": lon, "lat": lat} | point_readout(
+        _policy_file(store, policy), lon, lat
+    )
+
+
+def policy_failing_cells(session: Session, store: BlobStore, policy_id: int) -> dict[str, Any]:
+    """The feasibility summary and the failing cells of a stored policy."""
+    policy = get_policy(session, policy_id)
+    decoded = _policy_file(store, policy)
+    try:
+        contours = json.loads(store.get("contours", policy.sha256, ".geojson"))
+    except FileNotFoundError:
+        raise NotFound(
+            f"policy {policy.id}'s contours file is missing from the data directory"
+        ) from None
+    cells, cut = failing_cells(decoded, contours)
+    return {
+        "policy_id": policy.id,
+        "summary": policy.feasibility,
+        "truncated": cut,
+        "cells": cells,
+    }
+
+
+# -- simulations --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SimulationInputs:
+    """A simulation request checked against the database, ready to run without it."""
+
+    mission_id: int
+    inputs: _MissionInputs
+    files: dict[str, bytes]
+    served: list[dict[str, Any]]
+    launch: list[list[float]]
+    counts: dict[str, int]
+    seed: int
+    duration_s: float
+    disturbance: str
+    controlled: bool
+    compare_passive: bool
+    max_cells: int
+
+
+def prepare_simulation(
+    session: Session,
+    store: BlobStore,
+    mission_id: int,
+    request: Mapping[str, Any],
+    *,
+    max_drifters: int,
+    max_duration_s: float,
+    max_cells: int,
+) -> SimulationInputs:
+    """Check a simulation request and gather its inputs: the window's spec and the policy
+    files the manifest serves for each path choice with drifters in that window.
+
+    Raises InvalidInput (422) for an unknown window or path choice, too many drifters or too
+    long a run; Conflict (409) naming every (window, path choice) without a policy yet.
+    """
+    mission = get_mission(session, mission_id)
+    name = request["window"]
+    window = session.scalar(
+        select(TidalWindow).where(TidalWindow.mission_id == mission.id, TidalWindow.name == name)
+    )
+    if window is None:
+        known = sorted(w.name for w in mission.windows)
+        raise InvalidInput(
+            f"window: mission {mission.name!r} has no tidal window {name!r}; known: {known}"
+        )
+    counts = dict(request["counts"])
+    choices = {c.name: c for c in mission.path_choices}
+    unknown = sorted(set(counts) - set(choices))
+    if unknown:
+        raise InvalidInput(
+            f"counts: unknown path choice(s) {unknown} of mission {mission.name!r}; known: "
+            f"{sorted(choices)}"
+        )
+    total = sum(counts.values())
+    if total < 1:
+        raise InvalidInput("counts: the fleet has no drifter; give at least one path choice n ≥ 1")
+    if total > max_drifters:
+        raise InvalidInput(
+            f"counts: {total} drifters is more than the limit of {max_drifters} per simulation"
+        )
+    duration = float(request.get("duration_s") or min(7200.0, max_duration_s))
+    if duration > max_duration_s:
+        raise InvalidInput(
+            f"duration_s: {duration:g} s is longer than the limit of {max_duration_s:g} s"
+        )
+    files, served, missing = {}, [], []
+    for choice_name, n in counts.items():
+        if n < 1:
+            continue
+        choice = choices[choice_name]
+        entry = manifest_policies(session, mission, choice).get(window.name)
+        if entry is None:
+            missing.append(f"({window.name}, {choice_name})")
+            continue
+        _, policy = entry
+        try:
+            files[choice_name] = store.get("policies", policy.sha256)
+        except FileNotFoundError:
+            raise NotFound(
+                f"policy {policy.id}'s file is missing from the data directory"
+            ) from None
+        current = policy.inputs_hash == current_inputs_hash(session, window, choice, policy.method)
+        served.append(
+            {
+                "path_choice": choice_name,
+                "policy_id": policy.id,
+                "sha256": policy.sha256,
+                "current": current,
+            }
+        )
+    if missing:
+        raise Conflict(
+            f"no policy yet for (window, path choice) {', '.join(missing)} of mission "
+            f"{mission.name!r}: run a solve first"
+        )
+    if any(OnboardPolicy.decode(data).meta.grid.epsg != mission.epsg for data in files.values()):
+        raise Conflict(
+            f"a policy of window {window.name!r} was built in another UTM zone than mission "
+            f"{mission.name!r} has now: solve it again"
+        )
+    return SimulationInputs(
+        mission_id=mission.id,
+        inputs=_inputs(session, mission, window, store),
+        files=files,
+        served=served,
+        launch=[list(p) for p in request["launch"]],
+        counts=counts,
+        seed=int(request.get("seed") or 0),
+        duration_s=duration,
+        disturbance=request.get("disturbance", "constant"),
+        controlled=bool(request.get("controlled", True)),
+        compare_passive=bool(request.get("compare_passive", False)),
+        max_cells=max_cells,
+    )
+
+
+def run_simulation(prepared: SimulationInputs) -> dict[str, Any]:
+    """Roll the fleet out (CPU only, no database): trajectories, outcomes, metrics, and the
+    passive baseline's metrics when asked. At most two run at once in a process; a third
+    waits up to :data:`SIMULATION_WAIT_S` and is then refused as :class:`Busy`."""
+    if not _SIMULATIONS.acquire(timeout=SIMULATION_WAIT_S):
+        raise Busy("two simulations are running already; try again in a minute")
+    try:
+        mission = _built(prepared.inputs, prepared.max_cells)
+        window = mission.windows[0]
+        line = check_launch(mission, prepared.launch)
+        config = fleet_config(
+            mission, line, prepared.counts, seed=prepared.seed,
+            duration_s=prepared.duration_s, disturbance=prepared.disturbance,
+        )  # fmt: skip
+        result = simulate_mission(
+            mission, window, prepared.files, config, controlled=prepared.controlled
+        )
+        passive = None
+        if prepared.compare_passive:
+            passive = simulate_mission(
+                mission, window, prepared.files, config, controlled=False
+            ).metrics()
+    finally:
+        _SIMULATIONS.release()
+    return {
+        "mission_id": prepared.mission_id,
+        "window": window.name,
+        "seed": prepared.seed,
+        "duration_s": prepared.duration_s,
+        "disturbance": prepared.disturbance,
+        "controlled": prepared.controlled,
+        "policies": prepared.served,
+        **fleet_geojson(result, mission.grid),
+        "metrics": result.metrics(),
+        "passive_metrics": passive,
+    }
