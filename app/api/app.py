@@ -28,6 +28,7 @@ from app.db import make_engine, make_sessionmaker, upgrade
 from app.jobs.deriver import EventDeriver
 from app.jobs.dispatcher import Dispatcher
 from app.jobs.executors import make_executor
+from app.jobs.ingest import IngestWriter
 from app.services.demo import seed_demo
 from app.settings import Settings
 from app.store import BlobStore
@@ -77,8 +78,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             sessions, store, interval_s=settings.derive_interval_s,
             stale_after_s=settings.stale_after_s, publish=broker.publish,
         )  # fmt: skip
+        ingest = IngestWriter(sessions)
         app.state.broker = broker
         app.state.deriver = deriver
+        app.state.ingest = ingest
         app.state.settings = settings
         app.state.sessions = sessions
         app.state.store = store
@@ -86,9 +89,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.verified = set()
         dispatcher.start()
         deriver.start()
+        ingest.start()
         try:
             yield
         finally:
+            ingest.stop()
             deriver.stop()
             dispatcher.stop()
             engine.dispose()

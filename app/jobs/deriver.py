@@ -19,8 +19,8 @@ from sqlalchemy import select
 from sqlalchemy.exc import DBAPIError
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.db.models import Drifter
-from app.services.telemetry import derive_events, detail_json
+from app.db.models import Drifter, Mission, PathChoice
+from app.services.telemetry import PolicyContext, derive_events, detail_json, policy_context
 from app.store import BlobStore
 
 __all__ = ["EventDeriver"]
@@ -98,9 +98,10 @@ class EventDeriver:
                     raise
                 self._last_sweep = now_clock
             failed: list[int] = []
+            contexts: dict[tuple[int, int], PolicyContext] = {}  # per run: inputs may change
             for drifter_id in sorted(dirty):
                 try:
-                    self._derive(drifter_id)
+                    self._derive(drifter_id, contexts)
                 except DBAPIError:
                     self.mark(drifter_id)
                     failed.append(drifter_id)
@@ -113,14 +114,19 @@ class EventDeriver:
         with self._lock:
             self._dirty |= drifter_ids
 
-    def _derive(self, drifter_id: int) -> None:
+    def _derive(self, drifter_id: int, contexts: dict[tuple[int, int], PolicyContext]) -> None:
         with self.sessions.begin() as s:
             drifter = s.get(Drifter, drifter_id)
             if drifter is None:
                 return
+            key = (drifter.mission_id, drifter.path_choice_id)
+            if key not in contexts:
+                mission, choice = s.get(Mission, key[0]), s.get(PathChoice, key[1])
+                contexts[key] = policy_context(s, mission, choice, self.store)
             added = derive_events(
-                s, drifter, self.store, now=datetime.now(UTC), stale_after_s=self.stale_after_s
-            )
+                s, drifter, self.store, now=datetime.now(UTC), stale_after_s=self.stale_after_s,
+                context=contexts[key],
+            )  # fmt: skip
             name = drifter.name
         for event in added:  # published once committed
             self.publish(

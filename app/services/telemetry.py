@@ -35,12 +35,14 @@ from app.store import BlobStore
 __all__ = [
     "INSERT_CHUNK",
     "IngestResult",
+    "PolicyContext",
     "branch_regions",
     "derive_events",
     "detail_json",
     "drifter_fixes",
     "fix_json",
     "fleet_summary",
+    "policy_context",
     "store_fixes",
 ]
 
@@ -89,7 +91,7 @@ def _insert(session: Session):
 
 def store_fixes(
     session: Session,
-    drifter: Drifter,
+    drifter_id: int,
     items: Sequence[Fix | Rejected],
     *,
     protocol: str,
@@ -117,7 +119,7 @@ def store_fixes(
     )
     for start in range(0, len(keys), INSERT_CHUNK):
         chunk = keys[start : start + INSERT_CHUNK]
-        rows = [_row(drifter.id, items[keyed[k]], protocol, now) for k in chunk]
+        rows = [_row(drifter_id, items[keyed[k]], protocol, now) for k in chunk]
         fresh.update((t, seq) for t, seq in session.execute(statement, rows))
     accepted = []
     for key in fresh:
@@ -194,25 +196,53 @@ def _onboard(data: bytes) -> OnboardPolicy:
 # -- events -----------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class PolicyContext:
+    """What a path choice's drifters are judged by: the policies the manifest serves (by
+    window), decoded, and the area of the branch not taken. The same for every drifter of the
+    choice, so a derivation run builds it once per (mission, path choice)."""
+
+    served_sha: dict[str, str]
+    policies: list[OnboardPolicy]
+    wrong_branch: Any
+
+
+def policy_context(
+    session: Session, mission: Mission, choice: PathChoice, store: BlobStore
+) -> PolicyContext:
+    served = manifest_policies(session, mission, choice)
+    _, wrong = branch_regions(mission)
+    return PolicyContext(
+        served_sha={name: p.sha256 for name, (_, p) in served.items()},
+        policies=[_onboard(store.get("policies", p.sha256)) for _, p in served.values()],
+        wrong_branch=wrong.get(choice.name),
+    )
+
+
 def derive_events(
-    session: Session, drifter: Drifter, store: BlobStore, *, now: datetime, stale_after_s: float
+    session: Session,
+    drifter: Drifter,
+    store: BlobStore,
+    *,
+    now: datetime,
+    stale_after_s: float,
+    context: PolicyContext | None = None,
 ) -> list[Event]:
     """Recompute the drifter's events from all its fixes and bring the stored set in line:
     new events are added, events no longer raised are removed, acknowledgements are kept.
-    Returns the events added."""
+    Returns the events added. ``context`` is the drifter's path choice's, built when omitted."""
     fixes = drifter_fixes(session, drifter.id)
-    mission = session.get(Mission, drifter.mission_id)
-    choice = session.get(PathChoice, drifter.path_choice_id)
-    served = manifest_policies(session, mission, choice)
-    policies = [_onboard(store.get("policies", p.sha256)) for _, p in served.values()]
+    if context is None:
+        mission = session.get(Mission, drifter.mission_id)
+        choice = session.get(PathChoice, drifter.path_choice_id)
+        context = policy_context(session, mission, choice, store)
     events: list[Event] = []
-    if fixes and policies:
-        _, wrong = branch_regions(mission)
+    if fixes and context.policies:
         events = detect_events(
             fixes,
-            policies=policies,
-            wrong_branch=wrong.get(choice.name),
-            served_sha={name: p.sha256 for name, (_, p) in served.items()},
+            policies=context.policies,
+            wrong_branch=context.wrong_branch,
+            served_sha=context.served_sha,
             now=now,
             stale_after_s=stale_after_s,
         )

@@ -35,7 +35,7 @@ from app.core.track import (
 )
 from app.db.models import Drifter, FleetEvent, utcnow
 from app.services.errors import Forbidden, NotFound
-from app.services.telemetry import drifter_fixes, fix_json, fleet_summary, store_fixes
+from app.services.telemetry import drifter_fixes, fix_json, fleet_summary
 from app.telemetry import (
     MalformedTelemetry,
     decode_json_batch,
@@ -62,14 +62,14 @@ def _unavailable(error: DBAPIError) -> JSONResponse:
 def _ingest(
     request: Request, session: Session, drifter: Drifter, items: list, protocol: str
 ) -> dict[str, Any]:
-    now = datetime.now(UTC)
-    result = store_fixes(session, drifter, items, protocol=protocol, now=now)
-    session.commit()
+    drifter_id, name = drifter.id, drifter.name
+    session.rollback()  # hold no connection while the writer stores the fixes
     state = request.app.state
+    result = state.ingest.store(drifter_id, items, protocol=protocol, now=datetime.now(UTC))
     if result.accepted:
-        state.deriver.mark(drifter.id)
+        state.deriver.mark(drifter_id)
         for fix in result.accepted[-50:]:  # the live map needs the newest, not a backlog
-            state.broker.publish("fix", {"drifter_id": drifter.id, "drifter": drifter.name,
+            state.broker.publish("fix", {"drifter_id": drifter_id, "drifter": name,
                                          **fix_json(fix)})  # fmt: skip
     return {**result.counts(), "results": result.results}
 
