@@ -249,7 +249,10 @@ export function mountDashboard(el: HTMLElement, ctx: ViewContext): Unmount {
       }
       ctx.notify(`${ALERT_LABELS[isAlertKind(e.kind) ? e.kind : "stale"]} alert of ${d?.name ?? e.drifterId} acknowledged.`);
     } catch (err) {
-      failed(err);
+      if (problemOf(err).status === 404) {
+        events = events.filter((x) => x.id !== e.id); // withdrawn by the server meanwhile
+        reloadEvents();
+      } else failed(err);
     } finally {
       acknowledging.delete(e.id);
       drawAlerts();
@@ -322,6 +325,7 @@ export function mountDashboard(el: HTMLElement, ctx: ViewContext): Unmount {
     if (fixesSinceSummary > 0) {
       fixesSinceSummary = 0;
       loadFleet().catch(failed);
+      loadEvents().catch(failed); // the server also withdraws events (a stale drifter reporting again)
     }
   }, 10_000);
 

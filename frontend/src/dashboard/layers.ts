@@ -50,6 +50,23 @@ export class FleetLayers {
       this.labelsAlways = always;
       this.mm.el.classList.toggle("dn-fleet-many", !always);
     }
+    if (always) this.declutter();
+  }
+
+  /** Hide labels that would overlap one already shown (the selected drifter's first). */
+  private declutter(): void {
+    const boxes: { x0: number; x1: number; y0: number; y1: number }[] = [];
+    const entries = [...this.layers.entries()].sort(([a], [b]) => Number(b === this.selected) - Number(a === this.selected) || a - b);
+    for (const [, layer] of entries) {
+      const label = layer.marker.getElement()?.querySelector<HTMLElement>(".dn-drifter-label");
+      if (!label) continue;
+      const p = this.mm.map.latLngToContainerPoint(layer.marker.getLatLng());
+      const width = (label.textContent?.length ?? 0) * 6.5 + 10;
+      const box = { x0: p.x + 10, x1: p.x + 12 + width, y0: p.y - 9, y1: p.y + 9 };
+      const hit = boxes.some((b) => box.x0 < b.x1 && b.x0 < box.x1 && box.y0 < b.y1 && b.y0 < box.y1);
+      label.classList.toggle("dn-drifter-label--hidden", hit);
+      if (!hit) boxes.push(box);
+    }
   }
 
   private update(d: DrifterState, now: number, staleAfterS: number): void {
