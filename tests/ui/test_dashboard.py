@@ -91,7 +91,11 @@ def test_the_dashboard_follows_the_fleet_live(ui_server, demo, emulator, page, a
     total = sum(DRIFTERS.values())
     poll(lambda: len(positions(page)) == total or emulator.poll() is not None, 90,
          f"{total} drifter markers did not appear")  # fmt: skip
-    assert emulator.poll() is None, emulator.log.read_text()[-2000:]
+    seen = len(positions(page))
+    assert emulator.poll() is None, (
+        f"the emulator finished while the page showed {seen} of its {total} drifters:\n"
+        + emulator.log.read_text()[-1500:]
+    )
     first = positions(page)
     moved = poll(
         lambda: (now := positions(page)) and sum(now[n] != first[n] for n in first) == total,
