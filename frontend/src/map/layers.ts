@@ -28,7 +28,7 @@ export function arrowsLayer(points: readonly ArrowPoint[], opts: { spacingM: num
 /** A horizontal colour bar with ticks: `title`, 0…vmax in `unit`. */
 export function colorLegend(title: string, vmax: number, unit: string, format: (v: number) => string = (v) => String(v)): HTMLElement {
   const el = document.createElement("div");
-  el.className = "dn-card dn-legend";
+  el.className = "dn-card dn-colorbar";
   el.setAttribute("role", "img");
   el.setAttribute("aria-label", `${title}: colour scale from 0 to ${format(vmax)} ${unit}`);
   const t = document.createElement("div");

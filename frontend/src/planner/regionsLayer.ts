@@ -56,7 +56,7 @@ export function regionsLayer(env: { map: MissionMap; data: PlannerData; ctx: Vie
       return { color: "#555", weight: 1, dashArray: "3 3", fillColor: "#999", fillOpacity: 0.08 };
     }
     const c = regionColor(i);
-    return mode === "edit" ? { color: c, weight: 2, fillColor: c, fillOpacity: 0.3 } : { color: c, weight: 1, fillColor: c, fillOpacity: 0.12 };
+    return mode === "edit" ? { color: c, weight: 2, fillColor: c, fillOpacity: 0.3 } : { color: c, weight: 1, opacity: 0.7, fillColor: c, fillOpacity: 0.05 };
   };
 
   const restyle = () => {

@@ -185,7 +185,7 @@ export function pathsSection(env: SectionEnv): Section {
     null,
     h("h2", null, "Path choices"),
     h("p", { class: "dn-lead" }, "A path choice is a route through the reach: the drifter keeps off its shore regions and heads for its centre regions. The radio button picks which one the map colours."),
-    h("div", { class: "dn-table-wrap" }, table),
+    h("div", { class: "dn-scroll-x" }, table),
     h("div", { class: "dn-actions" }, saveBtn, status.el),
     add,
   );

@@ -1,7 +1,131 @@
-import { h } from "../../ui/dom";
+/** Step 8: publish the policy set (what drifters download through their manifests) and
+ * assign drifters to path choices. */
+import { problemOf, rawRequest, unwrap, type Drifter } from "../../api/client";
+import { clear, h, statusLine } from "../../ui/dom";
+import { policySet, publishBlockers } from "../policySet";
 import type { Section, SectionEnv } from "../section";
 
-export function publishSection(_env: SectionEnv): Section {
-  const el = h("section", null, h("h2", null, "publish"), h("p", null, "Not built yet."));
-  return { title: "publish", el, show() {}, hide() {} };
+export function publishSection(env: SectionEnv): Section {
+  const { ctx, data } = env;
+  const setTable = h("table", { class: "dn-table", "aria-label": "Policy set" });
+  const pubStatus = statusLine();
+  const publishBtn = h("button", { type: "button", class: "dn-button dn-button--primary", onclick: () => void publish() }, "Publish policy set");
+  const drifterTable = h("table", { class: "dn-table", "aria-label": "Drifters" });
+  const drStatus = statusLine();
+  const newName = h("input", { type: "text", id: "dn-new-drifter", maxlength: 64, autocomplete: "off", placeholder: "e.g. fsn-07" });
+  const newChoice = h("select", { id: "dn-new-drifter-choice" });
+  const secret = h("div", { class: "dn-secret", role: "status" });
+
+  const renderSet = () => {
+    const ws = (data.get("windows") ?? []).map((w) => w.name);
+    const cs = (data.get("choices") ?? []).map((c) => c.name);
+    const set = policySet(ws, cs, data.get("policies") ?? [], data.get("jobs") ?? []);
+    clear(setTable,
+      h("thead", null, h("tr", null, h("th", { scope: "col" }, "Window"), h("th", { scope: "col" }, "Path"), h("th", { scope: "col" }, "Policy"), h("th", { scope: "col" }, "State"))),
+      h("tbody", null, ...set.map((e) => h("tr", null,
+        h("th", { scope: "row" }, e.window), h("td", null, e.path_choice),
+        h("td", { class: "num" }, e.policy ? `#${e.policy.id} · ${e.policy.sha256.slice(0, 8)}` : "—"),
+        h("td", null, h("span", { class: `dn-badge dn-badge--${e.state === "ready" ? "saved" : e.state === "failed" ? "failed" : e.state === "solving" ? "running" : "changed"}` }, e.state))))));
+    const blockers = publishBlockers(set);
+    publishBtn.disabled = blockers.length > 0 || !set.length;
+    if (blockers.length && !pubStatus.el.dataset.kind?.startsWith("ok")) pubStatus.set(`Not every pair is ready: ${blockers.join("; ")}.`, "info");
+  };
+
+  const publish = async () => {
+    publishBtn.disabled = true;
+    pubStatus.set("Publishing…", "busy");
+    try {
+      const r = await rawRequest(ctx.tokens, `/api/v1/missions/${ctx.missionId}/publish`, { method: "POST", headers: { "Content-Type": "application/json" }, body: "{}" });
+      const body = (await r.json().catch(() => ({}))) as Record<string, unknown>;
+      const n = Array.isArray(body.policies) ? body.policies.length : null;
+      pubStatus.set(`Published${n !== null ? ` ${n} policies` : ""}: drifters pick them up at their next manifest sync.`, "ok");
+    } catch (err) {
+      const p = problemOf(err);
+      pubStatus.set(p.status === 404 || p.status === 405 ? "This server cannot publish a policy set yet (no POST /missions/{id}/publish); drifters get the newest policy of each window through their manifests." : p.message, "error");
+    } finally {
+      renderSet();
+    }
+  };
+
+  const assign = async (d: Drifter, choice: string, select: HTMLSelectElement) => {
+    select.disabled = true;
+    try {
+      await unwrap(ctx.api.PATCH("/api/v1/drifters/{drifter_id}", { params: { path: { drifter_id: d.id } }, body: { mission_id: ctx.missionId, path_choice: choice } }));
+      drStatus.set(`${d.name} now follows ${choice}.`, "ok");
+      await data.load("drifters");
+    } catch (err) {
+      drStatus.set(`${d.name}: ${problemOf(err).message}`, "error");
+      select.value = d.path_choice;
+    } finally {
+      select.disabled = false;
+    }
+  };
+
+  const renderDrifters = () => {
+    const cs = (data.get("choices") ?? []).map((c) => c.name);
+    const all = data.get("drifters") ?? [];
+    const mine = all.filter((d) => d.mission_id === ctx.missionId);
+    const cur = newChoice.value;
+    clear(newChoice, ...cs.map((c) => h("option", { value: c, selected: c === cur }, c)));
+    clear(drifterTable,
+      h("thead", null, h("tr", null, h("th", { scope: "col" }, "Drifter"), h("th", { scope: "col" }, "Path choice"), h("th", { scope: "col" }, ""))),
+      h("tbody", null, ...mine.map((d) => {
+        const sel = h("select", { "aria-label": `Path choice of ${d.name}`, onchange: () => void assign(d, sel.value, sel) }, ...cs.map((c) => h("option", { value: c, selected: c === d.path_choice }, c)));
+        return h("tr", null, h("th", { scope: "row" }, d.name), h("td", null, sel),
+          h("td", null, h("button", { type: "button", class: "dn-button", onclick: () => void manifest(d) }, `Manifest of ${d.name}`)));
+      })));
+    if (!mine.length) drifterTable.append(h("tbody", null, h("tr", null, h("td", { colspan: 3, class: "dn-empty" }, "No drifters registered on this mission yet."))));
+    const others = all.length - mine.length;
+    if (others) drifterTable.append(h("caption", { class: "dn-hint" }, `${others} drifter(s) on other missions.`));
+  };
+
+  const manifest = async (d: Drifter) => {
+    try {
+      const m = await unwrap(ctx.api.GET("/api/v1/drifters/{drifter_id}/manifest", { params: { path: { drifter_id: d.id } } }));
+      drStatus.set(`${d.name} (${m.path_choice}): ${m.policies.map((p) => `${p.window} → #${p.policy_id}`).join(", ") || "no policies"}${m.missing.length ? `; missing: ${m.missing.join(", ")}` : ""}.`, m.missing.length ? "error" : "ok");
+    } catch (err) {
+      drStatus.set(problemOf(err).message, "error");
+    }
+  };
+
+  const register = h("form", {
+    class: "dn-inline-form",
+    onsubmit: async (e: Event) => {
+      e.preventDefault();
+      const name = newName.value.trim();
+      if (!name) {
+        drStatus.set("Give the drifter a name.", "error");
+        return;
+      }
+      try {
+        const d = await unwrap(ctx.api.POST("/api/v1/drifters", { body: { name, mission_id: ctx.missionId, path_choice: newChoice.value } }));
+        newName.value = "";
+        clear(secret, h("strong", null, `${d.name}'s device secret (shown once): `), h("code", null, d.token));
+        await data.load("drifters");
+      } catch (err) {
+        drStatus.set(problemOf(err).message, "error");
+      }
+    },
+  }, h("label", { for: "dn-new-drifter" }, "New drifter"), newName, h("label", { for: "dn-new-drifter-choice", class: "dn-visually-hidden" }, "Path choice of the new drifter"), newChoice, h("button", { type: "submit", class: "dn-button" }, "Register"));
+
+  const el = h("section", null,
+    h("h2", null, "Publish"),
+    h("p", { class: "dn-lead" }, "The policy set is one policy per window and path choice. Drifters download theirs through their manifest and switch between windows through the day."),
+    h("div", { class: "dn-scroll-x" }, setTable),
+    h("div", { class: "dn-actions" }, publishBtn, pubStatus.el),
+    h("h3", null, "Drifters"),
+    h("div", { class: "dn-scroll-x" }, drifterTable),
+    drStatus.el, register, secret);
+  const offs = [data.watch("windows", renderSet), data.watch("choices", () => { renderSet(); renderDrifters(); }), data.watch("policies", renderSet), data.watch("jobs", renderSet), data.watch("drifters", renderDrifters)];
+  return {
+    title: "Publish",
+    el,
+    show() {
+      data.load("drifters").catch((err) => drStatus.set(problemOf(err).message, "error"));
+    },
+    hide() {},
+    destroy() {
+      offs.forEach((f) => f());
+    },
+  };
 }

@@ -50,6 +50,7 @@ export function resultsSection(env: SectionEnv): Section {
   const blobs = new Map<string, string>();
   const layers: { raster?: CornerOverlay; contours?: L.GeoJSON; arrows?: L.LayerGroup; failing?: L.LayerGroup } = {};
   let token = 0; // drops responses for a policy no longer shown
+  let chosen = false; // the operator (or a link) picked the pair: do not move it
 
   const pngUrl = async (p: Policy, l: Exclude<Layer, "none">): Promise<string> => {
     const key = `${p.id}/${l}`;
@@ -210,7 +211,10 @@ export function resultsSection(env: SectionEnv): Section {
 
   const renderSelectors = () => {
     const pick = sessionStorage.getItem("dn.results.pick");
-    if (pick) sessionStorage.removeItem("dn.results.pick");
+    if (pick) {
+      sessionStorage.removeItem("dn.results.pick");
+      chosen = true;
+    }
     const [pw, pc] = pick ? pick.split("\u0000") : [winSel.value, choiceSel.value];
     const ws = (data.get("windows") ?? []).map((w) => w.name);
     const cs = (data.get("choices") ?? []).map((c) => c.name);
@@ -220,7 +224,7 @@ export function resultsSection(env: SectionEnv): Section {
     // prefer a pair that has a policy
     if (!have.has(`${winSel.value}\u0000${choiceSel.value}`)) {
       const first = [...have.values()].find((p) => ws.includes(p.window) && cs.includes(p.path_choice));
-      if (first && !pick) {
+      if (first && !chosen) {
         winSel.value = first.window;
         choiceSel.value = first.path_choice;
       }
@@ -232,8 +236,8 @@ export function resultsSection(env: SectionEnv): Section {
     const now = latestPolicies(data.get("policies") ?? []).get(`${winSel.value}\u0000${choiceSel.value}`);
     if (`${winSel.value}/${choiceSel.value}/${now?.id}` !== before) void choose();
   };
-  winSel.addEventListener("change", () => void choose());
-  choiceSel.addEventListener("change", () => void choose());
+  winSel.addEventListener("change", () => { chosen = true; void choose(); });
+  choiceSel.addEventListener("change", () => { chosen = true; void choose(); });
   opacity.addEventListener("input", () => layers.raster?.setOpacity(Number(opacity.value)));
 
   clear(layerRadios, ...(["v_shore", "v_center", "heading", "flow", "none"] as Layer[]).map((l) => {

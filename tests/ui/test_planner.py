@@ -1,0 +1,239 @@
+"""The mission planner in a real Chromium against a real server: draw a region with the mouse
+and find it saved through the API; define a path choice by ticking boxes; run a solve and watch
+its progress reach 100 % and the heatmap and danger/target lines appear; simulate a fleet from
+a launch line picked on the map and see the trajectories. Screenshots go to the artifacts."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+from uitools import ROOT, TABLET, open_app, poll, screenshot
+
+DOCS = ROOT / "docs" / "screenshots"
+WEST = {"name": "west", "shore": ["R1", "R4", "R5"], "center": ["R3", "R6"]}
+
+
+@pytest.fixture(scope="module")
+def demo_id(ui_server) -> int:
+    missions = ui_server.client.get("/missions").raise_for_status().json()
+    return next(m["id"] for m in missions if m["name"] == "demo")
+
+
+@pytest.fixture(scope="module")
+def west(ui_server, demo_id):
+    """The path choice this module defines; deleted afterwards (other tests use the demo)."""
+    yield WEST
+    ui_server.client.delete(f"/missions/{demo_id}/path-choices/{WEST['name']}")
+
+
+@pytest.fixture
+def original_regions(ui_server, demo_id):
+    """The demo's regions before a test draws on them; put back afterwards."""
+    regions = ui_server.client.get(f"/missions/{demo_id}/regions").raise_for_status().json()
+    yield regions
+    ui_server.client.put(f"/missions/{demo_id}/regions", json=regions).raise_for_status()
+
+
+def keep(path: Path, name: str) -> None:
+    """Copy a screenshot into docs/screenshots for the README."""
+    DOCS.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(path, DOCS / f"{name}.png")
+
+
+def water_points(page, rows: int = 40, cols: int = 60) -> list[tuple[float, float]]:
+    """Screen points inside the mission's water fill (the SVG path in the water pane), found
+    with the path's own hit test, on a grid over the map."""
+    return page.evaluate(
+        """([rows, cols]) => {
+          const path = document.querySelector('.leaflet-water-pane path');
+          const map = document.querySelector('.dn-map').getBoundingClientRect();
+          const inv = path.getScreenCTM().inverse();
+          const out = [];
+          for (let r = 1; r < rows; r++) for (let c = 1; c < cols; c++) {
+            const x = map.left + (c / cols) * map.width, y = map.top + (r / rows) * map.height;
+            const p = new DOMPoint(x, y).matrixTransform(inv);
+            if (path.isPointInFill(p)) out.push([x, y]);
+          }
+          return out;
+        }""",
+        [rows, cols],
+    )
+
+
+def upstream_row(page) -> tuple[float, list[tuple[float, float]]]:
+    """The water points of the row a little below the top of the water (the upstream
+    channel, above the fork): its y and its points from west to east."""
+    points = water_points(page, rows=80, cols=160)
+    ys = sorted({y for _, y in points})
+    y = ys[len(ys) // 8]
+    return y, sorted(p for p in points if p[1] == y)
+
+
+def open_step(page, ui_server, demo_id: int, step: str) -> None:
+    open_app(page, ui_server, f"/missions/{demo_id}/plan/{step}")
+    page.get_by_role("tab", name=step.capitalize()).wait_for()
+    page.locator(".leaflet-water-pane path").first.wait_for()
+    page.wait_for_timeout(300)  # the map's first fit
+
+
+def test_draw_a_region_with_the_mouse_and_save_it(ui_server, page, demo_id, original_regions):
+    before = {f["properties"]["label"] for f in original_regions["features"]}
+    open_step(page, ui_server, demo_id, "regions")
+    y, row = upstream_row(page)
+    x = row[len(row) // 2][0]
+    page.get_by_title("Draw Polygons").click()
+    corners = [(x - 14, y - 14), (x + 14, y - 14), (x + 14, y + 14), (x - 14, y + 14)]
+    for cx, cy in corners:
+        page.mouse.click(cx, cy)
+    page.mouse.click(*corners[0])  # back on the first vertex closes the polygon
+    label = page.get_by_label("Label of R7")
+    label.wait_for()
+    label.fill("R7 gauge")
+    label.press("Enter")
+    page.get_by_role("button", name="Save regions").click()
+    page.get_by_text("Saved 7 regions.").wait_for()
+
+    saved = ui_server.client.get(f"/missions/{demo_id}/regions").raise_for_status().json()
+    labels = {f["properties"]["label"] for f in saved["features"]}
+    assert labels == before | {"R7 gauge"}
+    drawn = next(f for f in saved["features"] if f["properties"]["label"] == "R7 gauge")
+    assert drawn["geometry"]["type"] == "Polygon"
+    assert len(drawn["geometry"]["coordinates"][0]) == 5  # four corners, closed
+    # the old regions came back unchanged (labels and properties kept)
+    old = {f["properties"]["label"]: f for f in original_regions["features"]}
+    for f in saved["features"]:
+        if f["properties"]["label"] in old:
+            assert f["properties"] == old[f["properties"]["label"]]["properties"]
+
+
+def test_define_a_path_choice_by_ticking_regions(ui_server, page, demo_id, west):
+    open_step(page, ui_server, demo_id, "paths")
+    page.get_by_label("New path choice").fill(WEST["name"])
+    page.get_by_role("button", name="Add path choice").click()
+    for region in WEST["shore"]:
+        page.get_by_label(f"west: {region} is shore").check()
+    page.get_by_label("west: R6 is centre").check()
+    # ticking centre for a shore region moves it: R3 stays clear of both until ticked
+    page.get_by_label("west: R3 is shore").check()
+    page.get_by_label("west: R3 is centre").check()
+    assert not page.get_by_label("west: R3 is shore").is_checked()
+    page.get_by_role("button", name="Save path choices").click()
+    page.get_by_text("Saved 1 path choice.").wait_for()
+
+    choices = ui_server.client.get(f"/missions/{demo_id}/path-choices").raise_for_status().json()
+    west = next(c for c in choices if c["name"] == WEST["name"])
+    assert sorted(west["shore"]) == WEST["shore"] and sorted(west["center"]) == WEST["center"]
+
+
+def test_solve_shows_progress_then_heatmap_and_contours(
+    ui_server, page, demo_id, west, artifacts_dir
+):
+    choices = ui_server.client.get(f"/missions/{demo_id}/path-choices").raise_for_status().json()
+    if not any(c["name"] == WEST["name"] for c in choices):
+        ui_server.client.post(f"/missions/{demo_id}/path-choices", json=WEST).raise_for_status()
+    ui_server.wait_solved()  # the demo's own solves first: one worker
+    open_step(page, ui_server, demo_id, "solve")
+    windows = page.get_by_role("group", name="Windows to solve")
+    paths = page.get_by_role("group", name="Path choices to solve")
+    windows.get_by_text("ebb", exact=True).wait_for()
+    for box in windows.get_by_role("checkbox").all():
+        box.uncheck()
+    for box in paths.get_by_role("checkbox").all():
+        box.uncheck()
+    windows.get_by_role("checkbox", name="ebb (window)", exact=True).check()
+    paths.get_by_role("checkbox", name="west (path choice)", exact=True).check()
+    page.get_by_role("button", name="Run solves").click()
+    page.get_by_text("Queued 1 job").wait_for()
+
+    bar = page.get_by_role("progressbar", name="Progress of ebb × west")
+    seen = set()
+
+    def done():
+        seen.add(int(bar.get_attribute("value") or 0))
+        return "100 %" in (bar.get_attribute("aria-valuetext") or "")
+
+    poll(done, 300, f"the ebb × west solve did not reach 100 % (saw {sorted(seen)})", 0.25)
+    row = page.locator("li.dn-job", has=bar)
+    row.get_by_text("successful").wait_for()
+    jobs = ui_server.client.get("/jobs", params={"mission_id": demo_id}).raise_for_status().json()
+    job = next(j for j in jobs if (j["window"], j["path_choice"]) == ("ebb", "west"))
+    assert job["status"] == "successful" and job["progress"] == 100 and job["policy_id"]
+
+    row.get_by_role("link", name="Results of ebb × west").click()
+    page.get_by_role("tab", name="Results", selected=True).wait_for()
+    panel = page.get_by_role("tabpanel")
+    assert panel.get_by_label("Window", exact=True).input_value() == "ebb"
+    assert panel.get_by_label("Path choice", exact=True).input_value() == "west"
+    heatmap = page.locator("img.dn-heatmap")
+    heatmap.wait_for()
+    poll(lambda: heatmap.evaluate("i => i.complete && i.naturalWidth > 0"), 20, "no heatmap")
+    box = heatmap.bounding_box()
+    assert box and box["width"] > 100 and box["height"] > 100
+    page.locator("path.dn-contour--danger").first.wait_for()
+    page.locator("path.dn-contour--target").first.wait_for()
+    legend = page.get_by_test_id("results-legend")
+    assert "V_center (s)" in legend.inner_text() and "1200" in legend.inner_text()
+
+    # the hover readout answers for a point in the water
+    _, row_points = upstream_row(page)
+    page.mouse.move(*row_points[len(row_points) // 2])
+    readout = page.get_by_test_id("readout-v-center")
+    readout.wait_for()
+    assert readout.inner_text().strip()
+    page.wait_for_timeout(400)
+    shot = screenshot(page, artifacts_dir, "planner-results")
+    keep(shot, "planner-results")
+
+    panel.get_by_label("V_shore", exact=True).check()
+    poll(lambda: "V_shore (s)" in legend.inner_text(), 10, "the legend did not switch")
+
+
+def test_simulate_a_fleet_from_a_launch_line(ui_server, page, demo_id, artifacts_dir):
+    ui_server.wait_solved()
+    open_step(page, ui_server, demo_id, "simulate")
+    panel = page.get_by_role("tabpanel")
+    panel.get_by_label("Window", exact=True).select_option("ebb")
+    page.get_by_role("button", name="Pick launch line on the map").click()
+    _, row = upstream_row(page)
+    west, east = row[1], row[-2]  # just inside both banks of the upstream channel
+    page.mouse.click(*west)
+    page.mouse.click(*east)
+    assert page.get_by_test_id("launch-line").inner_text().startswith("Launch line from")
+    page.get_by_label("Drifters on main").fill("4")
+    page.get_by_label("Drifters on side").fill("3")
+    for other in page.get_by_label("Drifters on").all():
+        if other.get_attribute("name") not in ("counts.main", "counts.side"):
+            other.fill("0")
+    page.get_by_role("button", name="Run simulation").click()
+    page.get_by_text("7 drifters simulated").wait_for(timeout=120_000)
+
+    drift = page.locator("path.dn-track--drift")
+    assert drift.count() > 0
+    table = page.get_by_role("table", name="Simulation metrics")
+    assert "Reached their branch" in table.inner_text()
+    assert "passive drift" in table.inner_text()
+    actuated = page.locator("path.dn-track--actuate")
+    if actuated.count():  # actuated legs are drawn apart: solid and thicker
+        style = actuated.first.evaluate(
+            "p => [p.getAttribute('stroke-dasharray'), +p.getAttribute('stroke-width')]"
+        )
+        drift_style = drift.first.evaluate(
+            "p => [p.getAttribute('stroke-dasharray'), +p.getAttribute('stroke-width')]"
+        )
+        assert style[0] is None and drift_style[0] and style[1] > drift_style[1]
+    page.wait_for_timeout(300)
+    shot = screenshot(page, artifacts_dir, "planner-simulation")
+    keep(shot, "planner-simulation")
+
+
+def test_the_planner_on_a_tablet(ui_server, new_page, demo_id, artifacts_dir):
+    page = new_page(TABLET)
+    open_step(page, ui_server, demo_id, "results")
+    page.locator("img.dn-heatmap").wait_for()
+    page.wait_for_timeout(400)
+    shot = screenshot(page, artifacts_dir, "planner-tablet", full_page=False)
+    keep(shot, "planner-tablet")
+    tabs = page.get_by_role("tablist", name="Planning steps")
+    assert tabs.bounding_box()["y"] > page.get_by_role("region", name="Map").bounding_box()["y"]
