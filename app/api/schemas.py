@@ -29,6 +29,7 @@ __all__ = [
     "PathChoiceOut",
     "PolicyOut",
     "PolicySample",
+    "PublicationOut",
     "SimulationIn",
     "SimulationOut",
     "SolveRequest",
@@ -267,6 +268,9 @@ class Manifest(BaseModel):
     path_choice: str
     policies: list[ManifestEntry]
     missing: list[str] = Field(description="Windows with no policy yet for this path choice.")
+    publication_id: int | None = Field(
+        None, description="The publication served; null: the mission was never published."
+    )
 
 
 class TokenIn(_In):
@@ -456,3 +460,21 @@ class SimulationOut(BaseModel):
     trajectories: Tracks
     metrics: dict[str, Any]
     passive_metrics: dict[str, Any] | None
+
+
+class PublicationEntryOut(BaseModel):
+    window: str
+    path_choice: str
+    policy_id: int
+    sha256: str
+    current: bool = Field(description="Built from the mission's inputs when it was published.")
+
+
+class PublicationOut(BaseModel):
+    """A frozen policy set: what drifter manifests serve from its creation until the next."""
+
+    id: int
+    mission_id: int
+    created_at: datetime
+    created_by: str = Field(description="Name of the token that published it.")
+    entries: list[PublicationEntryOut]

@@ -38,6 +38,8 @@ __all__ = [
     "Mission",
     "PathChoice",
     "Policy",
+    "Publication",
+    "PublicationEntry",
     "Region",
     "TelemetryFix",
     "TidalWindow",
@@ -276,3 +278,34 @@ class FleetEvent(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     acknowledged_at: Mapped[datetime | None]
     acknowledged_by: Mapped[str | None] = mapped_column(String(64))
+
+
+class Publication(Base):
+    """A policy set frozen for the field: once a mission has one, drifter manifests serve its
+    newest publication's policies (``app/services/manifest.py``), so a re-solve while drifters
+    are out does not change what they download until a planner publishes again."""
+
+    __tablename__ = "publications"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    mission_id: Mapped[int] = mapped_column(
+        ForeignKey("missions.id", ondelete="CASCADE"), index=True
+    )
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    created_by: Mapped[str] = mapped_column(String(64))
+    entries: Mapped[list[PublicationEntry]] = relationship(
+        cascade="all, delete-orphan", order_by="PublicationEntry.id"
+    )
+
+
+class PublicationEntry(Base):
+    """The policy a publication serves for one (tidal window, path choice). ``current``: it
+    was built from the mission's inputs as they were when published."""
+
+    __tablename__ = "publication_entries"
+    __table_args__ = (UniqueConstraint("publication_id", "window_id", "path_choice_id"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    publication_id: Mapped[int] = mapped_column(ForeignKey("publications.id", ondelete="CASCADE"))
+    window_id: Mapped[int] = mapped_column(ForeignKey("tidal_windows.id", ondelete="CASCADE"))
+    path_choice_id: Mapped[int] = mapped_column(ForeignKey("path_choices.id", ondelete="CASCADE"))
+    policy_id: Mapped[int] = mapped_column(ForeignKey("policies.id", ondelete="CASCADE"))
+    current: Mapped[bool] = mapped_column(Boolean)

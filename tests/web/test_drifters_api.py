@@ -119,7 +119,8 @@ def test_manifest_follows_the_solves(service):
     viewer = service.as_("viewer")
     manifest = viewer.get(f"{API}/drifters/{ids['d-only']}/manifest").json()
     assert manifest == {"drifter": "d-only", "mission": "channel", "path_choice": "only",
-                        "policies": [], "missing": ["all-day", "ebb"]}  # fmt: skip
+                        "policies": [], "missing": ["all-day", "ebb"],
+                        "publication_id": None}  # fmt: skip
 
     # Solve one window only: the other stays missing.
     client = service.as_("planner")

@@ -18,7 +18,7 @@ from app.api.schemas import (
 )
 from app.db.models import Drifter, Mission, PathChoice
 from app.services.errors import Conflict, Forbidden, NotFound
-from app.services.manifest import manifest_policies
+from app.services.manifest import latest_publication, manifest_policies
 from app.services.missions import get_mission
 from app.services.tokens import issue_device_token
 
@@ -115,9 +115,10 @@ def get_drifter_manifest(request: Request, drifter_id: int, session: DB, who: Re
     """For each tidal window of the drifter's mission, the policy for its path choice (URL,
     SHA-256, size), so the drifter can sync once and cycle policies through the day.
 
-    That is the newest policy built from the current inputs; a solve of older inputs that
-    finished later does not displace it. Until a window is re-solved after an edit, its newest
-    older policy is listed."""
+    Once the mission has been published, that is the latest publication's policy. Before,
+    it is the newest policy built from the current inputs; a solve of older inputs that
+    finished later does not displace it, and until a window is re-solved after an edit its
+    newest older policy is listed."""
     if not who.may_read_drifter(drifter_id):
         raise Forbidden("a drifter may read only its own manifest")
     drifter = _drifter(session, drifter_id)
@@ -137,10 +138,12 @@ def get_drifter_manifest(request: Request, drifter_id: int, session: DB, who: Re
         for window, policy in served.values()
     ]
     missing = [w.name for w in mission.windows if w.name not in served]
+    publication = latest_publication(session, mission)
     return Manifest(
         drifter=drifter.name,
         mission=mission.name,
         path_choice=choice.name,
         policies=entries,
         missing=missing,
+        publication_id=publication.id if publication is not None else None,
     )

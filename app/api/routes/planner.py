@@ -1,5 +1,6 @@
 """The planner's map: flow arrows of a tidal window, a policy's hover readout and failing
-cells, and fleet simulations run from the map (app/services/planner.py)."""
+cells, fleet simulations run from the map (app/services/planner.py), and publishing the
+policy set drifters download (app/services/manifest.py)."""
 
 from __future__ import annotations
 
@@ -7,11 +8,23 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
+from sqlalchemy import select
 
 from app.api.deps import DB, Planner, Viewer
-from app.api.schemas import FeasibilityOut, FlowArrows, PolicySample, SimulationIn, SimulationOut
+from app.api.schemas import (
+    FeasibilityOut,
+    FlowArrows,
+    PolicySample,
+    PublicationEntryOut,
+    PublicationOut,
+    SimulationIn,
+    SimulationOut,
+)
 from app.core.errors import InvalidInput
+from app.db.models import PathChoice, Policy, Publication, TidalWindow
 from app.services import planner
+from app.services.manifest import publish
+from app.services.missions import get_mission
 
 router = APIRouter(tags=["planner"])
 
@@ -89,3 +102,58 @@ async def run_fleet_simulation(
 
     prepared = await run_in_threadpool(prepare)
     return await run_in_threadpool(planner.run_simulation, prepared)
+
+
+# -- publications ---------------------------------------------------------------------------
+
+
+def publication_out(session, publication) -> PublicationOut:
+    entries = []
+    for entry in publication.entries:
+        policy = session.get(Policy, entry.policy_id)
+        entries.append(
+            PublicationEntryOut(
+                window=session.get(TidalWindow, entry.window_id).name,
+                path_choice=session.get(PathChoice, entry.path_choice_id).name,
+                policy_id=policy.id,
+                sha256=policy.sha256,
+                current=entry.current,
+            )
+        )
+    return PublicationOut(
+        id=publication.id,
+        mission_id=publication.mission_id,
+        created_at=publication.created_at,
+        created_by=publication.created_by,
+        entries=entries,
+    )
+
+
+@router.post(
+    "/missions/{mission_id}/publish", response_model=PublicationOut, status_code=201,
+    tags=["publications"],
+)  # fmt: skip
+def publish_mission(mission_id: int, session: DB, token: Planner) -> PublicationOut:
+    """Freeze the policy set drifters download: per (window, path choice), the newest policy
+    built from the current inputs. From now on every drifter manifest of the mission serves
+    this publication until the next one. 409 naming every (window, path choice) without a
+    policy yet."""
+    mission = get_mission(session, mission_id)
+    publication = publish(session, mission, token.name)
+    session.commit()
+    return publication_out(session, publication)
+
+
+@router.get(
+    "/missions/{mission_id}/publications", response_model=list[PublicationOut],
+    tags=["publications"],
+)  # fmt: skip
+def list_publications(mission_id: int, session: DB, _: Viewer) -> list[PublicationOut]:
+    """The mission's publications, newest first; the first is what manifests serve."""
+    get_mission(session, mission_id)
+    rows = session.scalars(
+        select(Publication)
+        .where(Publication.mission_id == mission_id)
+        .order_by(Publication.id.desc())
+    )
+    return [publication_out(session, p) for p in rows]
