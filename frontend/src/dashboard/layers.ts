@@ -128,7 +128,7 @@ export class FleetLayers {
         interactive: false,
         color: actuate ? COLORS.actuate : COLORS.drift,
         weight: (actuate ? 3.5 : 2) + (selected ? 1 : 0),
-        opacity: dim ? 0.35 : actuate ? 0.95 : 0.75,
+        opacity: dim ? (actuate ? 0.7 : 0.5) : actuate ? 0.95 : 0.8,
         lineCap: "round",
       }).addTo(layer.track);
     }
