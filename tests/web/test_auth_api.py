@@ -87,6 +87,12 @@ def test_the_route_table_is_complete(service):
         ("GET", f"{API}/policies/{{policy_id}}/file"),
         ("GET", f"{API}/drifters/{{drifter_id}}/manifest"),
         ("DELETE", f"{API}/tokens/{{token_id}}"),
+        ("GET", f"{API}/missions/{{mission_id}}/windows/{{name}}/flow"),
+        ("GET", f"{API}/policies/{{policy_id}}/sample"),
+        ("GET", f"{API}/policies/{{policy_id}}/feasibility"),
+        ("POST", f"{API}/missions/{{mission_id}}/simulations"),
+        ("POST", f"{API}/missions/{{mission_id}}/publish"),
+        ("GET", f"{API}/missions/{{mission_id}}/publications"),
     ]:
         assert expected in keys
     assert len(routes) >= 35
