@@ -10,6 +10,7 @@ manifest does not serve, which the server's event deriver turns into an event at
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import time
@@ -103,6 +104,18 @@ def test_the_dashboard_follows_the_fleet_live(ui_server, demo, emulator, page, a
     )  # fmt: skip
     assert moved
     assert page.evaluate("window.__sameDocument") is True, "the page reloaded"
+    # Each marker: a heading once it has moved, its controller mode, the age of its last fix.
+    markers = page.eval_on_selector_all(
+        MARKERS,
+        "els => els.map(e => [e.dataset.heading, e.dataset.mode, "
+        "e.querySelector('.dn-drifter-label').textContent, "
+        "e.querySelector('svg').style.transform])",
+    )
+    for heading, mode, label, transform in markers:
+        assert heading and transform == f"rotate({float(heading):.1f}deg)", (heading, transform)
+        assert 0 <= float(heading) < 360 and mode in ("drift", "actuate")
+        assert re.fullmatch(r"ui-\d{3} · (now|\d+ (s|min)|\d+ h \d\d min)", label), label
+    assert page.locator(".leaflet-tracks-pane canvas").count() == 1
     counts = page.get_by_test_id("branch-counts").inner_text()
     assert "of 3 in main" in counts and "of 3 in side" in counts, counts
 

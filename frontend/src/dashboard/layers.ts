@@ -101,7 +101,7 @@ export class FleetLayers {
       el.dataset.freshness = fresh;
       el.dataset.lat = d.last.lat.toFixed(7);
       el.dataset.lon = d.last.lon.toFixed(7);
-      el.dataset.heading = heading === null ? "" : heading.toFixed(0);
+      el.dataset.heading = heading === null ? "" : heading.toFixed(1);
       el.classList.toggle("dn-drifter--selected", d.id === this.selected);
       el.classList.toggle("dn-drifter--still", heading === null);
       const svg = el.querySelector("svg");
