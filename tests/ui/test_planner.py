@@ -5,6 +5,7 @@ a launch line picked on the map and see the trajectories. Screenshots go to the 
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -76,6 +77,65 @@ def open_step(page, ui_server, demo_id: int, step: str) -> None:
     page.get_by_role("tab", name=step.capitalize()).wait_for()
     page.locator(".leaflet-water-pane path").first.wait_for()
     page.wait_for_timeout(300)  # the map's first fit
+
+
+def field_error(page, label: str) -> str:
+    """The message shown next to the field labelled ``label`` (its aria-describedby line)."""
+    field = page.get_by_role("tabpanel").get_by_label(label, exact=True)
+    return field.evaluate(
+        """f => f.getAttribute('aria-describedby').split(' ').map(id => document.getElementById(id))
+              .filter(e => e && e.classList.contains('dn-field-error') && !e.hidden)
+              .map(e => e.textContent).join(' ')"""
+    )
+
+
+def test_mission_parameters_are_checked_next_to_the_field(ui_server, page, demo_id):
+    before = ui_server.client.get(f"/missions/{demo_id}").raise_for_status().json()
+    open_step(page, ui_server, demo_id, "mission")
+    panel = page.get_by_role("tabpanel")
+    panel.get_by_label("Disturbance b̄", exact=True).fill("0.5")
+    panel.get_by_label("Grid resolution", exact=True).fill("0.5")
+    panel.get_by_role("button", name="Save mission").click()
+    panel.get_by_text("Fix the fields marked in red.").wait_for()
+    assert "must be below ā" in field_error(page, "Disturbance b̄")
+    assert "more than the server's limit" in field_error(page, "Grid resolution")
+    assert panel.get_by_label("Disturbance b̄", exact=True).get_attribute("aria-invalid") == "true"
+    after = ui_server.client.get(f"/missions/{demo_id}").raise_for_status().json()
+    assert after["b_max"] == before["b_max"] and after["updated_at"] == before["updated_at"]
+
+
+def test_a_new_mission_shows_the_servers_refusal_next_to_the_outline(
+    ui_server, page, page_watch, tmp_path
+):
+    bowtie = {
+        "type": "Polygon",
+        "coordinates": [
+            [
+                [-121.52, 38.24],
+                [-121.51, 38.25],
+                [-121.51, 38.24],
+                [-121.52, 38.25],
+                [-121.52, 38.24],
+            ]
+        ],
+    }
+    outline = tmp_path / "bowtie.geojson"
+    outline.write_text(json.dumps(bowtie))
+    open_app(page, ui_server, "/missions/new")
+    page.get_by_text("No river yet.").wait_for()
+    page.get_by_label("Mission name").fill("bowtie")
+    page.locator("#dn-water-file").set_input_files(outline)
+    page.get_by_text("Water outline from bowtie.geojson.").wait_for()
+    page.get_by_role("button", name="Create mission").click()
+    page.get_by_text("encloses no area").first.wait_for()
+    names = [m["name"] for m in ui_server.client.get("/missions").raise_for_status().json()]
+    assert "bowtie" not in names
+    # Chromium logs every 4xx response as a console error; this one was the point of the test
+    refused = [
+        e for e in page_watch.console_errors if "422" in e and e.endswith("/api/v1/missions)")
+    ]
+    assert len(refused) == 1, page_watch.console_errors
+    page_watch.console_errors.remove(refused[0])
 
 
 def test_draw_a_region_with_the_mouse_and_save_it(ui_server, page, demo_id, original_regions):

@@ -18,6 +18,10 @@ describe("describeProblem", () => {
     const p = describeProblem(422, { detail: "b_max (0.5 m/s) must be below a_max (0.45 m/s): the drifter must outrun" }, ["a_max", "b_max"]);
     expect(p.fields).toEqual({ b_max: "b_max (0.5 m/s) must be below a_max (0.45 m/s): the drifter must outrun" });
   });
+  it("files a sentence under an aliased field", () => {
+    const p = describeProblem(422, { detail: "a grid of 2001 × 2584 cells exceeds the limit; use a resolution of about 0.682 m or coarser" }, ["name", "resolution=resolution_m"]);
+    expect(Object.keys(p.fields)).toEqual(["resolution_m"]);
+  });
   it("explains 401 and 403", () => {
     expect(describeProblem(401, { detail: "unknown or revoked token" }).message).toMatch(/^Not signed in: unknown or revoked token\. Paste/);
     expect(describeProblem(403, { detail: "this needs the planner role; token 'v' has viewer" }).message).toMatch(/^Not allowed with this token: this needs the planner role/);

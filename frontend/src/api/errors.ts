@@ -27,11 +27,14 @@ export function fieldPath(loc: unknown[]): string {
   return parts.join(".");
 }
 
-/** Which of `known` fields a core sentence is about: the first one named as a whole word. */
+/** Which of `known` fields a core sentence is about: the first one named as a whole word.
+ * An entry "word=field" files sentences naming `word` under `field` (e.g. the grid-size
+ * error says "resolution", the field is resolution_m). */
 export function fieldNamedIn(sentence: string, known: readonly string[]): string | null {
   let best: { field: string; at: number } | null = null;
-  for (const field of known) {
-    const re = new RegExp(`(^|[^A-Za-z0-9_])${field.replace(/[.*+?^${}()|[\]\\]/g, "\\$&")}($|[^A-Za-z0-9_])`);
+  for (const entry of known) {
+    const [word, field] = entry.includes("=") ? (entry.split("=", 2) as [string, string]) : [entry, entry];
+    const re = new RegExp(`(^|[^A-Za-z0-9_])${word.replace(/[.*+?^${}()|[\]\\]/g, "\\$&")}($|[^A-Za-z0-9_])`);
     const m = re.exec(sentence);
     if (m && (best === null || m.index < best.at)) best = { field, at: m.index };
   }

@@ -4,7 +4,7 @@ import type { Mission } from "../api/client";
 import { field, h, numberInput, statusLine, textInput, type Field } from "../ui/dom";
 import { checkMission, type MissionFields, type MissionValues } from "./validate";
 
-export const MISSION_FIELDS = ["name", "title", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "center_s", "shore_s", "water"] as const;
+export const MISSION_FIELDS = ["name", "title", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "center_s", "shore_s", "water", "resolution=resolution_m", "outline=water"] as const;
 
 const DEFAULTS: Record<string, number> = { resolution_m: 4, padding_m: 0, a_max: 0.45, b_max: 0.1, a_push: 0.1, center_s: 8, shore_s: 300 };
 
@@ -16,7 +16,7 @@ export interface MissionForm {
   values(): { values: MissionValues | null; errors: Record<string, string> };
 }
 
-export function missionForm(opts: { mission?: Mission; creating: boolean; submitLabel: string; onSubmit(values: MissionValues, form: MissionForm): Promise<void>; extra?: HTMLElement[] }): MissionForm {
+export function missionForm(opts: { mission?: Mission; creating: boolean; submitLabel: string; onSubmit(values: MissionValues, form: MissionForm): Promise<void>; extra?: HTMLElement[]; maxCells?: number | null }): MissionForm {
   const m = opts.mission;
   const v = (k: keyof typeof DEFAULTS) => (m ? (m[k as keyof Mission] as number) : DEFAULTS[k]);
   const fields: Record<string, Field> = {
@@ -54,14 +54,17 @@ export function missionForm(opts: { mission?: Mission; creating: boolean; submit
       for (const [k, f] of Object.entries(fields)) f.setError(errors[k] ?? null);
     },
     values() {
-      return checkMission(read(), { creating: opts.creating });
+      const g = m?.grid;
+      const limit = g && opts.maxCells ? { widthM: (g.nx - 1) * g.dx - 2 * m.padding_m, heightM: (g.ny - 1) * g.dy - 2 * m.padding_m, maxCells: opts.maxCells } : null;
+      return checkMission(read(), { creating: opts.creating, limit });
     },
   };
-  // check each field as the operator leaves it
+  // as the operator fixes a field, its message goes away at once; new messages wait for
+  // Save (showing one on blur would move the button from under the pointer)
   for (const f of Object.values(fields)) {
-    f.input.addEventListener("change", () => {
+    f.input.addEventListener("input", () => {
       const { errors } = form.values();
-      for (const [k, g] of Object.entries(fields)) if (g === f || k === "b_max" || k === "a_max") g.setError(errors[k] ?? null);
+      for (const [k, g] of Object.entries(fields)) if (!errors[k] && !g.error.hidden) g.setError(null);
     });
   }
   form.el.addEventListener("submit", async (e) => {

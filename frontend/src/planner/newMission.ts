@@ -37,7 +37,8 @@ export function outlineFromGeoJSON(text: string): { type: "Polygon" | "MultiPoly
 export function mountNewMission(el: HTMLElement, env: NewMissionEnv): Unmount {
   const mapEl = h("div", { class: "dn-map-el", role: "region", "aria-label": "Map" });
   const panel = h("aside", { class: "dn-panel", "aria-label": "New mission" });
-  clear(el, h("div", { class: "dn-planner" }, h("div", { class: "dn-map-wrap" }, mapEl), panel));
+  const hint = h("div", { class: "dn-card dn-map-hint" }, h("strong", null, "No river yet."), h("br"), "Import the water outline as GeoJSON, or draw it on the map, from the panel on the right.");
+  clear(el, h("div", { class: "dn-planner" }, h("div", { class: "dn-map-wrap" }, mapEl, hint), panel));
   const map = env.createMap(mapEl);
   const lmap = map.map;
   let water: { type: "Polygon" | "MultiPolygon"; coordinates: unknown } | null = null;
@@ -49,6 +50,7 @@ export function mountNewMission(el: HTMLElement, env: NewMissionEnv): Unmount {
     drawn?.remove();
     drawn = null;
     if (g) {
+      hint.remove();
       map.showMission({ water: g });
       const b = boundsOf(g);
       if (b) lmap.fitBounds(b, { padding: [20, 20], animate: false });
@@ -75,6 +77,7 @@ export function mountNewMission(el: HTMLElement, env: NewMissionEnv): Unmount {
     type: "button",
     class: "dn-button",
     onclick: () => {
+      hint.remove();
       lmap.pm.enableDraw("Polygon", { snappable: true, allowSelfIntersection: false } as never);
       waterStatus.set("Click the outline's corners on the map; click the first corner to finish.", "info");
     },

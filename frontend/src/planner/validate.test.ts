@@ -24,6 +24,12 @@ describe("checkMission", () => {
   it("does not check the name when editing", () => {
     expect(checkMission({ ...ok, name: "" }, { creating: false }).errors).toEqual({});
   });
+  it("warns before the server when the grid would exceed the cell limit", () => {
+    const limit = { widthM: 1200, heightM: 1552, maxCells: 4_000_000 };
+    expect(checkMission({ ...ok, resolution_m: "4" }, { limit }).errors).toEqual({});
+    const r = checkMission({ ...ok, resolution_m: "0.6" }, { limit });
+    expect(r.errors.resolution_m).toMatch(/^About 5,17\d,\d{3} cells, more than the server's limit of 4,000,000; use about 0\.6\d m or coarser\.$/);
+  });
   it("accepts a decimal comma", () => {
     expect(parseNumber("0,45")).toBe(0.45);
     expect(parseNumber("")).toBeNull();

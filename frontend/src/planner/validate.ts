@@ -45,7 +45,14 @@ export interface MissionValues {
 }
 
 /** Check a mission form; returns the values when valid, the per-field messages otherwise. */
-export function checkMission(f: MissionFields, { creating = true } = {}): { values: MissionValues | null; errors: Errors } {
+export interface GridLimit {
+  /** extent of the modelled reach, metres (the grid without its padding) */
+  widthM: number;
+  heightM: number;
+  maxCells: number;
+}
+
+export function checkMission(f: MissionFields, { creating = true, limit = null as GridLimit | null } = {}): { values: MissionValues | null; errors: Errors } {
   const errors: Errors = {};
   if (creating) {
     const e = checkName(f.name, 64, "mission name");
@@ -71,6 +78,13 @@ export function checkMission(f: MissionFields, { creating = true } = {}): { valu
   const push = num("a_push", positive("m/s"));
   const center = num("center_s", positive("s"));
   const shore = num("shore_s", positive("s"));
+  if (limit && !errors.resolution_m && !errors.padding_m) {
+    const cells = estimateCells(limit.widthM, limit.heightM, resolution, padding);
+    if (cells > limit.maxCells) {
+      const coarser = resolution * Math.sqrt(cells / limit.maxCells);
+      errors.resolution_m = `About ${cells.toLocaleString("en")} cells, more than the server's limit of ${limit.maxCells.toLocaleString("en")}; use about ${(Math.ceil(coarser * 100) / 100).toFixed(2)} m or coarser.`;
+    }
+  }
   if (!errors.a_max && !errors.b_max && !(b < a)) {
     errors.b_max = `b̄ (${b} m/s) must be below ā (${a} m/s): the drifter must outrun the disturbance to reach the centre.`;
   }

@@ -16,6 +16,7 @@ export function missionSection(env: SectionEnv): Section {
   const form = missionForm({
     mission: ctx.mission,
     creating: false,
+    maxCells: ctx.config.max_cells,
     submitLabel: "Save mission",
     async onSubmit(values, f) {
       const { name: _name, ...patch } = values;

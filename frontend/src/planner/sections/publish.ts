@@ -9,6 +9,7 @@ export function publishSection(env: SectionEnv): Section {
   const { ctx, data } = env;
   const setTable = h("table", { class: "dn-table", "aria-label": "Policy set" });
   const pubStatus = statusLine();
+  const readiness = h("p", { class: "dn-hint", "data-testid": "set-readiness" });
   const publishBtn = h("button", { type: "button", class: "dn-button dn-button--primary", onclick: () => void publish() }, "Publish policy set");
   const drifterTable = h("table", { class: "dn-table", "aria-label": "Drifters" });
   const drStatus = statusLine();
@@ -28,7 +29,7 @@ export function publishSection(env: SectionEnv): Section {
         h("td", null, h("span", { class: `dn-badge dn-badge--${e.state === "ready" ? "saved" : e.state === "failed" ? "failed" : e.state === "solving" ? "running" : "changed"}` }, e.state))))));
     const blockers = publishBlockers(set);
     publishBtn.disabled = blockers.length > 0 || !set.length;
-    if (blockers.length && !pubStatus.el.dataset.kind?.startsWith("ok")) pubStatus.set(`Not every pair is ready: ${blockers.join("; ")}.`, "info");
+    readiness.textContent = !set.length ? "Add tidal windows and path choices first." : blockers.length ? `Not ready: ${blockers.join("; ")}.` : `All ${set.length} policies are ready.`;
   };
 
   const publish = async () => {
@@ -112,6 +113,7 @@ export function publishSection(env: SectionEnv): Section {
     h("h2", null, "Publish"),
     h("p", { class: "dn-lead" }, "The policy set is one policy per window and path choice. Drifters download theirs through their manifest and switch between windows through the day."),
     h("div", { class: "dn-scroll-x" }, setTable),
+    readiness,
     h("div", { class: "dn-actions" }, publishBtn, pubStatus.el),
     h("h3", null, "Drifters"),
     h("div", { class: "dn-scroll-x" }, drifterTable),

@@ -33,7 +33,7 @@ export function regionsSection(env: SectionEnv): Section {
           { class: msg ? "dn-region dn-region--invalid" : "dn-region", "data-label": label },
           h("span", { class: "dn-swatch", style: { background: regionColor(i) }, "aria-hidden": "true" }),
           input,
-          h("button", { type: "button", class: "dn-icon-button", "aria-label": `Zoom to ${label}`, title: "Zoom to", onclick: () => regions.focus(label) }, "⌖"),
+          h("button", { type: "button", class: "dn-icon-button", "aria-label": `Zoom to ${label}`, title: "Zoom to", onclick: () => regions.focus(label) }, "zoom"),
           h("button", { type: "button", class: "dn-icon-button", "aria-label": `Delete ${label}`, title: "Delete", onclick: () => regions.remove(label) }, "✕"),
           msg ? h("p", { class: "dn-field-error", role: "alert" }, msg) : null,
         );

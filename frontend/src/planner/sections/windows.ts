@@ -85,7 +85,7 @@ export function windowsSection(env: SectionEnv): Section {
       const frac = h("input", { type: "number", step: "0.05", min: 0, max: 1, value: String(b.fraction), "aria-label": `Fraction of bank point ${i + 1}`, class: "dn-small-input", onchange: () => { b.fraction = Number(frac.value); } });
       return h("li", { class: "dn-bank" },
         h("span", { class: "dn-mono" }, `${b.position[1].toFixed(5)}, ${b.position[0].toFixed(5)}`), frac,
-        h("button", { type: "button", class: "dn-icon-button", "aria-label": `Move bank point ${i + 1}`, title: "Pick on the map", onclick: () => pickBank(i) }, "⌖"),
+        h("button", { type: "button", class: "dn-icon-button", "aria-label": `Move bank point ${i + 1}`, title: "Pick on the map", onclick: () => pickBank(i) }, "move"),
         h("button", { type: "button", class: "dn-icon-button", "aria-label": `Remove bank point ${i + 1}`, title: "Remove", onclick: () => { banks.splice(i, 1); renderBanks(); } }, "✕"));
     }));
     bankLayer?.remove();

@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { cornerMatrix, imagePointLonLat } from "./cornerOverlay";
+import { cornerMatrix, imagePointLonLat } from "./corners";
 
 describe("cornerMatrix", () => {
   it("maps the image corners onto the given points", () => {
