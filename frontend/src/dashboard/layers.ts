@@ -20,6 +20,7 @@ export class FleetLayers {
   private readonly contours = new Map<number, L.GeoJSON>();
   private readonly trackRenderer: L.Canvas;
   private selected: number | null = null;
+  private contoursKey = "";
   private labelsAlways = true;
 
   constructor(
@@ -143,6 +144,9 @@ export class FleetLayers {
 
   /** Show the contours of the policies in `wanted` (id → GeoJSON), highlighting `focus`. */
   showContours(wanted: Map<number, unknown>, focus: number | null): void {
+    const key = `${[...wanted.keys()].sort((a, b) => a - b).join(",")}|${focus}`;
+    if (key === this.contoursKey) return; // called every frame: restyle only on a change
+    this.contoursKey = key;
     for (const [id, layer] of this.contours) {
       if (!wanted.has(id)) {
         layer.remove();
