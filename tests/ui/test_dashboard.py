@@ -112,7 +112,8 @@ def test_the_dashboard_follows_the_fleet_live(ui_server, demo, emulator, page, a
         "e.querySelector('svg').style.transform])",
     )
     for heading, mode, label, transform in markers:
-        assert heading and transform == f"rotate({float(heading):.1f}deg)", (heading, transform)
+        turned = re.fullmatch(r"rotate\(([\d.]+)deg\)", transform)
+        assert heading and turned and float(turned[1]) == float(heading), (heading, transform)
         assert 0 <= float(heading) < 360 and mode in ("drift", "actuate")
         assert re.fullmatch(r"ui-\d{3} · (now|\d+ (s|min)|\d+ h \d\d min)", label), label
     assert page.locator(".leaflet-tracks-pane canvas").count() == 1
