@@ -305,7 +305,7 @@ def prepare_simulation(
             f"no policy yet for (window, path choice) {', '.join(missing)} of mission "
             f"{mission.name!r}: run a solve first"
         )
-    if any(OnboardPolicy.decode(data).meta.grid.epsg != mission.epsg for data in files.values()):
+    if any(decoded_policy(store, p["sha256"]).meta.grid.epsg != mission.epsg for p in served):
         raise Conflict(
             f"a policy of window {window.name!r} was built in another UTM zone than mission "
             f"{mission.name!r} has now: solve it again"
