@@ -12,8 +12,7 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import IntegrityError
 
 from app.core.errors import CoreError
-from app.services.errors import Conflict, Forbidden, NotFound
-from app.services.planner import Busy
+from app.services.errors import Busy, Conflict, Forbidden, NotFound
 from app.store import CorruptBlob
 from app.telemetry import MalformedTelemetry
 

@@ -1,6 +1,6 @@
 """What the service layer refuses, beyond the core's input errors."""
 
-__all__ = ["Conflict", "Forbidden", "NotFound"]
+__all__ = ["Busy", "Conflict", "Forbidden", "NotFound"]
 
 
 class NotFound(Exception):
@@ -13,3 +13,7 @@ class Conflict(Exception):
 
 class Forbidden(Exception):
     """The caller is known but may not touch this object (another drifter's data)."""
+
+
+class Busy(Exception):
+    """The process is running as much of this kind of work as it takes; retry shortly (429)."""

@@ -34,7 +34,7 @@ from app.core.planner import (
 )
 from app.core.spec import build_mission
 from app.db.models import FlowFile, Mission, Policy, TidalWindow
-from app.services.errors import Conflict, NotFound
+from app.services.errors import Busy, Conflict, NotFound
 from app.services.manifest import manifest_policies
 from app.services.missions import choice_spec, get_mission, mission_spec, storable, window_spec
 from app.services.solves import current_inputs_hash
@@ -52,10 +52,6 @@ __all__ = [
     "run_simulation",
     "window_flow",
 ]
-
-
-class Busy(Exception):
-    """Too many simulations are running in this process; retry in a moment."""
 
 
 class _LRU:
