@@ -79,7 +79,9 @@ class _LRU:
 _MISSIONS = _LRU(4)  # a built core Mission holds a few fields of the grid's size
 _POLICIES = _LRU(32)  # decoded files, ~7 bytes a cell
 _SIMULATIONS = threading.BoundedSemaphore(2)  # two cores: at most two rollouts at once
-SIMULATION_WAIT_S = 30.0
+SIMULATION_WAIT_S = 5.0
+"""How long a third simulation waits for a slot before it is refused (429). Short: a waiting
+request holds one of the process's database-session slots (``app.api.deps``)."""
 
 
 def get_window(session: Session, mission: Mission, name: str) -> TidalWindow:
