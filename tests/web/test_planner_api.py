@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from missions import ORIGIN
 from pyproj import Transformer
-from webtools import channel_spec, create_channel_mission
+from webtools import channel_spec, create_channel_mission, wait_for_jobs
 
 from app.core.onboard import OnboardPolicy, grid_to_true_bearing
 from app.core.planner import water_cells
@@ -466,3 +466,39 @@ def test_a_nul_in_a_window_or_path_choice_name_is_unknown_not_an_error(service):
         r = service.as_("planner").request(method, url, json=body)
         assert r.status_code == 404, (method, url, r.status_code, r.text[:200])
         assert "has no" in r.json()["detail"]
+
+
+def test_a_simulation_in_an_uploaded_current(service):
+    """A window whose current is an uploaded file simulates like a synthetic one (a single
+    path choice has no branch lane of its own, so drifters end by leaving the reach)."""
+    mission = create_channel_mission(service.as_("planner"))
+    base = f"{API}/missions/{mission['id']}"
+    r = service.as_("planner").post(
+        f"{base}/flow-files", files={"file": ("river.csv", varying_csv())}
+    )
+    assert r.status_code == 201, r.text
+    window = {
+        "name": "from-file",
+        "validity": {"kind": "time_of_day", "start": 0.0, "end": 0.0},
+        "flow": {"kind": "file", "flow_file_id": r.json()["id"]},
+    }
+    assert service.as_("planner").post(f"{base}/windows", json=window).status_code == 201
+    r = service.as_("planner").post(f"{base}/solves", json={"windows": ["from-file"]})
+    assert r.status_code == 202, r.text
+    (job,) = wait_for_jobs(service.as_("viewer"), [j["id"] for j in r.json()["jobs"]])
+    assert job["status"] == "successful", job["error"]
+    lon, lat = _TO_LONLAT.transform([ORIGIN[0] - 30, ORIGIN[0] + 30], [ORIGIN[1] + 900] * 2)
+    body = {
+        "window": "from-file",
+        "launch": [[lon[0], lat[0]], [lon[1], lat[1]]],
+        "counts": {"only": 3},
+        "duration_s": 3600,
+    }
+    r = service.as_("planner").post(f"{base}/simulations", json=body)
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert [p["policy_id"] for p in out["policies"]] == [job["policy_id"]]
+    assert out["metrics"]["beached"] == 0
+    assert {d["outcome"] for d in out["drifters"]} == {"exited"}
+    # Down the channel at 0.3-0.54 m/s: 900 m takes 30-50 minutes.
+    assert all(1000 < d["exit_time_s"] < 3600 for d in out["drifters"])
