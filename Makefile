@@ -29,6 +29,7 @@ $(FRONTEND_DEPS): $(FRONTEND)/package-lock.json
 	touch $@
 
 $(FRONTEND_BUILD): $(FRONTEND_DEPS) $(FRONTEND_SOURCES)
+	.ci/ensure-node
 	npm run build --prefix $(FRONTEND)
 	touch $@
 
