@@ -297,3 +297,35 @@ def test_the_planner_on_a_tablet(ui_server, new_page, demo_id, artifacts_dir):
     keep(shot, "planner-tablet")
     tabs = page.get_by_role("tablist", name="Planning steps")
     assert tabs.bounding_box()["y"] > page.get_by_role("region", name="Map").bounding_box()["y"]
+
+
+def test_publish_the_policy_set_and_assign_a_drifter(ui_server, page, demo_id):
+    ui_server.client.delete(f"/missions/{demo_id}/path-choices/{WEST['name']}")  # unsolved pairs
+    ui_server.wait_solved()
+    open_step(page, ui_server, demo_id, "publish")
+    panel = page.get_by_role("tabpanel")
+    panel.get_by_text("All 6 policies are ready.").wait_for()
+    panel.get_by_role("button", name="Publish policy set").click()
+    panel.get_by_text("Published #").wait_for()
+    pubs = ui_server.client.get(f"/missions/{demo_id}/publications").raise_for_status().json()
+    newest = max(pubs, key=lambda p: p["id"])
+    assert len(newest["entries"]) == 6
+    assert f"Publication #{newest['id']}" in panel.get_by_test_id("publication").inner_text()
+
+    panel.get_by_label("New drifter", exact=True).fill("ui-planner-1")
+    panel.get_by_label("Path choice of the new drifter").select_option("main")
+    panel.get_by_role("button", name="Register").click()
+    panel.get_by_text("ui-planner-1's device secret (shown once)").wait_for()
+    select = panel.get_by_label("Path choice of ui-planner-1", exact=True)
+    select.select_option("side")
+    panel.get_by_text("ui-planner-1 now follows side.").wait_for()
+    drifters = ui_server.client.get("/drifters").raise_for_status().json()
+    mine = next(d for d in drifters if d["name"] == "ui-planner-1")
+    try:
+        assert (mine["mission_id"], mine["path_choice"]) == (demo_id, "side")
+        manifest = ui_server.client.get(f"/drifters/{mine['id']}/manifest").raise_for_status()
+        assert {p["policy_id"] for p in manifest.json()["policies"]} <= {
+            e["policy_id"] for e in newest["entries"] if e["path_choice"] == "side"
+        }
+    finally:
+        ui_server.client.delete(f"/drifters/{mine['id']}")

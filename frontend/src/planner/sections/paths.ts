@@ -17,6 +17,8 @@ export function pathsSection(env: SectionEnv): Section {
   const { ctx, data, regions } = env;
   let drafts: Draft[] = [];
   let shown = 0;
+  const boxes = new Map<string, HTMLInputElement>();
+  let badges: HTMLElement[] = [];
   const table = h("table", { class: "dn-choices" });
   const status = statusLine();
   const newName = h("input", { type: "text", id: "dn-new-choice", maxlength: 32, placeholder: "e.g. west", autocomplete: "off" });
@@ -42,7 +44,7 @@ export function pathsSection(env: SectionEnv): Section {
 
   const render = () => {
     const labels = sortLabels(regions.labels().filter(Boolean));
-    const server = data.get("choices") ?? [];
+    boxes.clear();
     const head1 = h("tr", null, h("th", { rowspan: 2, scope: "col" }, "Region"));
     const head2 = h("tr");
     drafts.forEach((d, i) => {
@@ -63,37 +65,60 @@ export function pathsSection(env: SectionEnv): Section {
     });
     const rows = labels.map((label) => {
       const tr = h("tr", null, h("th", { scope: "row" }, label));
-      drafts.forEach((d) => {
+      drafts.forEach((d, i) => {
         for (const role of ["shore", "center"] as const) {
           const other = role === "shore" ? "center" : "shore";
-          const box = h("input", {
+          const box: HTMLInputElement = h("input", {
             type: "checkbox",
             checked: d[role].includes(label),
             "aria-label": `${d.name || "new"}: ${label} is ${role === "shore" ? "shore" : "centre"}`,
             onchange: () => {
+              // update in place (no re-render: the box the operator just ticked stays put)
               d[role] = box.checked ? [...d[role], label] : d[role].filter((x) => x !== label);
-              if (box.checked) d[other] = d[other].filter((x) => x !== label);
-              render();
+              if (box.checked) {
+                d[other] = d[other].filter((x) => x !== label);
+                const partner = boxes.get(`${i}\u0000${label}\u0000${other}`);
+                if (partner) partner.checked = false;
+              }
+              d.error = null;
+              refreshMeta();
             },
           });
+          boxes.set(`${i}\u0000${label}\u0000${role}`, box);
           tr.append(h("td", { class: `dn-role-${role}` }, box));
         }
       });
       return tr;
     });
     const foot = h("tr", null, h("th", { scope: "row" }));
+    badges = [];
     drafts.forEach((d) => {
-      const server1 = server.find((c) => c.name === d.original);
-      const state = !d.original ? "new" : server1 && same(d, server1) ? "saved" : "changed";
+      const badge = h("span", { class: "dn-badge" });
+      badges.push(badge);
       foot.append(
         h("td", { colspan: 2, class: "dn-choice-foot" },
-          h("span", { class: `dn-badge dn-badge--${state}` }, state),
+          badge,
           h("button", { type: "button", class: "dn-icon-button", "aria-label": `Delete path choice ${d.name}`, title: "Delete", onclick: () => void remove(d) }, "✕"),
           d.error ? h("p", { class: "dn-field-error", role: "alert" }, d.error) : null),
       );
     });
     clear(table, h("caption", null, "Tick which regions each path choice avoids (shore, red) and aims for (centre, green)."), h("thead", null, head1, head2), h("tbody", null, ...rows), h("tfoot", null, foot));
     if (!labels.length) table.append(h("tbody", null, h("tr", null, h("td", { class: "dn-empty" }, "Draw and save regions first."))));
+    refreshMeta();
+  };
+
+  /** Badges, the Save button and the map colours after a tick (no table rebuild). */
+  const refreshMeta = () => {
+    const server = data.get("choices") ?? [];
+    drafts.forEach((d, i) => {
+      const s1 = server.find((c) => c.name === d.original);
+      const state = !d.original ? "new" : s1 && same(d, s1) ? "saved" : "changed";
+      const b = badges[i];
+      if (b) {
+        b.textContent = state;
+        b.className = `dn-badge dn-badge--${state}`;
+      }
+    });
     saveBtn.disabled = drafts.every((d) => d.original && server.some((c) => c.name === d.original && same(d, c)));
     paint();
   };

@@ -1,6 +1,6 @@
 /** Step 8: publish the policy set (what drifters download through their manifests) and
  * assign drifters to path choices. */
-import { problemOf, rawRequest, unwrap, type Drifter } from "../../api/client";
+import { problemOf, unwrap, type Drifter, type Schemas } from "../../api/client";
 import { clear, h, statusLine } from "../../ui/dom";
 import { policySet, publishBlockers } from "../policySet";
 import type { Section, SectionEnv } from "../section";
@@ -16,17 +16,34 @@ export function publishSection(env: SectionEnv): Section {
   const newName = h("input", { type: "text", id: "dn-new-drifter", maxlength: 64, autocomplete: "off", placeholder: "e.g. fsn-07" });
   const newChoice = h("select", { id: "dn-new-drifter-choice" });
   const secret = h("div", { class: "dn-secret", role: "status" });
+  let latest: Schemas["PublicationOut"] | null = null;
+  const pubInfo = h("p", { class: "dn-hint", "data-testid": "publication" });
+
+  const loadPublications = async () => {
+    try {
+      const list = await unwrap(ctx.api.GET("/api/v1/missions/{mission_id}/publications", { params: { path: { mission_id: ctx.missionId } } }));
+      latest = [...list].sort((a, b) => b.id - a.id)[0] ?? null;
+    } catch (err) {
+      pubInfo.textContent = problemOf(err).message;
+    }
+    renderSet();
+  };
 
   const renderSet = () => {
     const ws = (data.get("windows") ?? []).map((w) => w.name);
     const cs = (data.get("choices") ?? []).map((c) => c.name);
     const set = policySet(ws, cs, data.get("policies") ?? [], data.get("jobs") ?? []);
     clear(setTable,
-      h("thead", null, h("tr", null, h("th", { scope: "col" }, "Window"), h("th", { scope: "col" }, "Path"), h("th", { scope: "col" }, "Policy"), h("th", { scope: "col" }, "State"))),
-      h("tbody", null, ...set.map((e) => h("tr", null,
-        h("th", { scope: "row" }, e.window), h("td", null, e.path_choice),
-        h("td", { class: "num" }, e.policy ? `#${e.policy.id} · ${e.policy.sha256.slice(0, 8)}` : "—"),
-        h("td", null, h("span", { class: `dn-badge dn-badge--${e.state === "ready" ? "saved" : e.state === "failed" ? "failed" : e.state === "solving" ? "running" : "changed"}` }, e.state))))));
+      h("thead", null, h("tr", null, h("th", { scope: "col" }, "Window"), h("th", { scope: "col" }, "Path"), h("th", { scope: "col" }, "Newest"), h("th", { scope: "col" }, "State"), h("th", { scope: "col" }, "Published"))),
+      h("tbody", null, ...set.map((e) => {
+        const pub = latest?.entries.find((x) => x.window === e.window && x.path_choice === e.path_choice) ?? null;
+        return h("tr", null,
+          h("th", { scope: "row" }, e.window), h("td", null, e.path_choice),
+          h("td", { class: "num" }, e.policy ? `#${e.policy.id} · ${e.policy.sha256.slice(0, 8)}` : "—"),
+          h("td", null, h("span", { class: `dn-badge dn-badge--${e.state === "ready" ? "saved" : e.state === "failed" ? "failed" : e.state === "solving" ? "running" : "changed"}` }, e.state)),
+          h("td", { class: "num" }, pub ? (pub.policy_id === e.policy?.id ? `#${pub.policy_id} ✓` : `#${pub.policy_id} (older)`) : "—"));
+      })));
+    pubInfo.textContent = latest ? `Publication #${latest.id} by ${latest.created_by}, ${new Date(latest.created_at).toLocaleString("en-GB", { timeZone: "UTC" })} UTC: drifters are served these ${latest.entries.length} policies.` : "Nothing published yet: drifters are served the newest policy of each window.";
     const blockers = publishBlockers(set);
     publishBtn.disabled = blockers.length > 0 || !set.length;
     readiness.textContent = !set.length ? "Add tidal windows and path choices first." : blockers.length ? `Not ready: ${blockers.join("; ")}.` : `All ${set.length} policies are ready.`;
@@ -36,13 +53,11 @@ export function publishSection(env: SectionEnv): Section {
     publishBtn.disabled = true;
     pubStatus.set("Publishing…", "busy");
     try {
-      const r = await rawRequest(ctx.tokens, `/api/v1/missions/${ctx.missionId}/publish`, { method: "POST", headers: { "Content-Type": "application/json" }, body: "{}" });
-      const body = (await r.json().catch(() => ({}))) as Record<string, unknown>;
-      const n = Array.isArray(body.policies) ? body.policies.length : null;
-      pubStatus.set(`Published${n !== null ? ` ${n} policies` : ""}: drifters pick them up at their next manifest sync.`, "ok");
+      const pub = await unwrap(ctx.api.POST("/api/v1/missions/{mission_id}/publish", { params: { path: { mission_id: ctx.missionId } } }));
+      latest = pub;
+      pubStatus.set(`Published #${pub.id}: ${pub.entries.length} policies; drifters pick them up at their next manifest sync.`, "ok");
     } catch (err) {
-      const p = problemOf(err);
-      pubStatus.set(p.status === 404 || p.status === 405 ? "This server cannot publish a policy set yet (no POST /missions/{id}/publish); drifters get the newest policy of each window through their manifests." : p.message, "error");
+      pubStatus.set(problemOf(err).message, "error");
     } finally {
       renderSet();
     }
@@ -111,10 +126,11 @@ export function publishSection(env: SectionEnv): Section {
 
   const el = h("section", null,
     h("h2", null, "Publish"),
-    h("p", { class: "dn-lead" }, "The policy set is one policy per window and path choice. Drifters download theirs through their manifest and switch between windows through the day."),
+    h("p", { class: "dn-lead" }, "The policy set is one policy per window and path choice. Publishing freezes it: drifters download theirs through their manifests (and switch windows through the day), and solving again changes nothing for them until the next publish."),
     h("div", { class: "dn-scroll-x" }, setTable),
     readiness,
     h("div", { class: "dn-actions" }, publishBtn, pubStatus.el),
+    pubInfo,
     h("h3", null, "Drifters"),
     h("div", { class: "dn-scroll-x" }, drifterTable),
     drStatus.el, register, secret);
@@ -124,6 +140,7 @@ export function publishSection(env: SectionEnv): Section {
     el,
     show() {
       data.load("drifters").catch((err) => drStatus.set(problemOf(err).message, "error"));
+      void loadPublications();
     },
     hide() {},
     destroy() {
