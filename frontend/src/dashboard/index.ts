@@ -110,30 +110,54 @@ export function mountDashboard(el: HTMLElement, ctx: ViewContext): Unmount {
     detail.update(d ? { drifter: d, inUse: policyInUse(manifests.get(d.pathChoice) ?? [], d.last), now } : null);
   }
 
+  // Alert items are kept by event id and only added, moved or removed, so a click on
+  // Acknowledge is never lost to a redraw.
+  const alertItems = new Map<number, { li: HTMLLIElement; ack: HTMLButtonElement }>();
+  const noAlerts = h("li", { class: "dn-alert dn-alert--none" }, "No open alerts.");
+  const moreAlerts = h("li", { class: "dn-muted" });
+
+  function alertItem(e: FleetEvent): { li: HTMLLIElement; ack: HTMLButtonElement } {
+    const d = fleet.drifters.get(e.drifterId);
+    const kind = isAlertKind(e.kind) ? e.kind : "stale";
+    const ack = h("button", { type: "button", class: "dn-button dn-ack", onclick: () => void acknowledge(e) }, "Acknowledge");
+    const li = h(
+      "li",
+      { class: `dn-alert dn-alert--${e.kind}`, "data-event-id": String(e.id), "data-kind": e.kind, "data-testid": "alert" },
+      h("div", { class: "dn-alert-head" }, h("strong", null, ALERT_LABELS[kind]), " ", h("button", { type: "button", class: "dn-link-button", onclick: () => select(e.drifterId, true) }, d?.name ?? `#${e.drifterId}`), h("span", { class: "dn-muted" }, ` ${formatClock(e.t)}`)),
+      h("p", null, describeAlert(e)),
+      ack,
+    );
+    return { li, ack };
+  }
+
   function drawAlerts(): void {
     const ids = new Set(fleet.drifters.keys());
     const open = openAlerts(events).filter((e) => ids.has(e.drifterId));
     alertCount.textContent = String(open.length);
     alertCount.dataset.count = String(open.length);
-    if (!open.length) {
-      clear(alertsEl, h("li", { class: "dn-alert dn-alert--none" }, "No open alerts."));
-      return;
+    const shown = open.slice(0, 100);
+    const keep = new Set(shown.map((e) => e.id));
+    for (const [id, item] of alertItems) {
+      if (!keep.has(id)) {
+        item.li.remove();
+        alertItems.delete(id);
+      }
     }
-    clear(
-      alertsEl,
-      open.slice(0, 100).map((e) => {
-        const d = fleet.drifters.get(e.drifterId);
-        const kind = isAlertKind(e.kind) ? e.kind : "stale";
-        return h(
-          "li",
-          { class: `dn-alert dn-alert--${e.kind}`, "data-event-id": String(e.id), "data-kind": e.kind, "data-testid": "alert" },
-          h("div", { class: "dn-alert-head" }, h("strong", null, ALERT_LABELS[kind]), " ", h("button", { type: "button", class: "dn-link-button", onclick: () => select(e.drifterId, true) }, d?.name ?? `#${e.drifterId}`), h("span", { class: "dn-muted" }, ` ${formatClock(e.t)}`)),
-          h("p", null, describeAlert(e)),
-          h("button", { type: "button", class: "dn-button dn-ack", disabled: acknowledging.has(e.id), onclick: () => void acknowledge(e) }, acknowledging.has(e.id) ? "Acknowledging…" : "Acknowledge"),
-        );
-      }),
-      open.length > 100 ? h("li", { class: "dn-muted" }, `and ${open.length - 100} more`) : null,
-    );
+    noAlerts.remove();
+    moreAlerts.remove();
+    shown.forEach((e, index) => {
+      let item = alertItems.get(e.id);
+      if (!item) alertItems.set(e.id, (item = alertItem(e)));
+      const busy = acknowledging.has(e.id);
+      item.ack.disabled = busy;
+      item.ack.textContent = busy ? "Acknowledging…" : "Acknowledge";
+      if (alertsEl.children[index] !== item.li) alertsEl.insertBefore(item.li, alertsEl.children[index] ?? null);
+    });
+    if (!shown.length) alertsEl.append(noAlerts);
+    if (open.length > shown.length) {
+      moreAlerts.textContent = `and ${open.length - shown.length} more`;
+      alertsEl.append(moreAlerts);
+    }
   }
 
   function drawContours(): void {
