@@ -282,6 +282,9 @@ def test_the_live_stream_carries_fixes_and_events(service):
 
 
 def test_derivation_is_once_per_event_and_a_failing_drifter_holds_up_no_other(service):
+    # The service's own deriver would derive (and publish to its broker) some of these events
+    # first: only the two derivers below may run.
+    service.client.app.state.deriver.stop()
     # A mission whose only window is valid by tidal phase: the event replay (which selects
     # policies by time of day) refuses its drifters.
     client = service.as_("planner")
