@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 
 from sqlalchemy import func, select
+from test_telemetry_api import as_json, derive, events, post_json, register, seconds_ago, track
 from webtools import channel_spec, create_channel_mission, wait_for_jobs, window_body
 
 from app.db.models import Publication, PublicationEntry
@@ -170,3 +171,30 @@ def test_publication_roles_and_unknown_missions(service):
     assert r.status_code == 413
     r = service.as_("planner").post(f"{API}/missions/abc/publish")
     assert r.status_code == 422
+
+
+def test_the_event_deriver_checks_fixes_against_the_publication(service):
+    """A drifter reporting the published policy after a re-solve is not a mismatch; one
+    reporting the newer, unpublished policy is (the deriver asks the same rule)."""
+    mission = create_channel_mission(service.as_("planner"))
+    mid = mission["id"]
+    solve(service, mid)
+    assert publish(service, mid).status_code == 201
+    honest, ahead = (register(service, mid, name) for name in ("honest", "ahead"))
+    published = served(service, honest["id"])["all-day"]
+    assert (
+        service.as_("planner").patch(f"{API}/missions/{mid}", json={"a_max": 0.5}).status_code
+        == 200
+    )
+    (job,) = solve(service, mid)
+    newer = service.as_("viewer").get(f"{API}/policies/{job['policy_id']}").json()["sha256"]
+    assert newer != published and served(service, ahead["id"])["all-day"] == published
+    start = seconds_ago(60)
+    for drifter, sha in ((honest, published), (ahead, newer)):
+        fixes = track([0] * 5, "ddddd", start, y0=800, policy_sha=sha[:12])
+        reply = post_json(service, drifter["token"], [as_json(f) for f in fixes]).json()
+        assert reply["accepted"] == 5, reply
+    derive(service)
+    assert [e["kind"] for e in events(service, drifter_id=honest["id"])] == []
+    (mismatch,) = events(service, drifter_id=ahead["id"], kind="policy_mismatch")
+    assert mismatch["detail"]["served"] == published
