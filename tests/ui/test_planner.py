@@ -43,6 +43,13 @@ def keep(path: Path, name: str) -> None:
     shutil.copyfile(path, DOCS / f"{name}.png")
 
 
+def bbox(geometry) -> list[float]:
+    """[west, south, east, north] of a GeoJSON (Multi)Polygon."""
+    flat = json.dumps(geometry["coordinates"]).replace("[", "").replace("]", "").split(",")
+    lon, lat = [float(v) for v in flat[0::2]], [float(v) for v in flat[1::2]]
+    return [min(lon), min(lat), max(lon), max(lat)]
+
+
 def water_points(page, rows: int = 40, cols: int = 60) -> list[tuple[float, float]]:
     """Screen points inside the mission's water fill (the SVG path in the water pane), found
     with the path's own hit test, on a grid over the map."""
@@ -166,6 +173,55 @@ def test_draw_a_region_with_the_mouse_and_save_it(ui_server, page, demo_id, orig
     for f in saved["features"]:
         if f["properties"]["label"] in old:
             assert f["properties"] == old[f["properties"]["label"]]["properties"]
+
+
+def test_regions_round_trip_through_kml(ui_server, page, demo_id, original_regions, tmp_path):
+    open_step(page, ui_server, demo_id, "regions")
+    with page.expect_download() as download:
+        page.get_by_role("button", name="Export KML").click()
+    kml = tmp_path / "regions.kml"
+    download.value.save_as(kml)
+    assert kml.read_text().count("<Placemark>") == len(original_regions["features"])
+    page.on("dialog", lambda dialog: dialog.accept())  # "Replace all 6 regions …?"
+    page.locator("#dn-import-kml").set_input_files(kml)
+    page.get_by_text("Imported and saved 6 region(s) from regions.kml.").wait_for()
+    saved = ui_server.client.get(f"/missions/{demo_id}/regions").raise_for_status().json()
+    by_label = {f["properties"]["label"]: f["geometry"] for f in saved["features"]}
+    for f in original_regions["features"]:
+        got = by_label[f["properties"]["label"]]
+        assert got["type"] == f["geometry"]["type"]
+        assert bbox(got) == pytest.approx(bbox(f["geometry"]), abs=1e-6)
+    # deleting from the list and discarding leaves the server's copy alone
+    page.get_by_role("button", name="Delete R2").click()
+    assert page.get_by_label("Label of R2").count() == 0
+    page.get_by_text("Unsaved changes.").wait_for()
+    page.get_by_role("button", name="Discard changes").click()
+    page.get_by_label("Label of R2").wait_for()
+
+
+def test_add_a_tidal_window_and_preview_its_flow(ui_server, page, demo_id):
+    open_step(page, ui_server, demo_id, "windows")
+    panel = page.get_by_role("tabpanel")
+    page.get_by_test_id("flow-legend").wait_for()  # the first window's current is shown
+    panel.get_by_label("Window name").fill("dusk")
+    panel.get_by_label("Valid from").fill("20:00")
+    panel.get_by_label("Valid until").fill("22:30")
+    panel.get_by_label("Tidal phase", exact=True).fill("1.2")
+    panel.get_by_role("button", name="Add window").click()
+    assert "at least 0, below 1" in field_error(page, "Tidal phase")
+    panel.get_by_label("Tidal phase", exact=True).fill("0.6")
+    panel.get_by_role("button", name="Add window").click()
+    try:
+        panel.get_by_text("Window dusk saved.").wait_for()
+        panel.get_by_role("button", name="Hide flow of dusk").wait_for()
+        assert "Current, dusk (m/s)" in page.get_by_test_id("flow-legend").inner_text()
+        windows = ui_server.client.get(f"/missions/{demo_id}/windows").raise_for_status().json()
+        dusk = next(w for w in windows if w["name"] == "dusk")
+        assert dusk["validity"] == {"kind": "time_of_day", "start": 72000.0, "end": 81000.0}
+        assert dusk["flow"]["kind"] == "synthetic" and dusk["flow"]["phase"] == 0.6
+        assert len(dusk["flow"]["banks"]) == 3  # copied from the first synthetic window
+    finally:
+        ui_server.client.delete(f"/missions/{demo_id}/windows/dusk")
 
 
 def test_define_a_path_choice_by_ticking_regions(ui_server, page, demo_id, west):

@@ -196,7 +196,7 @@ export function windowsSection(env: SectionEnv): Section {
       const saved = body.name;
       await data.load("windows");
       resetForm(null);
-      status.set(`Window ${saved} saved.`, "ok");
+      formStatus.set(`Window ${saved} saved.`, "ok");
       void showFlow(saved);
     } catch (err) {
       const p = problemOf(err);
