@@ -5,7 +5,8 @@ The emulator (``driftnav emulate``, a subprocess) drives a handful of drifters t
 demo fork at a high speedup; their fixes reach the page over the server-sent-event stream. The
 alert is a policy mismatch: a drifter registered here posts a fix that names a policy the
 manifest does not serve, which the server's event deriver turns into an event at once
-(a stale alert would need ten minutes of silence).
+(a stale alert would need ten minutes of silence). A second test resets the stream's first
+connections and checks that the page reconnects and keeps following the fleet.
 """
 
 from __future__ import annotations
@@ -156,3 +157,56 @@ def test_the_dashboard_follows_the_fleet_live(ui_server, demo, emulator, page, a
          "the markers do not show the last fixes")  # fmt: skip
     time.sleep(0.5)
     screenshot(page, artifacts_dir, "dashboard")  # docs/screenshots/dashboard.png is one of these
+
+
+def test_the_dashboard_reconnects_to_the_stream(ui_server, demo, page, page_watch):
+    """The first two stream connections are reset; the page retries with backoff, goes live
+    and then moves a drifter on the next fix, still without a reload."""
+    import shapely
+
+    water = ui_server.client.get(f"/missions/{demo['id']}").json()["water"]
+    features = water.get("features") or [water]
+    here = shapely.union_all(
+        [shapely.geometry.shape(f.get("geometry", f)) for f in features]
+    ).representative_point()
+    r = ui_server.client.post(
+        "/drifters", json={"name": "relink-1", "mission_id": demo["id"], "path_choice": "side"}
+    )
+    assert r.status_code == 201, r.text
+    device = {"Authorization": f"Bearer {r.json()['token']}"}
+
+    def post(seq: int, north_m: float) -> float:
+        lat = here.y + north_m / 111_320.0
+        fix = {"t": (datetime.now(UTC) - timedelta(seconds=2 - seq)).isoformat(), "lat": lat,
+               "lon": here.x, "mode": "drift", "seq": seq, "battery_v": 12.0}  # fmt: skip
+        url = f"{ui_server.base_url}/api/v1/telemetry"
+        reply = httpx.post(url, json=[fix], headers=device, timeout=30)
+        assert reply.status_code == 200 and reply.json()["accepted"] == 1, reply.text
+        return lat
+
+    post(0, 0.0)
+    attempts = []
+
+    def stream(route):
+        attempts.append(route.request.headers.get("authorization"))
+        if len(attempts) <= 2:
+            route.abort("connectionreset")
+        else:
+            route.continue_()
+
+    page.route("**/api/v1/stream", stream)
+    open_app(page, ui_server, f"/missions/{demo['id']}/fleet")
+    marker = page.locator('[data-testid="drifter-marker"][data-name="relink-1"]')
+    marker.wait_for(timeout=20_000)
+    page.wait_for_selector('[data-testid="stream-state"][data-state="live"]', timeout=20_000)
+    page.evaluate("window.__sameDocument = true")
+    assert len(attempts) == 3 and set(attempts) == {f"Bearer {ui_server.token}"}, attempts
+
+    lat = post(1, 40.0)
+    poll(lambda: float(marker.get_attribute("data-lat")) == pytest.approx(lat, abs=1e-6), 15,
+         "the marker did not move to the fix posted after the reconnect")  # fmt: skip
+    assert page.evaluate("window.__sameDocument") is True
+    # The resets themselves show in the console as failed loads of the stream: expected here.
+    reset = [m for m in page_watch.console_errors if "/api/v1/stream" in m]
+    assert len(reset) <= 2
+    page_watch.console_errors[:] = [m for m in page_watch.console_errors if m not in reset]
