@@ -385,3 +385,29 @@ def test_publish_the_policy_set_and_assign_a_drifter(ui_server, page, demo_id):
         }
     finally:
         ui_server.client.delete(f"/drifters/{mine['id']}")
+
+
+def test_sign_in_with_a_pasted_token_and_see_a_viewer_refused(ui_server, page, page_watch, demo_id):
+    page.goto(f"{ui_server.base_url}/#/missions/{demo_id}/plan/regions")
+    box = page.get_by_label("Operator token")
+    box.fill("dn_not-a-real-token")
+    page.get_by_role("button", name="Sign in").click()
+    page.get_by_text("That token is unknown or revoked.").wait_for()
+    viewer = ui_server.client.post("/tokens", json={"name": "ui-viewer", "role": "viewer"})
+    token = viewer.raise_for_status().json()
+    try:
+        box.fill(f"Bearer {token['token']}")
+        page.get_by_role("button", name="Sign in").click()
+        page.get_by_role("tab", name="Regions", selected=True).wait_for()
+        assert "#token" not in page.url
+        page.get_by_role("button", name="Delete R2").click()
+        page.get_by_role("button", name="Save regions").click()
+        refusal = page.get_by_text("Not allowed with this token: this needs the planner role")
+        refusal.first.wait_for()
+    finally:
+        ui_server.client.delete(f"/tokens/{token['id']}")
+    # Chromium logs the 401 and the 403 as console errors; both were the point of this test
+    expected = [e for e in page_watch.console_errors if " 401 " in e or " 403 " in e]
+    assert len(expected) == 2, page_watch.console_errors
+    for e in expected:
+        page_watch.console_errors.remove(e)

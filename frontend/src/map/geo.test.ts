@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { boundsOf, distanceM, formatLatLon, inRing, offsetM, pointsAlong, positionsOf, ringArea } from "./geo";
+import { boundsOf, distanceM, formatLatLon, inGeometry, inRing, offsetM, pointsAlong, positionsOf, ringArea } from "./geo";
 
 const square = { type: "Polygon", coordinates: [[[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]] };
 
@@ -22,6 +22,15 @@ describe("geo helpers", () => {
     expect(inRing([1.5, 0.5], ring)).toBe(false);
     expect(ringArea(ring)).toBeCloseTo(1);
     expect(ringArea([...ring].reverse())).toBeCloseTo(-1);
+  });
+  it("tests points in polygons with holes and multipolygons", () => {
+    const holed = { type: "Polygon", coordinates: [[[0, 0], [4, 0], [4, 4], [0, 4], [0, 0]], [[1, 1], [3, 1], [3, 3], [1, 3], [1, 1]]] };
+    expect(inGeometry([0.5, 0.5], holed)).toBe(true);
+    expect(inGeometry([2, 2], holed)).toBe(false);
+    const multi = { type: "Feature", properties: {}, geometry: { type: "MultiPolygon", coordinates: [square.coordinates, [[[10, 10], [11, 10], [11, 11], [10, 10]]]] } };
+    expect(inGeometry([10.9, 10.5], multi)).toBe(true);
+    expect(inGeometry([5, 5], multi)).toBe(false);
+    expect(inGeometry([0.5, 0.5], { type: "Point", coordinates: [0, 0] })).toBe(false);
   });
   it("spreads launch points along a line", () => {
     expect(pointsAlong([0, 0], [10, 0], 3)).toEqual([[0, 0], [5, 0], [10, 0]]);

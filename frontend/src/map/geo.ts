@@ -97,3 +97,14 @@ export function pointsAlong(a: Position, b: Position, n: number): Position[] {
     return [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t] as Position;
   });
 }
+
+/** Whether a [lon, lat] point is inside a GeoJSON Polygon/MultiPolygon (holes excluded), or
+ * a Feature / FeatureCollection of them. */
+export function inGeometry(p: Position, geo: unknown): boolean {
+  const o = geo as { type?: string; geometry?: unknown; features?: unknown[]; coordinates?: unknown };
+  if (!o || typeof o !== "object") return false;
+  if (o.type === "Feature") return inGeometry(p, o.geometry);
+  if (o.type === "FeatureCollection") return (o.features ?? []).some((f) => inGeometry(p, f));
+  const polys = o.type === "Polygon" ? [o.coordinates as Position[][]] : o.type === "MultiPolygon" ? (o.coordinates as Position[][][]) : [];
+  return polys.some((rings) => rings.length > 0 && inRing(p, rings[0]!) && !rings.slice(1).some((hole) => inRing(p, hole)));
+}

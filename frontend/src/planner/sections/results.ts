@@ -8,6 +8,7 @@ import { compass } from "../../map/arrows";
 import { formatDuration } from "../../map/colors";
 import { CornerOverlay, imagePointLonLat } from "../../map/cornerOverlay";
 import { sampleHeadings, strideFor } from "../../map/heading";
+import { inGeometry } from "../../map/geo";
 import { clear, download, h, statusLine } from "../../ui/dom";
 import { throttleLatest } from "../../ui/throttle";
 import type { Section, SectionEnv } from "../section";
@@ -151,16 +152,17 @@ export function resultsSection(env: SectionEnv): Section {
     const g = canvas.getContext("2d", { willReadFrequently: true })!;
     g.drawImage(bmp, 0, 0);
     const px = g.getImageData(0, 0, bmp.width, bmp.height).data;
-    const stride = strideFor(bmp.width, bmp.height, 900);
+    const stride = strideFor(bmp.width, bmp.height, 1400); // about a third of them are water
     const pv = p.preview as unknown as Preview;
+    const water = (data.get("mission") ?? ctx.mission).water;
     // the hue is the bearing from grid north (within ~1° of true north in a UTM zone)
     const pts = sampleHeadings(px, bmp.width, bmp.height, stride).map((s) => {
       const [lon, lat] = imagePointLonLat(pv.corners, (s.col + 0.5) / bmp.width, (s.row + 0.5) / bmp.height);
       const r = (s.bearing * Math.PI) / 180;
       return { lon, lat, u: Math.sin(r), v: Math.cos(r) };
-    });
+    }).filter((a) => inGeometry([a.lon, a.lat], water));
     const dx = (data.get("mission") ?? ctx.mission).grid.dx;
-    layers.arrows = arrowsLayer(pts, { spacingM: stride * dx, vmax: 1, renderer: map.renderer, color: "#13263b", weight: 1.3 });
+    layers.arrows = arrowsLayer(pts, { spacingM: stride * dx, vmax: 1, renderer: map.renderer, color: "#13263b", weight: 1.6 });
     attach();
   };
 
