@@ -137,6 +137,20 @@ def test_a_new_mission_shows_the_servers_refusal_next_to_the_outline(
     page.get_by_text("encloses no area").first.wait_for()
     names = [m["name"] for m in ui_server.client.get("/missions").raise_for_status().json()]
     assert "bowtie" not in names
+    # a good outline: the mission is created and the planner moves on to drawing regions
+    box = [[-121.522, 38.240], [-121.519, 38.240], [-121.519, 38.246], [-121.522, 38.246]]
+    outline.write_text(json.dumps({"type": "Polygon", "coordinates": [[*box, box[0]]]}))
+    page.locator("#dn-water-file").set_input_files(outline)
+    page.get_by_role("button", name="Create mission").click()
+    page.get_by_role("tab", name="Regions", selected=True).wait_for()
+    missions = ui_server.client.get("/missions").raise_for_status().json()
+    created = next(m for m in missions if m["name"] == "bowtie")
+    try:
+        assert f"#/missions/{created['id']}/plan/regions" in page.url
+        assert page.get_by_label("Mission", exact=True).input_value() == str(created["id"])
+        assert created["grid"]["cells"] < 20_000
+    finally:
+        ui_server.client.delete(f"/missions/{created['id']}").raise_for_status()
     # Chromium logs every 4xx response as a console error; this one was the point of the test
     refused = [
         e for e in page_watch.console_errors if "422" in e and e.endswith("/api/v1/missions)")
@@ -157,17 +171,20 @@ def test_draw_a_region_with_the_mouse_and_save_it(ui_server, page, demo_id, orig
     page.mouse.click(*corners[0])  # back on the first vertex closes the polygon
     label = page.get_by_label("Label of R7")
     label.wait_for()
-    label.fill("R7 gauge")
+    label.fill("R7 <b>gauge</b>")  # operators' text is shown as text, never as markup
     label.press("Enter")
     page.get_by_role("button", name="Save regions").click()
     page.get_by_text("Saved 7 regions.").wait_for()
 
     saved = ui_server.client.get(f"/missions/{demo_id}/regions").raise_for_status().json()
     labels = {f["properties"]["label"] for f in saved["features"]}
-    assert labels == before | {"R7 gauge"}
-    drawn = next(f for f in saved["features"] if f["properties"]["label"] == "R7 gauge")
+    assert labels == before | {"R7 <b>gauge</b>"}
+    drawn = next(f for f in saved["features"] if f["properties"]["label"] == "R7 <b>gauge</b>")
     assert drawn["geometry"]["type"] == "Polygon"
     assert len(drawn["geometry"]["coordinates"][0]) == 5  # four corners, closed
+    tips = page.locator(".dn-region-label")
+    assert "R7 <b>gauge</b>" in tips.all_inner_texts()
+    assert page.locator(".dn-region-label b").count() == 0
     # the old regions came back unchanged (labels and properties kept)
     old = {f["properties"]["label"]: f for f in original_regions["features"]}
     for f in saved["features"]:

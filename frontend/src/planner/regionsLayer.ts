@@ -5,6 +5,7 @@ import { L, type MissionMap } from "../map";
 import type { ViewContext } from "../context";
 import type { PlannerData, RegionCollection, RegionFeature } from "./store";
 import { nextLabel, regionColor } from "./regionsModel";
+import { textNode } from "../ui/dom";
 
 export type RegionsMode = "edit" | "labels" | "quiet";
 type Role = "shore" | "center" | null;
@@ -64,8 +65,8 @@ export function regionsLayer(env: { map: MissionMap; data: PlannerData; ctx: Vie
       l.setStyle(style(l, i));
       const tip = l.getTooltip();
       const text = l.dnLabel ?? "?";
-      if (tip) tip.setContent(text);
-      else l.bindTooltip(text, { permanent: true, direction: "center", className: "dn-region-label", interactive: false });
+      if (tip) tip.setContent(textNode(text));
+      else l.bindTooltip(textNode(text), { permanent: true, direction: "center", className: "dn-region-label", interactive: false });
       l.openTooltip();
     });
   };

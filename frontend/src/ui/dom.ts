@@ -117,3 +117,11 @@ export function download(name: string, data: BlobPart, type: string): void {
   a.remove();
   setTimeout(() => URL.revokeObjectURL(url), 1000);
 }
+
+/** Text for Leaflet tooltips and popups, which set innerHTML: a node holding `text` as text
+ * (labels and names come from operators and must never be read as markup). */
+export function textNode(text: string, tag: keyof HTMLElementTagNameMap = "span"): HTMLElement {
+  const el = document.createElement(tag);
+  el.textContent = text;
+  return el;
+}

@@ -4,7 +4,7 @@
 import { problemOf, unwrap } from "../../api/client";
 import { COLORS, L, OVERLAY } from "../../map";
 import type { Position } from "../../map/geo";
-import { clear, field, h, numberInput, statusLine } from "../../ui/dom";
+import { clear, field, h, numberInput, statusLine, textNode } from "../../ui/dom";
 import type { Section, SectionEnv } from "../section";
 import { countsProblem, launchProblem, metricsRows, OUTCOME_COLORS, trackStyle, type TrackMode } from "../simulation";
 
@@ -118,7 +118,7 @@ export function simulateSection(env: SectionEnv): Section {
         const e = ends.get(d.drifter);
         if (!e) continue;
         group.addLayer(L.circleMarker([e[1], e[0]], { ...OVERLAY, pane: "tracks", radius: 4, color: "#fff", weight: 1.5, fillColor: OUTCOME_COLORS[d.outcome] ?? "#333", fillOpacity: 1 } as L.CircleMarkerOptions)
-          .bindTooltip(`drifter ${d.drifter} (${d.path_choice}): ${d.outcome}${d.branch ? ` in ${d.branch}` : ""}, motors off ${Math.round(100 * d.motors_off_fraction)} %`));
+          .bindTooltip(textNode(`drifter ${d.drifter} (${d.path_choice}): ${d.outcome}${d.branch ? ` in ${d.branch}` : ""}, motors off ${Math.round(100 * d.motors_off_fraction)} %`)));
       }
       tracks = group;
       if (active) group.addTo(lmap);
