@@ -241,6 +241,43 @@ def test_add_a_tidal_window_and_preview_its_flow(ui_server, page, demo_id):
         ui_server.client.delete(f"/missions/{demo_id}/windows/dusk")
 
 
+def test_a_window_from_an_uploaded_csv_current(ui_server, page, demo_id, tmp_path):
+    arrows = ui_server.client.get(
+        f"/missions/{demo_id}/windows/ebb/flow", params={"max_arrows": 1500}
+    ).raise_for_status()
+    # the arrows sit inside the water: the reach's corners (still water) close the hull
+    reach = ui_server.client.get(f"/missions/{demo_id}").raise_for_status().json()["reach"]
+    corners = [f"{lon},{lat},0,0" for lon, lat in reach["geometry"]["coordinates"][0][:4]]
+    csv = tmp_path / "ebb-points.csv"
+    lines = ["lon,lat,u,v"] + [
+        "{},{},{},{}".format(
+            *f["geometry"]["coordinates"], f["properties"]["u"], f["properties"]["v"]
+        )
+        for f in arrows.json()["features"]
+    ]
+    csv.write_text("\n".join(lines + corners) + "\n")
+    open_step(page, ui_server, demo_id, "windows")
+    panel = page.get_by_role("tabpanel")
+    panel.get_by_label("Window name").fill("from-csv")
+    panel.get_by_label("Valid from").fill("06:00")
+    panel.get_by_label("Valid until").fill("07:00")
+    panel.get_by_label("Flow source").select_option("file")
+    page.locator("#dn-flow-upload").set_input_files(csv)
+    panel.get_by_text("ebb-points.csv stored (csv).").wait_for()
+    assert "ebb-points.csv" in panel.get_by_label("Flow file").inner_text()
+    panel.get_by_role("button", name="Add window").click()
+    try:
+        panel.get_by_text("Window from-csv saved.").wait_for()
+        panel.get_by_role("button", name="Hide flow of from-csv").wait_for(timeout=60_000)
+        windows = ui_server.client.get(f"/missions/{demo_id}/windows").raise_for_status().json()
+        window = next(w for w in windows if w["name"] == "from-csv")
+        assert window["flow"]["kind"] == "file"
+        files = ui_server.client.get(f"/missions/{demo_id}/flow-files").raise_for_status().json()
+        assert window["flow"]["flow_file_id"] in {f["id"] for f in files}
+    finally:
+        ui_server.client.delete(f"/missions/{demo_id}/windows/from-csv")
+
+
 def test_define_a_path_choice_by_ticking_regions(ui_server, page, demo_id, west):
     open_step(page, ui_server, demo_id, "paths")
     page.get_by_label("New path choice").fill(WEST["name"])
