@@ -278,6 +278,60 @@ def test_a_window_from_an_uploaded_csv_current(ui_server, page, demo_id, tmp_pat
         ui_server.client.delete(f"/missions/{demo_id}/windows/from-csv")
 
 
+def test_a_failed_solve_shows_its_message_and_retries(ui_server, page, demo_id, tmp_path, request):
+    """A flow file missing from the data directory fails the job (after its attempts); put
+    back, Retry runs it to the end."""
+    arrows = ui_server.client.get(
+        f"/missions/{demo_id}/windows/low/flow", params={"max_arrows": 1500}
+    ).raise_for_status()
+    reach = ui_server.client.get(f"/missions/{demo_id}").raise_for_status().json()["reach"]
+    rows = ["v,u,lat,lon"] + [
+        f"{f['properties']['v']},{f['properties']['u']},{lat},{lon}"
+        for f in arrows.json()["features"]
+        for lon, lat in [f["geometry"]["coordinates"]]
+    ]
+    rows += [f"0,0,{lat},{lon}" for lon, lat in reach["geometry"]["coordinates"][0][:4]]
+    upload = (
+        ui_server.client.post(
+            f"/missions/{demo_id}/flow-files",
+            files={"file": ("low-points.csv", "\n".join(rows) + "\n", "text/csv")},
+        )
+        .raise_for_status()
+        .json()
+    )
+    window = {
+        "name": "fragile",
+        "validity": {"kind": "time_of_day", "start": 3600, "end": 7200},
+        "flow": {"kind": "file", "flow_file_id": upload["id"]},
+    }
+    ui_server.client.post(f"/missions/{demo_id}/windows", json=window).raise_for_status()
+    request.addfinalizer(lambda: ui_server.client.delete(f"/missions/{demo_id}/windows/fragile"))
+    blob = Path(ui_server.server.tmp) / "data" / "blobs" / "flows" / upload["sha256"]
+    assert blob.is_file(), blob
+    hidden = blob.with_name(blob.name + ".hidden")
+    blob.rename(hidden)
+    try:
+        open_step(page, ui_server, demo_id, "solve")
+        windows = page.get_by_role("group", name="Windows to solve")
+        paths = page.get_by_role("group", name="Path choices to solve")
+        windows.get_by_role("checkbox", name="fragile (window)", exact=True).wait_for()
+        for box in windows.get_by_role("checkbox").all() + paths.get_by_role("checkbox").all():
+            box.uncheck()
+        windows.get_by_role("checkbox", name="fragile (window)", exact=True).check()
+        paths.get_by_role("checkbox", name="main (path choice)", exact=True).check()
+        page.get_by_role("button", name="Run solves").click()
+        row = page.locator("li.dn-job", has_text="fragile × main")
+        row.get_by_text("failed", exact=True).wait_for(timeout=60_000)
+        assert "gave up after" in row.locator(".dn-job-error").inner_text()
+    finally:
+        hidden.rename(blob)
+    row.get_by_role("button", name="Retry fragile × main").click()
+    bar = page.get_by_role("progressbar", name="Progress of fragile × main")
+    poll(lambda: bar.get_attribute("aria-valuetext") == "100 %", 180, "the retry did not finish")
+    row.get_by_text("successful", exact=True).wait_for()
+    assert row.locator(".dn-job-error").count() == 0
+
+
 def test_define_a_path_choice_by_ticking_regions(ui_server, page, demo_id, west):
     open_step(page, ui_server, demo_id, "paths")
     page.get_by_label("New path choice").fill(WEST["name"])
