@@ -3,17 +3,24 @@
  * legs styled apart, and the danger/target contours of the policies the drifters run. */
 import { COLORS, L, OVERLAY, type MissionMap } from "../map";
 import { formatAge, freshness, type Freshness } from "./format";
-import type { DrifterState } from "./model";
-import { headingOf, segmentTrack } from "./track";
+import type { DrifterState, Fix, Mode } from "./model";
+import { appendedSince, headingOf, TrackBuilder } from "./track";
 
 const ARROW = '<svg viewBox="-12 -12 24 24" width="24" height="24" aria-hidden="true"><path class="dn-drifter-arrow" d="M0,-10 L7,8 L0,4 L-7,8 Z"/><circle class="dn-drifter-dot" r="5"/></svg>';
 
 interface DrifterLayer {
   marker: L.Marker;
   track: L.LayerGroup;
-  drawnTrack: unknown;
+  /** the track as last drawn (null: draw it again from the start) */
+  drawnTrack: readonly Fix[] | null;
   drawnSelected: boolean;
+  builder: TrackBuilder;
+  /** the run being extended */
+  open: L.Polyline | null;
+  drawnAt: number;
 }
+
+const TRACK_REDRAW_MS = 1000;
 
 export class FleetLayers {
   private readonly layers = new Map<number, DrifterLayer>();
@@ -86,7 +93,7 @@ export class FleetLayers {
       const marker = L.marker(latlng, { ...OVERLAY, icon, pane: "drifters", keyboard: true, title: d.name, riseOnHover: true });
       marker.on("click", () => this.onSelect(d.id));
       marker.addTo(this.mm.map);
-      layer = { marker, track: L.layerGroup().addTo(this.mm.map), drawnTrack: null, drawnSelected: false };
+      layer = { marker, track: L.layerGroup().addTo(this.mm.map), drawnTrack: null, drawnSelected: false, builder: new TrackBuilder(), open: null, drawnAt: 0 };
       this.layers.set(d.id, layer);
     } else if (!layer.marker.getLatLng().equals(latlng, 0)) {
       layer.marker.setLatLng(latlng);
@@ -113,28 +120,47 @@ export class FleetLayers {
       layer.marker.getElement()?.setAttribute("title", layer.marker.options.title);
       layer.marker.setZIndexOffset(d.id === this.selected ? 1000 : 0);
     }
+    // Tracks catch up at most once a second (a canvas redraw covers every track it crosses);
+    // the marker above moves on every fix.
     const isSelected = d.id === this.selected;
-    if (layer.drawnTrack !== d.track || layer.drawnSelected !== isSelected) this.drawTrack(layer, d, isSelected);
+    const changed = layer.drawnTrack !== d.track || layer.drawnSelected !== isSelected;
+    const due = layer.drawnTrack === null || layer.drawnSelected !== isSelected || now - layer.drawnAt >= TRACK_REDRAW_MS;
+    if (changed && due) this.drawTrack(layer, d, isSelected, now);
   }
 
-  private drawTrack(layer: DrifterLayer, d: DrifterState, selected: boolean): void {
-    layer.track.clearLayers();
+  /** Draw the new part of a track (the whole track after a late fix, a trim or a change of
+   * selection): each fix extends the open run or starts one, so a live update adds a point to
+   * one polyline instead of rebuilding them all. */
+  private drawTrack(layer: DrifterLayer, d: DrifterState, selected: boolean, now: number): void {
+    let fixes = layer.drawnSelected === selected ? appendedSince(d.track, layer.drawnTrack) : null;
+    if (fixes === null) {
+      layer.track.clearLayers();
+      layer.builder = new TrackBuilder();
+      layer.open = null;
+      fixes = d.track;
+    }
     const dim = this.selected !== null && !selected;
-    for (const seg of segmentTrack(d.track)) {
-      if (seg.points.length < 2) continue;
-      const actuate = seg.mode === "actuate";
-      L.polyline(seg.points, {
-        ...OVERLAY,
-        renderer: this.trackRenderer,
-        interactive: false,
-        color: actuate ? COLORS.actuate : COLORS.drift,
-        weight: (actuate ? 3.5 : 2) + (selected ? 1 : 0),
-        opacity: dim ? (actuate ? 0.7 : 0.5) : actuate ? 0.95 : 0.8,
-        lineCap: "round",
-      }).addTo(layer.track);
+    for (const f of fixes) {
+      const step = layer.builder.push(f);
+      if (step.extend && layer.open) layer.open.addLatLng(step.extend);
+      if (step.start) layer.open = this.run(step.start, [f.lat, f.lon], selected, dim).addTo(layer.track);
     }
     layer.drawnTrack = d.track;
     layer.drawnSelected = selected;
+    layer.drawnAt = now;
+  }
+
+  private run(mode: Mode, at: [number, number], selected: boolean, dim: boolean): L.Polyline {
+    const actuate = mode === "actuate";
+    return L.polyline([at], {
+      ...OVERLAY,
+      renderer: this.trackRenderer,
+      interactive: false,
+      color: actuate ? COLORS.actuate : COLORS.drift,
+      weight: (actuate ? 3.5 : 2) + (selected ? 1 : 0),
+      opacity: dim ? (actuate ? 0.7 : 0.5) : actuate ? 0.95 : 0.8,
+      lineCap: "round",
+    });
   }
 
   select(id: number | null): void {

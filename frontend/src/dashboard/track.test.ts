@@ -1,7 +1,8 @@
 import { describe, expect, it } from "vitest";
 import { offsetM } from "../map/geo";
 import { parseFix, type Fix, type Mode } from "./model";
-import { headingOf, segmentTrack } from "./track";
+import { insertFix } from "./model";
+import { appendedSince, headingOf, segmentTrack } from "./track";
 
 const T0 = Date.parse("2026-12-16T12:00:00Z");
 function at(s: number, east: number, north: number, mode: Mode = "drift"): Fix {
@@ -48,5 +49,29 @@ describe("headingOf", () => {
     expect(headingOf([])).toBeNull();
     expect(headingOf([at(0, 0, 0), at(2, 1, 1)])).toBeNull();
     expect(headingOf([at(0, 0, 0), at(500, 0, 100), at(502, 0, 101)], 8, 180)).toBeNull();
+  });
+});
+
+describe("appendedSince", () => {
+  it("gives the fixes appended since a track was drawn, or null when it changed otherwise", () => {
+    let track: Fix[] = [];
+    for (const s of [0, 2, 4]) track = insertFix(track, at(s, 0, s));
+    const drawn = track;
+    const appended = insertFix(insertFix(track, at(6, 0, 6)), at(8, 0, 8));
+    expect(appendedSince(appended, drawn)?.map((f) => f.seq)).toEqual([6, 8]);
+    expect(appendedSince(drawn, drawn)).toEqual([]);
+    expect(appendedSince(insertFix(drawn, at(3, 0, 3)), drawn)).toBeNull(); // a late fix
+    expect(appendedSince(insertFix(drawn, at(6, 0, 6), 3), drawn)).toBeNull(); // the oldest dropped
+    expect(appendedSince(drawn, null)).toBeNull();
+    expect(appendedSince(drawn.slice(0, 2), drawn)).toBeNull();
+  });
+
+  it("runs follow mode changes and break at a silence", () => {
+    const modes: Mode[] = ["drift", "actuate", "actuate", "drift", "drift", "drift", "actuate", "drift"];
+    const fixes = modes.map((m, k) => at(k < 5 ? 2 * k : 2 * k + 400, k, 2 * k, m));
+    const whole = segmentTrack(fixes);
+    expect(whole.map((s) => [s.mode, s.points.length])).toEqual([["drift", 2], ["actuate", 3], ["drift", 2], ["drift", 2], ["actuate", 2]]);
+    expect(whole[2]!.points.at(-1)).toEqual([fixes[4]!.lat, fixes[4]!.lon]); // no leg over the gap
+    expect(whole[3]!.points[0]).toEqual([fixes[5]!.lat, fixes[5]!.lon]);
   });
 });
