@@ -301,10 +301,12 @@ def test_the_command_line_reruns_on_the_same_names_and_says_what_is_wrong(server
 
 
 def test_fixes_buffered_through_a_server_outage_are_stored_exactly_once(server):
-    # The default clock (the latest start that keeps fix times in the past) this time.
+    # The default clock (the latest start that keeps fix times in the past) this time. At
+    # 100× the fleet is in the reach for about 15 s of wall time, so on a loaded machine it is
+    # still posting when the server goes down (at 200× it had sometimes finished).
     options = EmulatorOptions(
         url=server.url, token=server.token, mission="demo", assignments={"main": 4, "side": 2},
-        speedup=200.0, fix_interval=2.0, seed=1, duration=2400.0, prefix="outage-",
+        speedup=100.0, fix_interval=2.0, seed=1, duration=2400.0, prefix="outage-",
         post_interval=0.5,
     )  # fmt: skip
     result: dict = {}
