@@ -67,8 +67,20 @@ export function solveSection(env: SectionEnv): Section {
     overall.value = s.percent;
     overall.setAttribute("aria-valuetext", `${s.percent} %`);
     overallText.textContent = jobs.length ? `${s.percent} % — ${s.successful} done, ${s.active} queued or running${s.failed ? `, ${s.failed} failed` : ""}` : "No solves yet.";
-    clear(list, ...jobs.map(jobRow));
+    // rebuild only the rows whose job changed: a button must not be replaced under the pointer
+    const next = new Map<number, { sig: string; el: HTMLElement }>();
+    const rows = jobs.map((j) => {
+      const secs = ACTIVE.has(j.status) ? null : jobSeconds(j);
+      const sig = JSON.stringify([j.status, j.progress, j.error, j.attempts, j.policy_id, j.reused, secs, ACTIVE.has(j.status) ? Math.floor((jobSeconds(j) ?? 0) / 5) : 0]);
+      const old = rowCache.get(j.id);
+      const el = old && old.sig === sig ? old.el : jobRow(j);
+      next.set(j.id, { sig, el });
+      return el;
+    });
+    rowCache = next;
+    if (rows.length !== list.children.length || rows.some((r, i) => list.children[i] !== r)) clear(list, ...rows);
   };
+  let rowCache = new Map<number, { sig: string; el: HTMLElement }>();
 
   const enqueue = async () => {
     if (!selected.windows.size || !selected.choices.size) {
