@@ -342,15 +342,19 @@ export function mountDashboard(el: HTMLElement, ctx: ViewContext): Unmount {
     },
   });
 
-  // Ages tick every second; the summary (branch reached, time actuated) is refreshed while
-  // fixes arrive.
+  // Ages tick every second. The summary (branch reached, time actuated) and the open events
+  // are reloaded while fixes arrive and twice more after they stop: the server withdraws
+  // events without a message (a stale drifter reporting again), once its deriver catches up.
   const tick = window.setInterval(() => render(), 1000);
+  let tail = 0;
   const refresh = window.setInterval(() => {
     if (fixesSinceSummary > 0) {
       fixesSinceSummary = 0;
-      loadFleet().catch(failed);
-      loadEvents().catch(failed); // the server also withdraws events (a stale drifter reporting again)
-    }
+      tail = 2;
+    } else if (tail > 0) tail -= 1;
+    else return;
+    loadFleet().catch(failed);
+    loadEvents().catch(failed);
   }, 10_000);
 
   return () => {
