@@ -1,6 +1,6 @@
 import { describe, expect, it } from "vitest";
 import type { Job, Policy } from "../api/client";
-import { policySet, publishBlockers } from "./policySet";
+import { latestPolicies, policySet, publishBlockers } from "./policySet";
 
 const policy = (id: number, window: string, path_choice: string) => ({ id, window, path_choice }) as Policy;
 const job = (id: number, window: string, path_choice: string, status: string, policy_id: number | null = null) => ({ id, window, path_choice, status, policy_id }) as Job;
@@ -21,5 +21,12 @@ describe("policySet", () => {
     expect(set[0]!.policy!.id).toBe(4);
     expect(publishBlockers(set)).toEqual([]);
     expect(policySet(["ebb"], ["main"], [], [])[0]!.state).toBe("missing");
+  });
+});
+
+describe("latestPolicies", () => {
+  it("keeps the highest id per window × path", () => {
+    const m = latestPolicies([policy(3, "ebb", "main"), policy(9, "ebb", "main"), policy(4, "low", "main"), policy(2, "ebb", "side")]);
+    expect([...m.values()].map((p) => p.id).sort((a, b) => a - b)).toEqual([2, 4, 9]);
   });
 });

@@ -36,3 +36,14 @@ export function policySet(windows: readonly string[], choices: readonly string[]
 export function publishBlockers(set: readonly SetEntry[]): string[] {
   return set.filter((e) => e.state !== "ready").map((e) => `${e.window} × ${e.path_choice}: ${e.state}`);
 }
+
+/** The newest policy of each (window, path choice). */
+export function latestPolicies(policies: readonly Policy[]): Map<string, Policy> {
+  const out = new Map<string, Policy>();
+  for (const p of policies) {
+    const k = `${p.window}\u0000${p.path_choice}`;
+    const cur = out.get(k);
+    if (!cur || p.id > cur.id) out.set(k, p);
+  }
+  return out;
+}

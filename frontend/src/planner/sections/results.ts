@@ -12,6 +12,7 @@ import { inGeometry } from "../../map/geo";
 import { clear, download, h, statusLine } from "../../ui/dom";
 import { throttleLatest } from "../../ui/throttle";
 import type { Section, SectionEnv } from "../section";
+import { latestPolicies } from "../policySet";
 
 type Layer = "v_shore" | "v_center" | "heading" | "flow" | "none";
 const LAYER_NAMES: Record<Layer, string> = { v_shore: "V_shore", v_center: "V_center", heading: "Heading", flow: "Current speed", none: "None" };
@@ -20,17 +21,6 @@ interface Preview {
   bounds: [[number, number], [number, number]];
   corners: [number, number][];
   scales: Record<string, [number, number, string]>;
-}
-
-/** The newest policy of each (window, path choice). */
-export function latestPolicies(policies: readonly Policy[]): Map<string, Policy> {
-  const out = new Map<string, Policy>();
-  for (const p of policies) {
-    const k = `${p.window}\u0000${p.path_choice}`;
-    const cur = out.get(k);
-    if (!cur || p.id > cur.id) out.set(k, p);
-  }
-  return out;
 }
 
 export function resultsSection(env: SectionEnv): Section {

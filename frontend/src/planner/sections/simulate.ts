@@ -49,15 +49,18 @@ export function simulateSection(env: SectionEnv): Section {
     if (launch.length === 2) stopPick();
     drawLaunch();
   };
+  const pickHint = h("div", { class: "dn-card dn-pick-hint", role: "status" }, "Click the two ends of the launch line across the river.");
   const startPick = () => {
     launch = [];
     picking = true;
+    env.overlay.prepend(pickHint);
     lmap.getContainer().classList.add("dn-picking");
     drawLaunch();
     launchText.textContent = "Click one end of the launch line on the map, across open water.";
   };
   const stopPick = () => {
     picking = false;
+    pickHint.remove();
     lmap.getContainer().classList.remove("dn-picking");
   };
 

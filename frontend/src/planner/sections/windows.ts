@@ -6,24 +6,11 @@ import { arrowsLayer, colorLegend } from "../../map/layers";
 import { clear, field, h, numberInput, statusLine, textInput } from "../../ui/dom";
 import type { Section, SectionEnv } from "../section";
 import { checkName, checkSynthetic, formatTimeOfDay, parseNumber, parseTimeOfDay } from "../validate";
+import { describeFlow, describeValidity } from "../windowsModel";
 
 type Bank = { position: [number, number]; fraction: number };
 type Synthetic = { kind: "synthetic"; discharge: number; tidal_amplitude: number; phase: number; depth: number; banks: Bank[] };
 type FileFlow = { kind: "file"; flow_file_id: number; time?: string | null };
-
-export function describeValidity(w: Pick<Window, "validity">): string {
-  const v = w.validity;
-  return v.kind === "time_of_day" ? `${formatTimeOfDay(v.start)}–${formatTimeOfDay(v.end)} UTC` : `tidal phase ${v.start}°–${v.end}°`;
-}
-
-export function describeFlow(flow: Record<string, unknown>, files: { id: number; filename: string }[] = []): string {
-  if (flow.kind === "synthetic") {
-    const amp = Number(flow.tidal_amplitude ?? 0);
-    return `synthetic: Q ${flow.discharge} m³/s${amp ? ` ± ${amp}` : ""}, phase ${flow.phase}, depth ${flow.depth} m`;
-  }
-  const f = files.find((x) => x.id === flow.flow_file_id);
-  return `file: ${f ? f.filename : `#${flow.flow_file_id}`}${flow.time ? ` at ${flow.time}` : ""}`;
-}
 
 export function windowsSection(env: SectionEnv): Section {
   const { ctx, data, map } = env;
