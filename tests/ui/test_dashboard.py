@@ -131,6 +131,10 @@ def test_the_dashboard_follows_the_fleet_live(ui_server, demo, emulator, page, a
     assert detail.get_by_test_id("recent-fixes").locator("tbody tr").count() > 0
     # Its contours (danger red, target green) are drawn: Leaflet paths in the contours pane.
     page.wait_for_selector(".leaflet-contours-pane path", state="attached", timeout=20_000)
+    strokes = page.eval_on_selector_all(
+        ".leaflet-contours-pane path", "ps => ps.map(p => p.getAttribute('stroke'))"
+    )
+    assert {"#d62828", "#2a9d3f"} <= set(strokes), strokes  # danger red, target green
 
     # Provoke an alert and watch it arrive.
     rogue_id, wrong = rogue_fix(ui_server, demo, near=first["ui-001"])
