@@ -52,12 +52,13 @@ export function regionsLayer(env: { map: MissionMap; data: PlannerData; ctx: Vie
   const style = (l: RegionLayer, i: number): L.PathOptions => {
     const role = roles.get(l.dnLabel ?? "") ?? null;
     if (mode === "labels") {
-      if (role === "shore") return { color: "#b3261e", weight: 2, fillColor: "#e4572e", fillOpacity: 0.45 };
-      if (role === "center") return { color: "#1e7d32", weight: 2, fillColor: "#43aa4b", fillOpacity: 0.45 };
-      return { color: "#555", weight: 1, dashArray: "3 3", fillColor: "#999", fillOpacity: 0.08 };
+      if (role === "shore") return { color: "#b3261e", weight: 2, opacity: 1, dashArray: "", fillColor: "#e4572e", fillOpacity: 0.45 };
+      if (role === "center") return { color: "#1e7d32", weight: 2, opacity: 1, dashArray: "", fillColor: "#43aa4b", fillOpacity: 0.45 };
+      return { color: "#555", weight: 1, opacity: 1, dashArray: "3 3", fillColor: "#999", fillOpacity: 0.08 };
     }
     const c = regionColor(i);
-    return mode === "edit" ? { color: c, weight: 2, fillColor: c, fillOpacity: 0.3 } : { color: c, weight: 1, opacity: 0.7, fillColor: c, fillOpacity: 0.05 };
+    // every style names every property: Leaflet's setStyle merges, so a dash would linger
+    return mode === "edit" ? { color: c, weight: 2, opacity: 1, dashArray: "", fillColor: c, fillOpacity: 0.3 } : { color: c, weight: 1, opacity: 0.7, dashArray: "", fillColor: c, fillOpacity: 0.05 };
   };
 
   const restyle = () => {
