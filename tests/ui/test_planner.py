@@ -192,6 +192,40 @@ def test_draw_a_region_with_the_mouse_and_save_it(ui_server, page, demo_id, orig
             assert f["properties"] == old[f["properties"]["label"]]["properties"]
 
 
+def test_move_a_region_with_the_drag_tool(ui_server, page, demo_id, original_regions):
+    lon, lat, d = -121.5199, 38.2455, 0.0006
+    square = [[lon - d, lat - d], [lon + d, lat - d], [lon + d, lat + d], [lon - d, lat + d]]
+    r7 = {
+        "type": "Feature",
+        "properties": {"label": "R7"},
+        "geometry": {"type": "Polygon", "coordinates": [[*square, square[0]]]},
+    }
+    fc = {**original_regions, "features": [*original_regions["features"], r7]}
+    ui_server.client.put(f"/missions/{demo_id}/regions", json=fc).raise_for_status()
+    open_step(page, ui_server, demo_id, "regions")
+    tip = page.locator(".dn-region-label", has_text="R7").bounding_box()
+    x, y = (
+        tip["x"] + tip["width"] / 2,
+        tip["y"] + tip["height"] / 2,
+    )  # the label lets clicks through
+    page.get_by_title("Drag Layers").click()
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.mouse.move(x + 20, y, steps=4)
+    page.mouse.move(x + 40, y, steps=4)
+    page.mouse.up()
+    page.get_by_title("Drag Layers").click()  # leave drag mode
+    page.get_by_text("Unsaved changes.").wait_for()
+    page.get_by_role("button", name="Save regions").click()
+    page.get_by_text("Saved 7 regions.").wait_for()
+    saved = ui_server.client.get(f"/missions/{demo_id}/regions").raise_for_status().json()
+    moved = next(f for f in saved["features"] if f["properties"]["label"] == "R7")
+    west, south, east, north = bbox(moved["geometry"])
+    assert west > lon - d + 1e-5 and east > lon + d + 1e-5  # it went east …
+    assert south == pytest.approx(lat - d, abs=2e-6) and north == pytest.approx(lat + d, abs=2e-6)
+    assert east - west == pytest.approx(2 * d, abs=2e-6)  # … in one piece
+
+
 def test_regions_round_trip_through_kml(ui_server, page, demo_id, original_regions, tmp_path):
     open_step(page, ui_server, demo_id, "regions")
     with page.expect_download() as download:
