@@ -99,6 +99,13 @@ def field_error(page, label: str) -> str:
 def test_mission_parameters_are_checked_next_to_the_field(ui_server, page, demo_id):
     before = ui_server.client.get(f"/missions/{demo_id}").raise_for_status().json()
     open_step(page, ui_server, demo_id, "mission")
+    # no tile server here: the plain map still has a metric scale and live coordinates
+    assert page.locator(".leaflet-tile").count() == 0
+    assert page.locator(".leaflet-control-scale-line").inner_text().endswith(" m")
+    _, row = upstream_row(page)
+    page.mouse.move(*row[0])
+    coords = page.get_by_test_id("cursor-coords")
+    poll(lambda: "° N" in coords.inner_text() and "° W" in coords.inner_text(), 5, "no coordinates")
     panel = page.get_by_role("tabpanel")
     panel.get_by_label("Disturbance b̄", exact=True).fill("0.5")
     panel.get_by_label("Grid resolution", exact=True).fill("0.5")
