@@ -86,9 +86,9 @@ def open_step(page, ui_server, demo_id: int, step: str) -> None:
     page.wait_for_timeout(300)  # the map's first fit
 
 
-def field_error(page, label: str) -> str:
+def field_error(page, label: str, scope: str = "tabpanel") -> str:
     """The message shown next to the field labelled ``label`` (its aria-describedby line)."""
-    field = page.get_by_role("tabpanel").get_by_label(label, exact=True)
+    field = page.get_by_role(scope).get_by_label(label, exact=True)
     return field.evaluate(
         """f => f.getAttribute('aria-describedby').split(' ').map(id => document.getElementById(id))
               .filter(e => e && e.classList.contains('dn-field-error') && !e.hidden)
@@ -148,6 +148,11 @@ def test_a_new_mission_shows_the_servers_refusal_next_to_the_outline(
     box = [[-121.522, 38.240], [-121.519, 38.240], [-121.519, 38.246], [-121.522, 38.246]]
     outline.write_text(json.dumps({"type": "Polygon", "coordinates": [[*box, box[0]]]}))
     page.locator("#dn-water-file").set_input_files(outline)
+    page.get_by_label("Mission name").fill("demo")  # taken: said next to the name
+    page.get_by_role("button", name="Create mission").click()
+    page.get_by_text("a mission named 'demo' exists already").first.wait_for()
+    assert "exists already" in field_error(page, "Mission name", scope="complementary")
+    page.get_by_label("Mission name").fill("bowtie")
     page.get_by_role("button", name="Create mission").click()
     page.get_by_role("tab", name="Regions", selected=True).wait_for()
     missions = ui_server.client.get("/missions").raise_for_status().json()
@@ -158,12 +163,15 @@ def test_a_new_mission_shows_the_servers_refusal_next_to_the_outline(
         assert created["grid"]["cells"] < 20_000
     finally:
         ui_server.client.delete(f"/missions/{created['id']}").raise_for_status()
-    # Chromium logs every 4xx response as a console error; this one was the point of the test
+    # Chromium logs every 4xx response as a console error; these were the point of the test
     refused = [
-        e for e in page_watch.console_errors if "422" in e and e.endswith("/api/v1/missions)")
+        e
+        for e in page_watch.console_errors
+        if (" 422 " in e or " 409 " in e) and e.endswith("/api/v1/missions)")
     ]
-    assert len(refused) == 1, page_watch.console_errors
-    page_watch.console_errors.remove(refused[0])
+    assert len(refused) == 2, page_watch.console_errors
+    for e in refused:
+        page_watch.console_errors.remove(e)
 
 
 def test_draw_a_region_with_the_mouse_and_save_it(ui_server, page, demo_id, original_regions):

@@ -22,6 +22,11 @@ describe("describeProblem", () => {
     const p = describeProblem(422, { detail: "a grid of 2001 × 2584 cells exceeds the limit; use a resolution of about 0.682 m or coarser" }, ["name", "resolution=resolution_m"]);
     expect(Object.keys(p.fields)).toEqual(["resolution_m"]);
   });
+  it("files a conflict about a name under that field", () => {
+    const p = describeProblem(409, { detail: "a mission named 'demo' exists already" }, ["named=name", "water"]);
+    expect(p.fields).toEqual({ name: "a mission named 'demo' exists already" });
+    expect(describeProblem(404, { detail: "no mission named x" }, ["named=name"]).fields).toEqual({});
+  });
   it("explains 401 and 403", () => {
     expect(describeProblem(401, { detail: "unknown or revoked token" }).message).toMatch(/^Not signed in: unknown or revoked token\. Paste/);
     expect(describeProblem(403, { detail: "this needs the planner role; token 'v' has viewer" }).message).toMatch(/^Not allowed with this token: this needs the planner role/);

@@ -56,7 +56,7 @@ export function describeProblem(status: number, body: unknown, knownFields: read
     const path = fieldPath(item.loc);
     if (path && !(path in fields)) fields[path] = String(item.msg ?? "invalid");
   }
-  if (status === 422 && Object.keys(fields).length === 0) {
+  if ((status === 422 || status === 409) && Object.keys(fields).length === 0) {
     const named = fieldNamedIn(message, knownFields);
     if (named) fields[named] = message;
   }

@@ -4,7 +4,7 @@ import type { Mission } from "../api/client";
 import { field, h, numberInput, statusLine, textInput, type Field } from "../ui/dom";
 import { checkMission, type MissionFields, type MissionValues } from "./validate";
 
-export const MISSION_FIELDS = ["name", "title", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "center_s", "shore_s", "water", "resolution=resolution_m", "outline=water"] as const;
+export const MISSION_FIELDS = ["name", "title", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "center_s", "shore_s", "water", "resolution=resolution_m", "outline=water", "named=name"] as const;
 
 const DEFAULTS: Record<string, number> = { resolution_m: 4, padding_m: 0, a_max: 0.45, b_max: 0.1, a_push: 0.1, center_s: 8, shore_s: 300 };
 
