@@ -162,6 +162,25 @@ def test_the_dashboard_follows_the_fleet_live(ui_server, demo, emulator, page, a
     time.sleep(0.5)
     screenshot(page, artifacts_dir, "dashboard")  # docs/screenshots/dashboard.png is one of these
 
+    # Zoomed in on one drifter, some are off the map; "Fleet" brings every marker back.
+    area = page.get_by_test_id("fleet-map").bounding_box()
+
+    def off_map() -> list[str]:
+        rects = page.eval_on_selector_all(
+            MARKERS, "els => els.map(e => [e.dataset.name, e.getBoundingClientRect().toJSON()])"
+        )
+        return [name for name, b in rects
+                if not (area["x"] <= b["x"] and b["x"] + b["width"] <= area["x"] + area["width"]
+                        and area["y"] <= b["y"] and b["y"] + b["height"] <= area["y"] + area["height"])]  # fmt: skip
+
+    for _ in range(3):
+        page.locator(".leaflet-control-zoom-in").click()
+    page.wait_for_timeout(600)
+    assert off_map(), "zoomed in three steps, every drifter is still on the map"
+    page.get_by_role("button", name="Show the whole fleet").click()
+    page.wait_for_timeout(300)
+    assert off_map() == []
+
 
 def test_the_dashboard_reconnects_to_the_stream(ui_server, demo, page, page_watch):
     """The first two stream connections are reset; the page retries with backoff, goes live

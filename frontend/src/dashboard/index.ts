@@ -68,6 +68,10 @@ export function mountDashboard(el: HTMLElement, ctx: ViewContext): Unmount {
   mm.showMission(ctx.mission);
   addLegend(mm.map);
   const layers = new FleetLayers(mm, (id) => select(id === selected ? null : id));
+  addViewButtons(mm.map, {
+    fleet: () => layers.fitFleet(fleet.drifters.values()) || ctx.notify("No drifter has reported a fix yet."),
+    mission: () => mm.fitMission(),
+  });
   // Leaflet reads its size once: refit when the container first gets one, follow later changes.
   let fitted = false;
   const resize = new ResizeObserver(() => {
@@ -381,4 +385,29 @@ function addLegend(map: L.Map): void {
     },
   });
   new Legend({ position: "topright" }).addTo(map);
+}
+
+/** "Fleet" and "Mission" buttons under the zoom control: fit the view to either. */
+function addViewButtons(map: L.Map, fit: { fleet: () => unknown; mission: () => unknown }): void {
+  const Buttons = L.Control.extend({
+    onAdd: () => {
+      const div = L.DomUtil.create("div", "leaflet-bar dn-view-buttons");
+      const button = (text: string, title: string, onClick: () => unknown) => {
+        const b = L.DomUtil.create("button", "dn-view-button", div);
+        b.type = "button";
+        b.textContent = text;
+        b.title = title;
+        b.setAttribute("aria-label", title);
+        L.DomEvent.on(b, "click", (e) => {
+          L.DomEvent.stop(e);
+          onClick();
+        });
+      };
+      button("Fleet", "Show the whole fleet", fit.fleet);
+      button("Mission", "Show the whole mission", fit.mission);
+      L.DomEvent.disableClickPropagation(div);
+      return div;
+    },
+  });
+  new Buttons({ position: "topleft" }).addTo(map);
 }

@@ -200,6 +200,14 @@ export class FleetLayers {
     }
   }
 
+  /** Fit the view to every drifter's last fix; false when none has reported. */
+  fitFleet(drifters: Iterable<DrifterState>): boolean {
+    const points = [...drifters].flatMap((d) => (d.last ? [L.latLng(d.last.lat, d.last.lon)] : []));
+    if (!points.length) return false;
+    this.mm.map.fitBounds(L.latLngBounds(points), { padding: [40, 40], maxZoom: 17, animate: false });
+    return true;
+  }
+
   /** Bring a drifter into view (without changing the zoom) if it is off screen. */
   panTo(d: DrifterState): void {
     if (!d.last) return;
