@@ -6,6 +6,7 @@ a launch line picked on the map and see the trajectories. Screenshots go to the 
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -205,6 +206,49 @@ def test_draw_a_region_with_the_mouse_and_save_it(ui_server, page, demo_id, orig
     for f in saved["features"]:
         if f["properties"]["label"] in old:
             assert f["properties"] == old[f["properties"]["label"]]["properties"]
+
+
+def screen_of(page):
+    """lon/lat → screen pixel, read from the map's own cursor readout at two far-apart points
+    (Web Mercator is linear to well under a pixel over the demo's 1.5 km)."""
+    box = page.get_by_role("region", name="Map").bounding_box()
+    coords = page.get_by_test_id("cursor-coords")
+    probes = []
+    for fx, fy in ((0.2, 0.2), (0.8, 0.85)):
+        x, y = box["x"] + fx * box["width"], box["y"] + fy * box["height"]
+        page.mouse.move(x, y)
+        m = re.fullmatch(r"([\d.]+)° ([NS])\s+([\d.]+)° ([EW])", coords.inner_text().strip())
+        assert m, coords.inner_text()
+        lat = float(m[1]) * (1 if m[2] == "N" else -1)
+        lon = float(m[3]) * (1 if m[4] == "E" else -1)
+        probes.append((x, y, lon, lat))
+    (x1, y1, lon1, lat1), (x2, y2, lon2, lat2) = probes
+    return lambda lon, lat: (
+        x1 + (lon - lon1) * (x2 - x1) / (lon2 - lon1),
+        y1 + (lat - lat1) * (y2 - y1) / (lat2 - lat1),
+    )
+
+
+def test_new_vertices_snap_to_an_existing_region(ui_server, page, demo_id, original_regions):
+    r6 = next(f for f in original_regions["features"] if f["properties"]["label"] == "R6")
+    ring = r6["geometry"]["coordinates"][0]
+    corner = min(ring, key=lambda p: p[0] + p[1])  # R6's south-west corner
+    open_step(page, ui_server, demo_id, "regions")
+    to_screen = screen_of(page)
+    x, y = to_screen(*corner)
+    page.get_by_title("Draw Polygons").click()
+    points = [(x - 6, y + 5), (x - 50, y + 10), (x - 40, y + 50)]  # first one 8 px off the corner
+    for px, py in points:
+        page.mouse.move(px, py, steps=3)
+        page.mouse.click(px, py)
+    page.mouse.click(*points[0])
+    page.get_by_label("Label of R7").wait_for()
+    page.get_by_role("button", name="Save regions").click()
+    page.get_by_text("Saved 7 regions.").wait_for()
+    saved = ui_server.client.get(f"/missions/{demo_id}/regions").raise_for_status().json()
+    r7 = next(f for f in saved["features"] if f["properties"]["label"] == "R7")
+    first = r7["geometry"]["coordinates"][0]
+    assert any(p == pytest.approx(corner, abs=2e-7) for p in first), (corner, first)
 
 
 def test_move_a_region_with_the_drag_tool(ui_server, page, demo_id, original_regions):
