@@ -120,19 +120,21 @@ export class FleetLayers {
       layer.marker.getElement()?.setAttribute("title", layer.marker.options.title);
       layer.marker.setZIndexOffset(d.id === this.selected ? 1000 : 0);
     }
-    // Tracks catch up at most once a second (a canvas redraw covers every track it crosses);
-    // the marker above moves on every fix.
+    // New fixes at the end of a track are drawn at most once a second (a canvas redraw covers
+    // every track it crosses), the marker above moving on every fix; anything else (history
+    // loaded, a late fix, a selection) is drawn at once.
     const isSelected = d.id === this.selected;
-    const changed = layer.drawnTrack !== d.track || layer.drawnSelected !== isSelected;
-    const due = layer.drawnTrack === null || layer.drawnSelected !== isSelected || now - layer.drawnAt >= TRACK_REDRAW_MS;
-    if (changed && due) this.drawTrack(layer, d, isSelected, now);
+    if (layer.drawnTrack !== d.track || layer.drawnSelected !== isSelected) {
+      const appended = layer.drawnSelected === isSelected ? appendedSince(d.track, layer.drawnTrack) : null;
+      if (appended === null || now - layer.drawnAt >= TRACK_REDRAW_MS) this.drawTrack(layer, d, isSelected, now, appended);
+    }
   }
 
   /** Draw the new part of a track (the whole track after a late fix, a trim or a change of
    * selection): each fix extends the open run or starts one, so a live update adds a point to
    * one polyline instead of rebuilding them all. */
-  private drawTrack(layer: DrifterLayer, d: DrifterState, selected: boolean, now: number): void {
-    let fixes = layer.drawnSelected === selected ? appendedSince(d.track, layer.drawnTrack) : null;
+  private drawTrack(layer: DrifterLayer, d: DrifterState, selected: boolean, now: number, appended: readonly Fix[] | null): void {
+    let fixes = appended;
     if (fixes === null) {
       layer.track.clearLayers();
       layer.builder = new TrackBuilder();
