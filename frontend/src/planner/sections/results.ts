@@ -112,6 +112,29 @@ export function resultsSection(env: SectionEnv): Section {
       h("button", { type: "button", class: "dn-button", onclick: () => void downloadFile(p) }, "Download policy file"));
   };
 
+  const failingBox = h("div", { class: "dn-failing" });
+  type Cell = { geometry: { coordinates: number[] }; properties: { row: number; col: number; v_shore_s?: number | null; v_center_s?: number | null; deficit_s?: number | null } };
+  const renderFailing = (cells: Cell[], truncated: boolean) => {
+    if (!cells.length) {
+      clear(failingBox);
+      return;
+    }
+    const worst = [...cells].sort((a, b) => (b.properties.deficit_s ?? Infinity) - (a.properties.deficit_s ?? Infinity)).slice(0, 5);
+    const t = (v: number | null | undefined) => (v === null || v === undefined ? "∞" : formatDuration(v));
+    clear(failingBox,
+      h("h3", null, `Failing cells (${cells.length}${truncated ? "+" : ""})`),
+      h("p", { class: "dn-hint" }, "Entry cells from which the centre cannot be reached before the current can beach the drifter (V_center − threshold > V_shore). The worst:"),
+      h("table", { class: "dn-table", "aria-label": "Worst failing cells" },
+        h("thead", null, h("tr", null, h("th", { scope: "col" }, "cell"), h("th", { scope: "col" }, "V_shore"), h("th", { scope: "col" }, "V_center"), h("th", { scope: "col" }, "short by"), h("th", { scope: "col" }, ""))),
+        h("tbody", null, ...worst.map((c) => {
+          const [lon, lat] = c.geometry.coordinates as [number, number];
+          return h("tr", null,
+            h("th", { scope: "row" }, `[${c.properties.row}, ${c.properties.col}]`),
+            h("td", { class: "num" }, t(c.properties.v_shore_s)), h("td", { class: "num" }, t(c.properties.v_center_s)), h("td", { class: "num" }, t(c.properties.deficit_s)),
+            h("td", null, h("button", { type: "button", class: "dn-icon-button", "aria-label": `Zoom to cell ${c.properties.row}, ${c.properties.col}`, onclick: () => lmap.setView([lat, lon], Math.max(lmap.getZoom(), 18)) }, "zoom")));
+        }))));
+  };
+
   const downloadFile = async (p: Policy) => {
     try {
       const blob = await unwrap(ctx.api.GET("/api/v1/policies/{policy_id}/file", { params: { path: { policy_id: p.id } }, parseAs: "blob" })) as unknown as Blob;
@@ -179,6 +202,7 @@ export function resultsSection(env: SectionEnv): Section {
         .bindTooltip(`failing cell [${c.properties.row}, ${c.properties.col}]: short by ${d === null ? "∞" : formatDuration(d)}`));
     }
     layers.failing = failing;
+    renderFailing(feas?.cells.features ?? [], Boolean(feas?.truncated));
     if (feas?.truncated) status.set(`Showing the first ${feas.cells.features.length} failing cells.`, "info");
     attach();
   };
@@ -188,6 +212,7 @@ export function resultsSection(env: SectionEnv): Section {
     removeLayers();
     const all = latestPolicies(data.get("policies") ?? []);
     policy = all.get(`${winSel.value}\u0000${choiceSel.value}`) ?? null;
+    renderFailing([], false);
     renderInfo();
     renderLegend();
     if (!policy) return;
@@ -280,7 +305,8 @@ export function resultsSection(env: SectionEnv): Section {
       h("div", { class: "dn-checks" }, toggle("Danger and target lines", "contours"), toggle("Heading arrows", "arrows"), toggle("Failing cells", "failing")),
       h("div", { class: "dn-field" }, h("label", { for: "dn-res-opacity" }, "Heatmap opacity"), opacity)),
     status.el,
-    info);
+    info,
+    failingBox);
   const offs = [data.watch("policies", refresh), data.watch("windows", refresh), data.watch("choices", refresh)];
   return {
     title: "Results",
