@@ -490,6 +490,10 @@ def test_solve_shows_progress_then_heatmap_and_contours(
     assert box and box["width"] > 100 and box["height"] > 100
     page.locator("path.dn-contour--danger").first.wait_for()
     page.locator("path.dn-contour--target").first.wait_for()
+    feasibility = panel.get_by_test_id("feasibility").inner_text()
+    if "fail" in feasibility:  # the report's cells are listed and drawn
+        panel.get_by_role("table", name="Worst failing cells").wait_for()
+        assert page.locator("path.leaflet-interactive[stroke='#ff2fb3']").count() > 0
     legend = page.get_by_test_id("results-legend")
     assert "V_center (s)" in legend.inner_text() and "1200" in legend.inner_text()
 
