@@ -102,6 +102,18 @@ export function mountPlanner(el: HTMLElement, ctx: ViewContext, section: PlanSec
     sec.show();
   };
 
+  // unsaved region edits: a dot on the Regions tab, and the browser asks before leaving
+  const regionsTab = tabEls[PLAN_SECTIONS.indexOf("regions")]!;
+  const offDirty = regions.onChange(() => {
+    const dirty = regions.dirty();
+    regionsTab.classList.toggle("dn-tab--dirty", dirty);
+    regionsTab.title = dirty ? "Regions: unsaved changes" : "";
+  });
+  const beforeUnload = (e: BeforeUnloadEvent) => {
+    if (regions.dirty()) e.preventDefault();
+  };
+  window.addEventListener("beforeunload", beforeUnload);
+
   // keep Leaflet's idea of its size right when the layout changes (tablet rotation, panel)
   const resize = new ResizeObserver(() => map.invalidate());
   resize.observe(mapEl);
@@ -116,6 +128,8 @@ export function mountPlanner(el: HTMLElement, ctx: ViewContext, section: PlanSec
     unmount() {
       resize.disconnect();
       poller.stop();
+      offDirty();
+      window.removeEventListener("beforeunload", beforeUnload);
       for (const s of built.values()) s.destroy?.();
       regions.destroy();
       map.destroy();
