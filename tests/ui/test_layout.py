@@ -12,7 +12,17 @@ SIZES = {"laptop": LAPTOP, "tablet": TABLET}
 VIEWS = {
     # view: (route suffix, map region name, side panel name, controls that must be visible)
     "planner": ("plan", "Map", "Planner", [("tablist", "Planning steps")]),
-    "dashboard": ("fleet", "Fleet map", "Fleet", [("heading", "Alerts"), ("heading", "Branches")]),
+    "dashboard": (
+        "fleet",
+        "Fleet map",
+        "Fleet",
+        [
+            ("heading", "Alerts"),
+            ("heading", "Branches"),
+            ("button", "Show the whole fleet"),
+            ("table", None),
+        ],
+    ),
 }
 
 
@@ -65,7 +75,7 @@ def test_the_view_fits_the_screen(ui_server, new_page, artifacts_dir, demo_id, v
     screenshot(page, artifacts_dir, f"layout-{view}-{size}")
 
     for role, name in [("navigation", "Views"), *controls]:
-        control = page.get_by_role(role, name=name).first
+        control = (page.get_by_role(role, name=name) if name else page.get_by_role(role)).first
         control.scroll_into_view_if_needed()
         assert control.is_visible(), f"{role} {name!r} is not visible"
         c = box(control)
