@@ -90,7 +90,7 @@ export class MissionMap {
           div.textContent = formatLatLon(e.latlng.lat, e.latlng.lng);
         });
         this.map.on("mouseout", () => {
-          div.textContent = "—";
+          div.textContent = "move the pointer over the map";
         });
         return div;
       },
