@@ -197,7 +197,12 @@ export function mountDashboard(el: HTMLElement, ctx: ViewContext): Unmount {
     fleet = fleetFromSummary(body, fleet);
     for (const d of fleet.drifters.values()) {
       if (!manifests.has(d.pathChoice)) void loadManifest(d);
+      if (d.last && !historyAsked.has(d.id)) {
+        historyAsked.add(d.id); // a drifter seen for the first time: its track so far
+        historyQueue.push(d.id);
+      }
     }
+    while (historyWorkers < 3 && historyQueue.length) void historyWorker();
     render();
     drawAlerts();
   }
@@ -206,6 +211,21 @@ export function mountDashboard(el: HTMLElement, ctx: ViewContext): Unmount {
     const body = await unwrap(api.GET("/api/v1/events", { params: { query: { open: true, limit: 1000 } }, signal }));
     events = parseEvents(body);
     drawAlerts();
+  }
+
+  const historyAsked = new Set<number>();
+  const historyQueue: number[] = [];
+  let historyWorkers = 0;
+  async function historyWorker(): Promise<void> {
+    historyWorkers += 1;
+    try {
+      for (let id = historyQueue.shift(); id !== undefined && !signal.aborted; id = historyQueue.shift()) {
+        const d = fleet.drifters.get(id);
+        if (d) await loadHistory(d).catch(failed);
+      }
+    } finally {
+      historyWorkers -= 1;
+    }
   }
 
   async function loadHistory(d: DrifterState): Promise<void> {
@@ -308,12 +328,7 @@ export function mountDashboard(el: HTMLElement, ctx: ViewContext): Unmount {
 
   const start = async () => {
     await loadSettings();
-    await Promise.all([loadFleet(), loadEvents()]);
-    const queue = mine();
-    const worker = async () => {
-      for (let d = queue.shift(); d && !signal.aborted; d = queue.shift()) await loadHistory(d);
-    };
-    await Promise.all([worker(), worker(), worker()]);
+    await Promise.all([loadFleet(), loadEvents()]); // the fleet's histories load behind it
   };
   start().catch(failed);
 
