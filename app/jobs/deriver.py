@@ -128,9 +128,9 @@ class EventDeriver:
                 context=contexts[key],
             )  # fmt: skip
             name = drifter.name
-        for event in added:  # published once committed
+        for event_id, event in added:  # published once committed
             self.publish(
                 "event",
-                {"drifter_id": drifter_id, "drifter": name, "kind": event.kind,
+                {"id": event_id, "drifter_id": drifter_id, "drifter": name, "kind": event.kind,
                  "t": event.t.isoformat(), "detail": detail_json(event.detail)},
             )  # fmt: skip

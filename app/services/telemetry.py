@@ -227,10 +227,10 @@ def derive_events(
     now: datetime,
     stale_after_s: float,
     context: PolicyContext | None = None,
-) -> list[Event]:
+) -> list[tuple[int, Event]]:
     """Recompute the drifter's events from all its fixes and bring the stored set in line:
     new events are added, events no longer raised are removed, acknowledgements are kept.
-    Returns the events added. ``context`` is the drifter's path choice's, built when omitted."""
+    Returns the events added, with their row ids. ``context`` is the drifter's path choice's, built when omitted."""
     fixes = drifter_fixes(session, drifter.id)
     if context is None:
         mission = session.get(Mission, drifter.mission_id)
@@ -263,15 +263,15 @@ def derive_events(
     statement = (
         _insert(session)(table)
         .on_conflict_do_nothing(index_elements=["drifter_id", "kind", "t"])
-        .returning(table.c.kind, table.c.t)
+        .returning(table.c.id, table.c.kind, table.c.t)
     )
     rows = [
         {"drifter_id": drifter.id, "kind": e.kind, "t": e.t, "detail": detail_json(e.detail),
          "created_at": now, "acknowledged_at": None, "acknowledged_by": None}
         for e in new
     ]  # fmt: skip
-    inserted = {(kind, t) for kind, t in session.execute(statement, rows)}
-    return [event for event in new if (event.kind, event.t) in inserted]
+    inserted = {(kind, t): id_ for id_, kind, t in session.execute(statement, rows)}
+    return [(inserted[e.kind, e.t], e) for e in new if (e.kind, e.t) in inserted]
 
 
 def detail_json(detail: dict[str, Any]) -> dict[str, Any]:

@@ -473,6 +473,19 @@ def test_a_track_into_the_bank_is_beached_once_per_entry(policy):
     assert summary(events) == [("danger", 2), ("beached", 5), ("beached", 8)]
 
 
+def test_a_lone_fix_ashore_between_fixes_afloat_is_gps_scatter_not_a_beaching(policy):
+    # 56 m is ashore (as in BEACHING), 50 m afloat: one fix over the bank line, then back.
+    grazing = track([0, 30, 44, 50, 56, 50, 44], modes_of("ddaaaaa"))
+    assert "beached" not in [
+        kind for kind, _ in summary(detect_events(grazing, policies=[policy], now=LATER))
+    ]
+    # The newest fix ashore counts until the next one says otherwise.
+    assert ("beached", 4) in summary(detect_events(grazing[:5], policies=[policy], now=LATER))
+    # Two fixes ashore in a row: beached at the first.
+    ashore = track([0, 30, 44, 50, 56, 58, 50], modes_of("ddaaaaa"))
+    assert ("beached", 4) in summary(detect_events(ashore, policies=[policy], now=LATER))
+
+
 def test_drifting_on_inside_danger_is_a_mode_disagreement(policy):
     events = detect_events(IGNORING, policies=[policy], now=LATER)
     assert summary(events) == [

@@ -335,4 +335,6 @@ def test_derivation_is_once_per_event_and_a_failing_drifter_holds_up_no_other(se
     assert sorted((p["drifter_id"], p["kind"]) for p in published) == sorted(
         (e["drifter_id"], e["kind"]) for e in stored
     )
+    # with the stored event's id, so a dashboard can acknowledge what it was sent
+    assert sorted(p["id"] for p in published) == sorted(e["id"] for e in stored)
     assert events(service, drifter_id=first["id"]) == []

@@ -9,7 +9,11 @@ positions, projected as the firmware does (:func:`~app.core.onboard.utm.utm_forw
   first fix counts if it is in D). Outside the policy grid counts as D, as on board; the
   detail says ``outside_grid``.
 - ``beached``: a fix inside the grid but outside the safe set C, i.e. in ``T_shore``: the
-  drifter is ashore and needs retrieving. Once per entry.
+  drifter is ashore and needs retrieving. Once per entry, at its first fix ashore, when the
+  next fix is ashore too or there is none yet: a lone fix ashore between fixes in the water is
+  GPS scatter of a drifter passing close to the bank (an emulated fleet with 2 m of GPS noise
+  showed such single-fix "beachings" that never happened), and is withdrawn once the next fix
+  shows the drifter afloat.
 - ``target``: the first fix in ``L = {V_center ≤ center_s} ∩ C`` after a fix in D or a fix
   reported actuating outside L (since the previous ``target``).
 - ``wrong_branch``: a fix inside the given polygon (the branch regions of the path choices the
@@ -187,7 +191,12 @@ def detect_events(
         where = {"lon": fix.lon, "lat": fix.lat}
         events.append(Event(kind, fix.t, k, {**where, **detail}, fix.seq))
 
-    was_danger = was_beached = was_wrong = armed = False
+    ashore = []
+    for k, policy in enumerate(in_force):
+        x, y = positions[policy.meta.grid.epsg][k]
+        ashore.append(_in_grid(policy, x, y) and not policy.safe_at(x, y))
+
+    was_danger = was_wrong = armed = False
     reference = Mode.DRIFT
     disagreeing: Mode | None = None
     mismatch: tuple[str, str] | None = None
@@ -199,11 +208,11 @@ def detect_events(
         danger = policy.in_danger(x, y)
         target = policy.in_target(x, y)
         in_grid = _in_grid(policy, x, y)
-        beached = in_grid and not policy.safe_at(x, y)
 
         if danger and not was_danger:
             emit("danger", k, window=window, outside_grid=not in_grid)
-        if beached and not was_beached:
+        entering = ashore[k] and not (k > 0 and ashore[k - 1])
+        if entering and (k + 1 == len(ordered) or ashore[k + 1]):
             emit("beached", k, window=window)
         if target:
             if armed:
@@ -233,7 +242,7 @@ def detect_events(
             disagreeing = reference
         else:
             disagreeing = None
-        was_danger, was_beached, was_wrong = danger, beached, inside_branch[k]
+        was_danger, was_wrong = danger, inside_branch[k]
 
     age = (now - ordered[-1].t).total_seconds()
     if age > stale_after_s:
