@@ -178,6 +178,8 @@ def test_a_new_mission_shows_the_servers_refusal_next_to_the_outline(
 def test_draw_a_region_with_the_mouse_and_save_it(ui_server, page, demo_id, original_regions):
     before = {f["properties"]["label"] for f in original_regions["features"]}
     open_step(page, ui_server, demo_id, "regions")
+    assert "token" not in page.url  # moved into storage, out of the address bar and history
+    assert page.evaluate("localStorage.getItem('driftnav.token')") == ui_server.token
     y, row = upstream_row(page)
     x = row[len(row) // 2][0]
     page.get_by_title("Draw Polygons").click()
