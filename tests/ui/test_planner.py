@@ -511,6 +511,17 @@ def test_solve_shows_progress_then_heatmap_and_contours(
 
     panel.get_by_label("V_shore", exact=True).check()
     poll(lambda: "V_shore (s)" in legend.inner_text(), 10, "the legend did not switch")
+    # heading arrows: drawn on the arrows pane's canvas, over the water only
+    panel.get_by_label("Heading arrows").check()
+    inked = """() => {
+      const c = document.querySelector('.leaflet-arrows-pane canvas');
+      if (!c) return 0;
+      const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+      let n = 0;
+      for (let i = 3; i < d.length; i += 4) if (d[i] > 0) n++;
+      return n;
+    }"""
+    poll(lambda: page.evaluate(inked) > 2000, 20, "no heading arrows were drawn")
 
 
 def test_simulate_a_fleet_from_a_launch_line(ui_server, page, demo_id, artifacts_dir):

@@ -38,19 +38,20 @@ export function resultsSection(env: SectionEnv): Section {
   const readout = h("div", { class: "dn-card dn-readout", "aria-live": "polite", "data-testid": "hover-readout" }, "Hover over the map for V_shore, V_center and the heading.");
   let active = false;
   let policy: Policy | null = null;
-  const blobs = new Map<string, string>();
+  const blobs = new Map<string, { blob: Blob; url: string }>();
   const layers: { raster?: CornerOverlay; contours?: L.GeoJSON; arrows?: L.LayerGroup; failing?: L.LayerGroup } = {};
   let token = 0; // drops responses for a policy no longer shown
   let chosen = false; // the operator (or a link) picked the pair: do not move it
 
-  const pngUrl = async (p: Policy, l: Exclude<Layer, "none">): Promise<string> => {
+  /** The preview PNG (fetched with the token; an <img> cannot send it) and an object URL. */
+  const png = async (p: Policy, l: Exclude<Layer, "none">): Promise<{ blob: Blob; url: string }> => {
     const key = `${p.id}/${l}`;
     const have = blobs.get(key);
     if (have) return have;
     const blob = await unwrap(ctx.api.GET("/api/v1/policies/{policy_id}/previews/{layer}.png", { params: { path: { policy_id: p.id, layer: l } }, parseAs: "blob" })) as unknown as Blob;
-    const url = URL.createObjectURL(blob);
-    blobs.set(key, url);
-    return url;
+    const entry = { blob, url: URL.createObjectURL(blob) };
+    blobs.set(key, entry);
+    return entry;
   };
 
   const removeLayers = () => {
@@ -148,7 +149,7 @@ export function resultsSection(env: SectionEnv): Section {
     layers.raster?.remove();
     delete layers.raster;
     if (layer === "none") return;
-    const url = await pngUrl(p, layer);
+    const { url } = await png(p, layer);
     if (my !== token) return;
     const pv = p.preview as unknown as Preview;
     layers.raster = new CornerOverlay(url, pv.corners, { pane: "raster", opacity: Number(opacity.value), className: "dn-heatmap", alt: `${LAYER_NAMES[layer]} heatmap` });
@@ -156,8 +157,9 @@ export function resultsSection(env: SectionEnv): Section {
   };
 
   const loadHeading = async (p: Policy, my: number) => {
-    const url = await pngUrl(p, "heading");
-    const bmp = await createImageBitmap(await (await fetch(url)).blob());
+    // decoded from the Blob itself: fetching its blob: URL breaks the server's CSP (connect-src)
+    const { blob } = await png(p, "heading");
+    const bmp = await createImageBitmap(blob);
     if (my !== token) return;
     const canvas = document.createElement("canvas");
     canvas.width = bmp.width;
@@ -329,7 +331,7 @@ export function resultsSection(env: SectionEnv): Section {
     destroy() {
       offs.forEach((f) => f());
       removeLayers();
-      for (const u of blobs.values()) URL.revokeObjectURL(u);
+      for (const { url } of blobs.values()) URL.revokeObjectURL(url);
     },
   };
 }
