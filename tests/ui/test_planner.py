@@ -511,6 +511,12 @@ def test_solve_shows_progress_then_heatmap_and_contours(
 
     panel.get_by_label("V_shore", exact=True).check()
     poll(lambda: "V_shore (s)" in legend.inner_text(), 10, "the legend did not switch")
+    with page.expect_download() as download:
+        panel.get_by_role("button", name="Download policy file").click()
+    policy = ui_server.client.get(f"/policies/{job['policy_id']}").raise_for_status().json()
+    assert Path(download.value.path()).stat().st_size == policy["size"]
+    assert download.value.suggested_filename == "demo-ebb-west.dnp"
+
     # heading arrows: drawn on the arrows pane's canvas, over the water only
     panel.get_by_label("Heading arrows").check()
     inked = """() => {
