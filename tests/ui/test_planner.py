@@ -311,6 +311,24 @@ def test_regions_round_trip_through_kml(ui_server, page, demo_id, original_regio
     page.get_by_label("Label of R2").wait_for()
 
 
+def test_regions_round_trip_through_geojson(ui_server, page, demo_id, original_regions, tmp_path):
+    open_step(page, ui_server, demo_id, "regions")
+    with page.expect_download() as download:
+        page.get_by_role("button", name="Export GeoJSON").click()
+    path = tmp_path / "regions.geojson"
+    download.value.save_as(path)
+    exported = json.loads(path.read_text())
+    assert [f["properties"] for f in exported["features"]] == [
+        f["properties"] for f in original_regions["features"]
+    ]
+    page.locator("#dn-import-geojson").set_input_files(path)
+    page.get_by_text("Imported 6 region(s) from regions.geojson").wait_for()
+    page.get_by_role("button", name="Save regions").click()  # an import is saved by the operator
+    page.get_by_text("Saved 6 regions.").wait_for()
+    saved = ui_server.client.get(f"/missions/{demo_id}/regions").raise_for_status().json()
+    assert saved == original_regions
+
+
 def test_add_a_tidal_window_and_preview_its_flow(ui_server, page, demo_id):
     open_step(page, ui_server, demo_id, "windows")
     panel = page.get_by_role("tabpanel")
