@@ -447,6 +447,11 @@ def test_a_failed_solve_shows_its_message_and_retries(ui_server, page, demo_id, 
 
 def test_define_a_path_choice_by_ticking_regions(ui_server, page, demo_id, west):
     open_step(page, ui_server, demo_id, "paths")
+    page.get_by_role("tab", name="Paths").focus()  # the steps answer the arrow keys
+    page.keyboard.press("ArrowLeft")
+    page.get_by_role("tab", name="Regions", selected=True).wait_for()
+    page.keyboard.press("ArrowRight")
+    page.get_by_role("tab", name="Paths", selected=True).wait_for()
     page.get_by_label("New path choice").fill(WEST["name"])
     page.get_by_role("button", name="Add path choice").click()
     for region in WEST["shore"]:

@@ -77,6 +77,17 @@ export function mountPlanner(el: HTMLElement, ctx: ViewContext, section: PlanSec
     ),
   );
   clear(tabs, ...tabEls);
+  // WAI-ARIA tabs: arrow keys, Home and End move between the steps
+  tabs.addEventListener("keydown", (e: KeyboardEvent) => {
+    const at = tabEls.indexOf(document.activeElement as HTMLAnchorElement);
+    if (at < 0) return;
+    const n = tabEls.length;
+    const to = e.key === "ArrowRight" ? (at + 1) % n : e.key === "ArrowLeft" ? (at - 1 + n) % n : e.key === "Home" ? 0 : e.key === "End" ? n - 1 : -1;
+    if (to < 0) return;
+    e.preventDefault();
+    tabEls[to]!.focus();
+    go(PLAN_SECTIONS[to]!);
+  });
 
   const setSection = (s: PlanSection) => {
     if (s === current) return;
