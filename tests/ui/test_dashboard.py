@@ -173,13 +173,16 @@ def test_the_dashboard_follows_the_fleet_live(ui_server, demo, emulator, page, a
                 if not (area["x"] <= b["x"] and b["x"] + b["width"] <= area["x"] + area["width"]
                         and area["y"] <= b["y"] and b["y"] + b["height"] <= area["y"] + area["height"])]  # fmt: skip
 
-    for _ in range(3):
+    # One step at a time (a click during the zoom animation is lost), until some marker is off
+    # the map: how far depends on how close together the fleet ended.
+    for _ in range(8):
         page.locator(".leaflet-control-zoom-in").click()
-    page.wait_for_timeout(600)
-    assert off_map(), "zoomed in three steps, every drifter is still on the map"
+        page.wait_for_timeout(500)
+        if off_map():
+            break
+    assert off_map(), "zoomed in eight steps, every drifter is still on the map"
     page.get_by_role("button", name="Show the whole fleet").click()
-    page.wait_for_timeout(300)
-    assert off_map() == []
+    poll(lambda: off_map() == [], 5, "'Show the whole fleet' left drifters off the map")
 
 
 def test_the_dashboard_reconnects_to_the_stream(ui_server, demo, page, page_watch):
