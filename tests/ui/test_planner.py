@@ -6,6 +6,7 @@ a launch line picked on the map and see the trajectories. Screenshots go to the 
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 from pathlib import Path
@@ -39,9 +40,11 @@ def original_regions(ui_server, demo_id):
 
 
 def keep(path: Path, name: str) -> None:
-    """Copy a screenshot into docs/screenshots for the README."""
-    DOCS.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(path, DOCS / f"{name}.png")
+    """With ``DRIFTNAV_README_SHOTS=1``, copy a screenshot into docs/screenshots for the README
+    (a plain test run leaves the tracked files alone)."""
+    if os.environ.get("DRIFTNAV_README_SHOTS") == "1":
+        DOCS.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(path, DOCS / f"{name}.png")
 
 
 def bbox(geometry) -> list[float]:
