@@ -29,7 +29,14 @@ from app.core.onboard.format import Validity
 from app.core.reach import mask_to_signed_distance
 from app.core.scenarios import Scenario
 
-__all__ = ["BankPoint", "Mission", "TidalWindow", "reach_cells", "synthetic_flow"]
+__all__ = [
+    "BankPoint",
+    "Mission",
+    "TidalWindow",
+    "own_labels",
+    "reach_cells",
+    "synthetic_flow",
+]
 
 
 @dataclass(frozen=True)
@@ -49,6 +56,17 @@ class TidalWindow:
     validity: Validity
     u: np.ndarray
     v: np.ndarray
+
+
+def own_labels(choices: Sequence[Any], side: str) -> dict[str, list[str]]:
+    """Per path choice (anything with ``name``, ``center`` and ``shore``), the labels of its
+    ``side`` ("center" or "shore") regions that are not on that side for every choice: its
+    own lane down the branch it must take ("center"), or the barriers and lanes of the branch
+    it must not take ("shore")."""
+    if not choices:
+        return {}
+    shared = set.intersection(*(set(getattr(c, side)) for c in choices))
+    return {c.name: sorted(set(getattr(c, side)) - shared) for c in choices}
 
 
 def reach_cells(grid: Grid, reach: tuple[float, float, float, float]) -> np.ndarray:
@@ -167,13 +185,10 @@ class Mission:
         every choice (the lane down the branch it must take). A mission drawn in the planner
         has no branch polygons; this is how its branches are told apart (the fleet summary's
         ``branch_reached`` uses the same regions)."""
-        choices = list(self.path_choices.values())
-        if not choices:
-            return {}
-        shared = set.intersection(*(set(c.center) for c in choices))
+        lanes = own_labels(list(self.path_choices.values()), "center")
         return {
-            c.name: rasterize(self.geometry.union(sorted(set(c.center) - shared)), self.grid)
-            for c in choices
+            name: rasterize(self.geometry.union(labels), self.grid)
+            for name, labels in lanes.items()
         }
 
     @classmethod

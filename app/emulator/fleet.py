@@ -41,7 +41,6 @@ __all__ = [
     "Fleet",
     "Line",
     "Tide",
-    "branch_masks",
     "launch_line",
     "mission_from_api",
     "upstream_launch",
@@ -218,13 +217,6 @@ def _longest_run(mask: np.ndarray) -> tuple[int, int]:
     return int(starts[k]), int(stops[k] - 1)
 
 
-def branch_masks(mission: Mission) -> dict[str, np.ndarray]:
-    """Cells of each path choice's own branch: its centre regions that are not a centre of
-    every choice (the lane down the branch it must take), the regions the server's fleet
-    summary judges ``branch_reached`` by."""
-    return mission.lane_masks()
-
-
 class Fleet:
     """The emulated drifters: true positions, controller state, battery, outcome.
 
@@ -243,7 +235,7 @@ class Fleet:
     exited, beached : ndarray of bool, shape (n,)
         Left the reach (past its open ends or off the grid) / entered a hazard cell.
     branch : list of str or None
-        The own-branch lane (:func:`branch_masks`) the drifter's latest fix in any such lane
+        The own-branch lane (:meth:`Mission.lane_masks`) the drifter's latest fix in any such lane
         fell in: judged at the reported positions, as the server's fleet summary does.
     """
 
@@ -258,7 +250,7 @@ class Fleet:
         self.pos = np.column_stack([xa + along * (xb - xa), ya + along * (yb - ya)])
         self.hazard = mission.hazard()
         self.beyond = mission.beyond_reach()
-        self.lanes = branch_masks(mission)
+        self.lanes = mission.lane_masks()
         self.wind = disturbance(config, self.grid, self.hazard, n, rng)
         self.noise = np.random.default_rng(config.seed + 1)
         self.steps = max(1, round(config.fix_interval / config.dt))

@@ -25,7 +25,7 @@ from app.db.models import (
     utcnow,
 )
 from app.services.errors import Conflict
-from app.services.solves import current_inputs_hash
+from app.services.solves import built_from_current_inputs, current_inputs_hash
 
 __all__ = ["latest_publication", "manifest_policies", "newest_policies", "publish"]
 
@@ -99,9 +99,7 @@ def publish(session: Session, mission: Mission, created_by: str) -> Publication:
                 missing.append(f"({window.name}, {choice.name})")
                 continue
             policy = served[window.name][1]
-            current = policy.inputs_hash == current_inputs_hash(
-                session, window, choice, policy.method
-            )
+            current = built_from_current_inputs(session, policy, window, choice)
             entries.append(
                 PublicationEntry(
                     window_id=window.id, path_choice_id=choice.id, policy_id=policy.id,

@@ -18,7 +18,7 @@ from app.core.errors import InvalidGeometry
 from app.core.geometry import parse_outline, parse_regions
 from app.core.grid import Grid
 from app.core.spec import build_mission, check_name, mission_grid
-from app.db.models import FlowFile, Mission, PathChoice, Region, TidalWindow
+from app.db.models import FlowFile, Mission, PathChoice, Policy, Region, TidalWindow
 from app.services.errors import Conflict, NotFound
 from app.store import BlobStore
 
@@ -31,6 +31,8 @@ __all__ = [
     "choice_spec",
     "flow_file_of",
     "get_mission",
+    "get_policy",
+    "get_window",
     "mission_spec",
     "region_collection",
     "regions_rows",
@@ -61,6 +63,22 @@ def get_mission(session: Session, mission_id: int) -> Mission:
     if mission is None:
         raise NotFound(f"no mission with id {mission_id}")
     return mission
+
+
+def get_window(session: Session, mission_id: int, name: str) -> TidalWindow:
+    window = storable(name) and session.scalar(
+        select(TidalWindow).where(TidalWindow.mission_id == mission_id, TidalWindow.name == name)
+    )
+    if not window:
+        raise NotFound(f"mission {mission_id} has no tidal window {name!r}")
+    return window
+
+
+def get_policy(session: Session, policy_id: int) -> Policy:
+    policy = session.get(Policy, policy_id)
+    if policy is None:
+        raise NotFound(f"no policy with id {policy_id}")
+    return policy
 
 
 def region_collection(mission: Mission) -> dict[str, Any]:

@@ -12,8 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 import threading
-from collections import OrderedDict
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,16 +35,21 @@ from app.core.spec import build_mission
 from app.db.models import FlowFile, Mission, Policy, TidalWindow
 from app.services.errors import Busy, Conflict, NotFound
 from app.services.manifest import manifest_policies
-from app.services.missions import choice_spec, get_mission, mission_spec, storable, window_spec
-from app.services.solves import current_inputs_hash
+from app.services.missions import (
+    choice_spec,
+    get_mission,
+    get_policy,
+    get_window,
+    mission_spec,
+    window_spec,
+)
+from app.services.policyfiles import LRU, decoded_policy
+from app.services.solves import built_from_current_inputs
 from app.store import BlobStore
 
 __all__ = [
     "Busy",
     "SimulationInputs",
-    "decoded_policy",
-    "get_policy",
-    "get_window",
     "policy_failing_cells",
     "policy_sample",
     "prepare_simulation",
@@ -54,50 +58,11 @@ __all__ = [
 ]
 
 
-class _LRU:
-    """A small thread-safe least-recently-used cache (values computed outside the lock)."""
-
-    def __init__(self, size: int) -> None:
-        self.size = size
-        self._items: OrderedDict[Any, Any] = OrderedDict()
-        self._lock = threading.Lock()
-
-    def get(self, key: Any, make: Callable[[], Any]) -> Any:
-        with self._lock:
-            if key in self._items:
-                self._items.move_to_end(key)
-                return self._items[key]
-        value = make()
-        with self._lock:
-            self._items[key] = value
-            self._items.move_to_end(key)
-            while len(self._items) > self.size:
-                self._items.popitem(last=False)
-        return value
-
-
-_MISSIONS = _LRU(4)  # a built core Mission holds a few fields of the grid's size
-_POLICIES = _LRU(32)  # decoded files, ~7 bytes a cell
+_MISSIONS = LRU(4)  # a built core Mission holds a few fields of the grid's size
 _SIMULATIONS = threading.BoundedSemaphore(2)  # two cores: at most two rollouts at once
 SIMULATION_WAIT_S = 5.0
 """How long a third simulation waits for a slot before it is refused (429). Short: a waiting
 request holds one of the process's database-session slots (``app.api.deps``)."""
-
-
-def get_window(session: Session, mission: Mission, name: str) -> TidalWindow:
-    window = storable(name) and session.scalar(
-        select(TidalWindow).where(TidalWindow.mission_id == mission.id, TidalWindow.name == name)
-    )
-    if not window:
-        raise NotFound(f"mission {mission.id} has no tidal window {name!r}")
-    return window
-
-
-def get_policy(session: Session, policy_id: int) -> Policy:
-    policy = session.get(Policy, policy_id)
-    if policy is None:
-        raise NotFound(f"no policy with id {policy_id}")
-    return policy
 
 
 @dataclass(frozen=True)
@@ -159,16 +124,11 @@ def window_flow(
     A window's current is steady, so ``t`` does not change the arrows; it is echoed so a
     client animating through a window needs no special case when currents vary in time."""
     mission = get_mission(session, mission_id)
-    window = get_window(session, mission, name)
+    window = get_window(session, mission.id, name)
     inputs = _inputs(session, mission, window, store)
     built = _built(inputs, max_cells)
     out = flow_arrows(built, built.windows[0], max_arrows=max_arrows)
     return {**out, "window": window.name, "t": t, "steady": True}
-
-
-def decoded_policy(store: BlobStore, sha256: str) -> OnboardPolicy:
-    """The on-board decoding of a stored policy file (cached per SHA-256)."""
-    return _POLICIES.get(sha256, lambda: OnboardPolicy.decode(store.get("policies", sha256)))
 
 
 def _policy_file(store: BlobStore, policy: Policy) -> OnboardPolicy:
@@ -289,7 +249,7 @@ def prepare_simulation(
             raise NotFound(
                 f"policy {policy.id}'s file is missing from the data directory"
             ) from None
-        current = policy.inputs_hash == current_inputs_hash(session, window, choice, policy.method)
+        current = built_from_current_inputs(session, policy, window, choice)
         served.append(
             {
                 "path_choice": choice_name,

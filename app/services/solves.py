@@ -14,7 +14,13 @@ from app.services.errors import Conflict, NotFound
 from app.services.missions import choice_spec, mission_spec, window_spec
 from app.store import BlobStore, CorruptBlob
 
-__all__ = ["current_inputs_hash", "enqueue_solves", "pick", "retry_job"]
+__all__ = [
+    "built_from_current_inputs",
+    "current_inputs_hash",
+    "enqueue_solves",
+    "pick",
+    "retry_job",
+]
 
 ACTIVE = ("accepted", "running")
 
@@ -96,6 +102,13 @@ def current_inputs_hash(
         window_spec(window, flow_file),
         method,
     )
+
+
+def built_from_current_inputs(
+    session: Session, policy: Policy, window: TidalWindow, choice: PathChoice
+) -> bool:
+    """Whether ``policy`` is what a solve of (``window``, ``choice``) would build now."""
+    return policy.inputs_hash == current_inputs_hash(session, window, choice, policy.method)
 
 
 def retry_job(session: Session, job: Job) -> Job:

@@ -15,7 +15,6 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
-from functools import lru_cache
 from typing import Any
 
 import shapely
@@ -25,11 +24,13 @@ from sqlalchemy.orm import Session
 
 from app.core.fixes import Fix, Rejected
 from app.core.geometry import parse_regions
+from app.core.mission import own_labels
 from app.core.onboard import OnboardPolicy
 from app.core.track import Event, actuated_fraction, detect_events
-from app.db.models import Drifter, FleetEvent, Mission, PathChoice, Policy, TelemetryFix
+from app.db.models import Drifter, FleetEvent, Mission, PathChoice, TelemetryFix
 from app.services.errors import NotFound
 from app.services.manifest import manifest_policies
+from app.services.policyfiles import decoded_policy
 from app.store import BlobStore
 
 __all__ = [
@@ -181,16 +182,11 @@ def branch_regions(mission: Mission) -> tuple[dict[str, Any], dict[str, Any]]:
     }
     regions = parse_regions(collection) if mission.regions else {}
     choices = mission.path_choices
-    shared_center = set.intersection(*(set(c.center) for c in choices)) if choices else set()
-    shared_shore = set.intersection(*(set(c.shore) for c in choices)) if choices else set()
-    branch = {c.name: _union(regions, set(c.center) - shared_center) for c in choices}
-    wrong = {c.name: _union(regions, set(c.shore) - shared_shore) for c in choices}
+    branch = {
+        name: _union(regions, labels) for name, labels in own_labels(choices, "center").items()
+    }
+    wrong = {name: _union(regions, labels) for name, labels in own_labels(choices, "shore").items()}
     return branch, wrong
-
-
-@lru_cache(maxsize=256)
-def _onboard(data: bytes) -> OnboardPolicy:
-    return OnboardPolicy.decode(data)
 
 
 # -- events -----------------------------------------------------------------------------
@@ -214,7 +210,7 @@ def policy_context(
     _, wrong = branch_regions(mission)
     return PolicyContext(
         served_sha={name: p.sha256 for name, (_, p) in served.items()},
-        policies=[_onboard(store.get("policies", p.sha256)) for _, p in served.values()],
+        policies=[decoded_policy(store, p.sha256) for _, p in served.values()],
         wrong_branch=wrong.get(choice.name),
     )
 
@@ -352,10 +348,3 @@ def fix_json(fix: Fix) -> dict[str, Any]:
         "hdop": fix.hdop,
         "sats": fix.sats,
     }
-
-
-def policy_of(session: Session, policy_id: int) -> Policy:
-    policy = session.get(Policy, policy_id)
-    if policy is None:
-        raise NotFound(f"no policy with id {policy_id}")
-    return policy

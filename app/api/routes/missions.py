@@ -32,6 +32,7 @@ from app.services.missions import (
     check_window,
     flow_file_of,
     get_mission,
+    get_window,
     mission_spec,
     region_collection,
     regions_rows,
@@ -304,15 +305,6 @@ def upload_flow_file(
 # -- tidal windows ----------------------------------------------------------------------
 
 
-def _window(session, mission_id: int, name: str) -> TidalWindow:
-    window = storable(name) and session.scalar(
-        select(TidalWindow).where(TidalWindow.mission_id == mission_id, TidalWindow.name == name)
-    )
-    if not window:
-        raise NotFound(f"mission {mission_id} has no tidal window {name!r}")
-    return window
-
-
 def window_out(window: TidalWindow) -> WindowOut:
     return WindowOut(
         id=window.id,
@@ -368,7 +360,7 @@ def update_window(
     request: Request, mission_id: int, name: str, body: WindowIn, session: DB, _: Planner
 ) -> WindowOut:
     mission = get_mission(session, mission_id)
-    window = _window(session, mission_id, name)
+    window = get_window(session, mission_id, name)
     with session.no_autoflush:
         _apply_window(request, session, mission, body, window)
     session.commit()
@@ -377,6 +369,6 @@ def update_window(
 
 @router.delete("/{mission_id}/windows/{name}", status_code=status.HTTP_204_NO_CONTENT)
 def delete_window(mission_id: int, name: str, session: DB, _: Planner) -> Response:
-    session.delete(_window(session, mission_id, name))
+    session.delete(get_window(session, mission_id, name))
     session.commit()
     return Response(status_code=status.HTTP_204_NO_CONTENT)

@@ -14,6 +14,7 @@ from app.db.models import PathChoice, Policy, TidalWindow
 from app.jobs.task import PREVIEW_LAYERS
 from app.services.errors import Forbidden, NotFound
 from app.services.missions import get_mission
+from app.services.missions import get_policy as policy_row  # get_policy is the route's name
 from app.store import CorruptBlob, sha256_hex
 
 router = APIRouter(tags=["policies"])
@@ -35,13 +36,6 @@ def policy_out(request: Request, session, policy: Policy) -> PolicyOut:
             "url": policy_url(request, policy),
         }
     )
-
-
-def _policy(session, policy_id: int) -> Policy:
-    policy = session.get(Policy, policy_id)
-    if policy is None:
-        raise NotFound(f"no policy with id {policy_id}")
-    return policy
 
 
 def _etag_matches(header: str | None, etag: str) -> bool:
@@ -73,7 +67,7 @@ def list_policies(request: Request, mission_id: int, session: DB, _: Viewer) -> 
 
 @router.get("/policies/{policy_id}", response_model=PolicyOut)
 def get_policy(request: Request, policy_id: int, session: DB, _: Viewer) -> PolicyOut:
-    return policy_out(request, session, _policy(session, policy_id))
+    return policy_out(request, session, policy_row(session, policy_id))
 
 
 @router.get(
@@ -95,7 +89,7 @@ def download_policy(
     """The policy file. ``ETag`` is its SHA-256; ``Range: bytes=N-`` resumes a download.
     Operators (viewer and above) may fetch any; a drifter only those of its manifest's mission
     and path choice."""
-    policy = _policy(session, policy_id)
+    policy = policy_row(session, policy_id)
     if who.drifter is not None and (
         (policy.mission_id, policy.path_choice_id)
         != (who.drifter.mission_id, who.drifter.path_choice_id)
@@ -123,7 +117,7 @@ def download_policy(
 @router.get("/policies/{policy_id}/contours")
 def get_policy_contours(request: Request, policy_id: int, session: DB, _: Viewer) -> Response:
     """GeoJSON of the danger line, the target line and infeasible cells (lon/lat)."""
-    policy = _policy(session, policy_id)
+    policy = policy_row(session, policy_id)
     data = _artifact(request, policy, "contours", ".geojson")
     return Response(data, media_type="application/geo+json")
 
@@ -140,6 +134,6 @@ def get_policy_preview(
     bounds and colour scale are in the policy's ``preview`` metadata."""
     if layer not in PREVIEW_LAYERS:
         raise NotFound(f"no preview layer {layer!r}; layers: {list(PREVIEW_LAYERS)}")
-    policy = _policy(session, policy_id)
+    policy = policy_row(session, policy_id)
     data = _artifact(request, policy, "previews", f".{layer}.png")
     return Response(data, media_type="image/png", headers={"ETag": f'"{policy.sha256}-{layer}"'})
