@@ -79,9 +79,3 @@ export function formatDuration(seconds: number): string {
   const m = Math.abs(Math.round((s % 3600) / 60));
   return m ? `${h} h ${m} min` : `${h} h`;
 }
-
-/** Heading hue as the server draws it: bearing clockwise from north → hue in degrees. */
-export function headingColor(bearingDeg: number): string {
-  const hue = ((bearingDeg % 360) + 360) % 360;
-  return `hsl(${hue.toFixed(0)}, 100%, 45%)`;
-}

@@ -30,7 +30,6 @@ export interface RegionsLayer {
   destroy(): void;
 }
 
-const quiet = { pmIgnore: true, snapIgnore: true } as const;
 
 export function regionsLayer(env: { map: MissionMap; data: PlannerData; ctx: ViewContext }): RegionsLayer {
   const { map } = env;
@@ -190,5 +189,3 @@ export function regionsLayer(env: { map: MissionMap; data: PlannerData; ctx: Vie
   };
   return api;
 }
-
-export const QUIET_LAYER = quiet;
