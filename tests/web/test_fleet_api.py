@@ -67,7 +67,10 @@ def post_all(service, drifter, fixes) -> None:
     assert reply["accepted"] == len(fixes), reply
 
 
-def test_events_summary_and_acknowledgement(service):
+def test_events_summary_and_acknowledgement(service_factory):
+    # The background deriver waits an hour between runs, so nothing but derive() below can
+    # derive these fixes: the first check then shows a request does not derive by itself.
+    service = service_factory(derive_interval_s=3600)
     mission = forked_mission(service)
     mid = mission["id"]
     names = ("rescue", "beached", "stale", "foreign", "astray")
