@@ -11,7 +11,10 @@ describe("viridisRgb matches the server's renderer", () => {
   });
   it("interpolates between stops as numpy rint does", () => {
     // 1/16 of the range: halfway between stop 0 (0x44,0x01,0x54) and stop 1 (0x47,0x2d,0x7b)
-    expect(viridisRgb(75, 1200)).toEqual([Math.round(69.5), Math.round(23), Math.round(103.5)]);
+    expect(viridisRgb(75, 1200)).toEqual([70, 23, 104]); // 69.5, 23, 103.5
+    // 5/16 of the range: halfway between stop 2 (0x3b,0x52,0x8b) and stop 3 (0x2c,0x72,0x8e),
+    // 51.5, 98, 140.5: halves go to the even neighbour (Math.round would give 141 blue)
+    expect(viridisRgb(375, 1200)).toEqual([52, 98, 140]);
   });
   it("gives a 9-stop CSS gradient", () => {
     expect(viridisGradient().match(/rgb\(/g)).toHaveLength(9);

@@ -26,8 +26,14 @@ export const VIRIDIS: readonly (readonly [number, number, number])[] = [
   [0xfd, 0xe7, 0x25],
 ];
 
+/** `x` rounded to the nearest integer, halves to the even one, as numpy's `rint` does. */
+function roundHalfEven(x: number): number {
+  const r = Math.round(x);
+  return Math.abs(x % 1) === 0.5 && r % 2 !== 0 ? r - 1 : r;
+}
+
 /** The colour of `value` on a 0…vmax viridis scale, as the server computes it (clipped,
- * linear between stops, rounded). */
+ * linear between stops, rounded half to even). */
 export function viridisRgb(value: number, vmax: number): [number, number, number] {
   const last = VIRIDIS.length - 1;
   const t = vmax > 0 && Number.isFinite(value) ? Math.min(Math.max(value / vmax, 0), 1) : 0;
@@ -36,7 +42,7 @@ export function viridisRgb(value: number, vmax: number): [number, number, number
   const f = pos - below;
   const a = VIRIDIS[below]!;
   const b = VIRIDIS[below + 1]!;
-  return [0, 1, 2].map((k) => Math.round(a[k]! * (1 - f) + b[k]! * f)) as [number, number, number];
+  return [0, 1, 2].map((k) => roundHalfEven(a[k]! * (1 - f) + b[k]! * f)) as [number, number, number];
 }
 
 export function rgbCss([r, g, b]: readonly number[]): string {
