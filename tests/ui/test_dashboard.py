@@ -99,11 +99,10 @@ def test_the_dashboard_follows_the_fleet_live(ui_server, demo, emulator, page, a
         + emulator.log.read_text()[-1500:]
     )
     first = positions(page)
-    moved = poll(
+    poll(
         lambda: (now := positions(page)) and sum(now[n] != first[n] for n in first) == total,
         30, f"the markers did not all move: {first}",
     )  # fmt: skip
-    assert moved
     assert page.evaluate("window.__sameDocument") is True, "the page reloaded"
     # Each marker: a heading once it has moved, its controller mode, the age of its last fix.
     markers = page.eval_on_selector_all(

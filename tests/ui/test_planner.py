@@ -518,8 +518,15 @@ def test_solve_shows_progress_then_heatmap_and_contours(
     assert box and box["width"] > 100 and box["height"] > 100
     page.locator("path.dn-contour--danger").first.wait_for()
     page.locator("path.dn-contour--target").first.wait_for()
+    # The panel reports what the API's feasibility report says; failing cells are listed
+    # and drawn.
+    policy = ui_server.client.get(f"/policies/{job['policy_id']}").raise_for_status().json()
+    report = policy["feasibility"]
     feasibility = panel.get_by_test_id("feasibility").inner_text()
-    if "fail" in feasibility:  # the report's cells are listed and drawn
+    if report["ok"]:
+        assert feasibility == "every entry cell can reach the centre in time"
+    else:
+        assert feasibility.startswith(f"{report['failing_cells']} of {report['entry_cells']}")
         panel.get_by_role("table", name="Worst failing cells").wait_for()
         assert page.locator("path.leaflet-interactive[stroke='#ff2fb3']").count() > 0
     legend = page.get_by_test_id("results-legend")
