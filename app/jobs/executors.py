@@ -7,16 +7,25 @@ drains them with :meth:`events`. A worker that dies makes its future raise
 (``BrokenProcessPool`` here, ``KilledWorker`` or a lost-worker error from Dask): the
 dispatcher re-queues the job.
 
+A Dask scheduler can go away too. The client then cancels every future it holds (the
+dispatcher re-queues those jobs, one attempt each) and reconnects for ``timeout`` seconds,
+after which it closes. While it is not connected :meth:`DaskExecutor.capacity` is 0, so no job
+is claimed that could not run; a closed client is replaced by a new one, and a scheduler that
+is new (restarted) is subscribed to the progress topic again, since it knows nothing of the
+old subscription.
+
 The embedded pool starts its processes with ``spawn``: the level-set solver's OpenMP layer
 is not safe to use after ``fork``.
 """
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import os
 import queue
 import socket
+import time
 from collections.abc import Mapping
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -27,6 +36,8 @@ from app.jobs.task import run_solve
 __all__ = ["DaskExecutor", "EmbeddedExecutor", "Executor", "make_executor"]
 
 PROGRESS_TOPIC = "driftnav-progress"
+
+log = logging.getLogger(__name__)
 
 Event = tuple[str, int, Any]
 
@@ -151,19 +162,65 @@ class DaskExecutor:
 
     name = "dask"
 
-    def __init__(self, address: str, *, timeout: float = 30.0) -> None:
+    def __init__(
+        self, address: str, *, timeout: float = 30.0, probe_s: float = 5.0, retry_s: float = 5.0
+    ) -> None:
+        self.address = address
+        self.timeout = timeout  # to connect, and how long a lost connection is retried
+        self.probe_s = probe_s  # longest wait for the scheduler in one dispatcher round
+        self.retry_s = retry_s  # between attempts to replace a closed client
+        self._events: queue.SimpleQueue[Event] = queue.SimpleQueue()
+        self._retry_at = 0.0
+        self._scheduler_id: str | None = None
+        self._connect(timeout)
+
+    def _connect(self, timeout: float) -> None:
         from distributed import Client
 
-        self._events: queue.SimpleQueue[Event] = queue.SimpleQueue()
-        self.client = Client(address, timeout=timeout, set_as_default=False)
+        self.client = Client(self.address, timeout=timeout, set_as_default=False)
         self.client.subscribe_topic(PROGRESS_TOPIC, self._on_event)
+        self._scheduler_id = None  # capacity() reads it from the scheduler
 
     def _on_event(self, event: tuple[float, list[Any]]) -> None:
         _, (kind, job_id, value) = event
         self._events.put((kind, job_id, value))
 
+    def _usable_client(self) -> Any:
+        """The client if it is connected; a new one if the old one gave up reconnecting
+        (tried every ``retry_s``); else None."""
+        if self.client.status == "running":
+            return self.client
+        if self.client.status not in ("closing", "closed") or time.monotonic() < self._retry_at:
+            return None  # still reconnecting on its own, or tried a moment ago
+        self._retry_at = time.monotonic() + self.retry_s
+        try:
+            self.client.close()
+            self._connect(self.probe_s)
+        except Exception as exc:
+            log.warning("Dask scheduler %s unreachable: %s", self.address, exc)
+            return None
+        log.warning("reconnected to the Dask scheduler %s with a new client", self.address)
+        return self.client
+
     def capacity(self) -> int:
-        return max(1, sum(self.client.nthreads().values()))
+        """The cluster's threads (at least 1, so that an adaptive cluster sees work); 0 while
+        the scheduler is unreachable."""
+        client = self._usable_client()
+        if client is None:
+            return 0
+        try:
+            info = client.sync(
+                client.scheduler.identity, n_workers=0, callback_timeout=self.probe_s
+            )
+        except Exception as exc:  # lost just now: the client notices and reconnects
+            log.warning("Dask scheduler %s did not answer: %s", self.address, exc)
+            return 0
+        if info["id"] != self._scheduler_id:
+            if self._scheduler_id is not None:
+                log.warning("Dask scheduler %s was restarted; resubscribing", self.address)
+                client.subscribe_topic(PROGRESS_TOPIC, self._on_event)
+            self._scheduler_id = info["id"]
+        return max(1, int(info["total_threads"]))
 
     def submit(
         self, job_id: int, attempt: int, spec: Mapping[str, Any], flow_files: Mapping[str, bytes]
