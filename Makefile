@@ -46,11 +46,13 @@ lint: install
 	$(BIN)/ruff check app tests bench
 	$(BIN)/ruff format --check app tests bench
 
-# The tests use a real PostgreSQL and Dask (.ci/services) and Debian's chromium for the browser
-# tests (tests/ui). The services are stopped again whatever happens; the target's status is
-# that of the tests (or 1 if only stopping the services failed).
+# The tests use a real PostgreSQL and Dask (.ci/services), Debian's chromium for the browser
+# tests (tests/ui) and Debian's nginx for the scale-out test (tests/deploy). The services are
+# stopped again whatever happens; the target's status is that of the tests (or 1 if only
+# stopping the services failed).
 test: lint
 	.ci/ensure-chromium
+	.ci/ensure-nginx
 	$(if $(FRONTEND_BUILD),npm test --prefix $(FRONTEND))
 	@trap 'status=$$?; .ci/services down || [ $$status -ne 0 ] || status=1; exit $$status' EXIT; \
 	trap 'exit 130' INT TERM; \

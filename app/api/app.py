@@ -12,7 +12,7 @@ from fastapi.routing import APIRoute
 
 from app.api import errors, frontend
 from app.api.limits import BodySizeLimit
-from app.api.live import Broker
+from app.api.live import Broker, PgRelay
 from app.api.routes import (
     config,
     drifters,
@@ -24,7 +24,7 @@ from app.api.routes import (
     telemetry,
     tokens,
 )
-from app.db import make_engine, make_sessionmaker, upgrade
+from app.db import exclusive, make_engine, make_sessionmaker, upgrade
 from app.jobs.deriver import EventDeriver
 from app.jobs.dispatcher import Dispatcher
 from app.jobs.executors import make_executor
@@ -58,8 +58,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         engine = make_engine(settings.url)
         sessions = make_sessionmaker(engine)
         store = BlobStore(settings.data_dir / "blobs")
-        if settings.seed_demo:
-            with sessions.begin() as session:
+        if settings.seed_demo:  # once, however many processes start together
+            with exclusive(settings.url, "seed-demo"), sessions.begin() as session:
                 if seed_demo(
                     session, max_cells=settings.max_cells,
                     max_attempts=settings.job_max_attempts, store=store,
@@ -74,6 +74,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         broker = Broker()
         broker.bind(asyncio.get_running_loop())
+        relay = None
+        if engine.dialect.name == "postgresql":  # several API processes may share it
+            relay = PgRelay(settings.url, broker.deliver)
+            relay.start()
+            broker.relay_through(relay)
         deriver = EventDeriver(
             sessions, store, interval_s=settings.derive_interval_s,
             stale_after_s=settings.stale_after_s, publish=broker.publish,
@@ -96,6 +101,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             ingest.stop()
             deriver.stop()
             dispatcher.stop()
+            if relay is not None:
+                relay.stop()
             engine.dispose()
 
     app = FastAPI(
