@@ -9,14 +9,26 @@ from fastapi import FastAPI, Request, status
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.exc import IntegrityError, InterfaceError, OperationalError
 
 from app.core.errors import CoreError
 from app.services.errors import Busy, Conflict, Forbidden, NotFound
-from app.store import CorruptBlob
+from app.store import CorruptBlob, StorageFull
 from app.telemetry import MalformedTelemetry
 
 __all__ = ["Conflict", "NotFound", "install"]
+
+RETRY_AFTER_S = "5"
+DATABASE_UNAVAILABLE = "the database is unavailable (down, restarting or unreachable); retry later"
+DATABASE_FULL = "the database's disk is full: free disk space there, then retry"
+
+
+def _disk_full(error: OperationalError) -> bool:
+    """SQLite's SQLITE_FULL, PostgreSQL's disk_full (SQLSTATE 53100)."""
+    orig = error.orig
+    return getattr(orig, "sqlite_errorname", None) == "SQLITE_FULL" or (
+        getattr(orig, "sqlstate", None) == "53100"
+    )
 
 
 def _finite(value: Any) -> Any:
@@ -53,6 +65,27 @@ def install(app: FastAPI) -> None:
         )
 
     app.add_exception_handler(Busy, busy)
+
+    async def storage_full(request: Request, exc: Exception) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_507_INSUFFICIENT_STORAGE)
+
+    app.add_exception_handler(StorageFull, storage_full)
+
+    async def database_down(request: Request, exc: OperationalError) -> JSONResponse:
+        """The database server is down, refused the connection or dropped it mid-transaction
+        (or SQLite stayed locked): a 503 with ``Retry-After``, not a 500; its disk full: 507."""
+        if isinstance(exc, OperationalError) and _disk_full(exc):
+            return JSONResponse(
+                {"detail": DATABASE_FULL}, status_code=status.HTTP_507_INSUFFICIENT_STORAGE
+            )
+        return JSONResponse(
+            {"detail": DATABASE_UNAVAILABLE},
+            status_code=status.HTTP_503_SERVICE_UNAVAILABLE,
+            headers={"Retry-After": RETRY_AFTER_S},
+        )
+
+    app.add_exception_handler(OperationalError, database_down)
+    app.add_exception_handler(InterfaceError, database_down)
 
     async def invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
         """One sentence per problem, naming the field; the structured list stays in ``errors``."""

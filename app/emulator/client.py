@@ -215,8 +215,10 @@ class Device:
     ``policies`` maps window name → the decoded policy in force for it, in manifest order.
     Counters: ``recorded`` fixes taken; ``sent`` lines transmitted, resends included;
     ``accepted``/``duplicate``/``rejected`` per the server's replies (a fix is acknowledged
-    once, as accepted or, if a reply was lost, duplicate); ``posts`` and ``failed_posts``;
+    once, as accepted or, if a reply was lost, duplicate); ``posts`` and ``failed_posts``,
+    ``unavailable`` of those answered 503 (the database down; resent after ``Retry-After``);
     ``downloads`` (200) and ``not_modified`` (304) policy fetches; ``sync_failures``.
+    ``delivered``, when a list, receives every acknowledged line (for audits and tests).
     """
 
     id: int
@@ -233,10 +235,12 @@ class Device:
     rejected: int = 0
     posts: int = 0
     failed_posts: int = 0
+    unavailable: int = 0
     downloads: int = 0
     not_modified: int = 0
     sync_failures: int = 0
     rejections: list[str] = field(default_factory=list)
+    delivered: list[str] | None = None
 
     @property
     def policy_list(self) -> list[OnboardPolicy]:
@@ -306,6 +310,8 @@ class Device:
         self.rejected += len(reply.rejected)
         for index, reason in sorted(reply.rejected.items())[: 5 - len(self.rejections)]:
             self.rejections.append(f"{lines[index]}: {reason}")
+        if self.delivered is not None:
+            self.delivered += [line for k, line in enumerate(lines) if k not in reply.rejected]
         del self.outbox[: len(lines)]
 
 

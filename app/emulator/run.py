@@ -109,6 +109,9 @@ class EmulatorOptions:
         Wall seconds setup requests wait through an unavailable server.
     flush_timeout : float
         Wall seconds the outboxes are given to drain after the run.
+    keep_lines : bool
+        Keep every acknowledged DN1 line in the report (``DrifterOutcome.delivered``), to
+        compare with what the server stored.
     """
 
     url: str
@@ -126,6 +129,7 @@ class EmulatorOptions:
     sync_interval: float = 1800.0
     patience: float = 60.0
     flush_timeout: float = 120.0
+    keep_lines: bool = False
 
     def __post_init__(self) -> None:
         for name in ("speedup", "fix_interval", "duration", "post_interval", "sync_interval",
@@ -172,8 +176,11 @@ class DrifterOutcome:
     unsent: int
     posts: int
     failed_posts: int
+    unavailable: int
     downloads: int
     not_modified: int
+    delivered: tuple[str, ...] = ()
+    """The acknowledged DN1 lines, in sending order (with ``keep_lines`` only)."""
 
     @property
     def acknowledged(self) -> int:
@@ -211,7 +218,7 @@ class EmulatorReport:
             }
         keys = ("recorded", "sent", "acknowledged", "accepted", "duplicate", "rejected", "unsent")
         fixes = {k: sum(getattr(d, k) for d in self.drifters) for k in keys}
-        links = ("posts", "failed_posts", "downloads", "not_modified")
+        links = ("posts", "failed_posts", "unavailable", "downloads", "not_modified")
         span = (self.end - self.start).total_seconds()
         return {
             "mission": self.mission,
@@ -243,7 +250,8 @@ class EmulatorReport:
             f"fixes: {f['recorded']} recorded, {f['sent']} sent, {f['acknowledged']} "
             f"acknowledged ({f['accepted']} accepted, {f['duplicate']} duplicate), "
             f"{f['rejected']} rejected, {f['unsent']} unsent",
-            f"posts: {s['posts']} ({s['failed_posts']} failed and retried); policy files: "
+            f"posts: {s['posts']} ({s['failed_posts']} failed and retried, "
+            f"{s['unavailable']} of them 503: database unavailable); policy files: "
             f"{s['downloads']} downloaded, {s['not_modified']} not modified (304)",
         ]
         lines += [f"rejected: {r}" for r in self.rejections]
@@ -300,7 +308,8 @@ async def emulate_async(
                 drifter_id, secret, reused = await operator.register(
                     name, api["mission"]["id"], choice
                 )
-            return Device(drifter_id, name, choice, secret, reused)
+            return Device(drifter_id, name, choice, secret, reused,
+                          delivered=[] if options.keep_lines else None)  # fmt: skip
 
         devices = list(await asyncio.gather(*(register(k, p) for k, p in enumerate(fleet.paths))))
         reused = [d.name for d in devices if d.reused]
@@ -334,7 +343,7 @@ async def emulate_async(
 
 def _outcome(device: Device, fleet: Fleet, k: int) -> DrifterOutcome:
     counts = ("recorded", "sent", "accepted", "duplicate", "rejected", "posts", "failed_posts",
-              "downloads", "not_modified")  # fmt: skip
+              "unavailable", "downloads", "not_modified")  # fmt: skip
     return DrifterOutcome(
         name=device.name,
         id=device.id,
@@ -343,6 +352,7 @@ def _outcome(device: Device, fleet: Fleet, k: int) -> DrifterOutcome:
         beached=bool(fleet.beached[k]),
         exited=bool(fleet.exited[k]),
         unsent=len(device.outbox),
+        delivered=tuple(device.delivered or ()),
         **{key: getattr(device, key) for key in counts},
     )
 
@@ -443,6 +453,8 @@ class _Run:
             delay = retry_delay(response, backoff)
             if delay is not None:
                 device.failed_posts += 1
+                if response is not None and response.status_code == 503:
+                    device.unavailable += 1
                 await asyncio.sleep(min(delay, max(0.0, self.flush_deadline - time.monotonic())))
                 continue
             if response.status_code != 200:

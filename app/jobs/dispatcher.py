@@ -20,6 +20,7 @@ import traceback
 import uuid
 from collections.abc import Callable
 from datetime import UTC, datetime, timedelta
+from pathlib import Path
 from typing import Any
 
 from sqlalchemy import select, update
@@ -28,7 +29,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.core.errors import CoreError
 from app.db.models import FlowFile, Job, Policy
 from app.jobs.executors import Executor
-from app.store import BlobStore
+from app.store import BlobStore, StorageFull, sha256_hex
 
 __all__ = ["Dispatcher", "json_safe"]
 
@@ -187,10 +188,7 @@ class Dispatcher:
             if job is None or job.status != "running" or job.attempts != attempt:
                 return
         # Files first, each written whole; the rows that point at them come after.
-        sha = self.store.put("policies", result["policy"])
-        self.store.put("contours", _json_bytes(result["contours"]), ".geojson", digest=sha)
-        for layer, png in result["previews"].items():
-            self.store.put("previews", png, f".{layer}.png", digest=sha)
+        sha = self._store_files(result)
         now = self.clock()
         with self.sessions.begin() as s:
             job = s.get(Job, job_id, with_for_update=True)
@@ -216,6 +214,28 @@ class Dispatcher:
             job.finished_at = now
             job.lease_expires_at = None
             job.timings = json_safe(result["timings"])
+
+    def _store_files(self, result: dict[str, Any]) -> str:
+        """Write a result's policy file, contours and previews; returns the policy's SHA-256.
+        On a full disk the files this call created are removed again (those that were there
+        before stay: a stored policy may share them) and StorageFull is raised."""
+        sha = sha256_hex(result["policy"])
+        files = [("policies", result["policy"], ""),
+                 ("contours", _json_bytes(result["contours"]), ".geojson")]  # fmt: skip
+        files += [("previews", png, f".{layer}.png") for layer, png in result["previews"].items()]
+        created: list[Path] = []
+        try:
+            for kind, data, suffix in files:
+                path = self.store.path(kind, sha, suffix)
+                existed = path.exists()
+                self.store.put(kind, data, suffix, digest=sha)
+                if not existed:
+                    created.append(path)
+        except StorageFull:
+            for path in created:
+                path.unlink(missing_ok=True)
+            raise
+        return sha
 
     def _renew_leases(self) -> None:
         if not self._running:

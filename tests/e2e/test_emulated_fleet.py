@@ -13,19 +13,15 @@ derives from it is too. The first tests check the emulator's own rules without a
 from __future__ import annotations
 
 import json
-import os
-import signal
-import socket
 import subprocess
 import sys
 import threading
 import time
 from datetime import UTC, datetime, timedelta
-from pathlib import Path
 
-import httpx
 import numpy as np
 import pytest
+from serverproc import Server
 
 from app.cli import main
 from app.core.grid import Grid
@@ -35,11 +31,6 @@ from app.core.spec import scenario_spec
 from app.emulator import EmulatorError, EmulatorOptions, emulate, latest_start
 from app.emulator.client import parse_reply
 from app.emulator.fleet import launch_line, mission_from_api, upstream_launch
-
-ROOT = Path(__file__).resolve().parents[2]
-API = "/api/v1"
-QUIET = {"DRIFTNAV_DATABASE_URL", "DRIFTNAV_DASK_SCHEDULER", "DRIFTNAV_PORT", "DRIFTNAV_HOST"}
-
 
 # -- the emulator's rules, no server ------------------------------------------------------
 
@@ -139,82 +130,12 @@ def test_the_simulators_step_pieces_move_and_look_up_as_documented():
 # -- against a real server ----------------------------------------------------------------
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Server:
-    """``driftnav serve --local-admin`` on SQLite in ``data_dir``, in its own process group
-    (so a kill takes its worker processes too)."""
-
-    def __init__(self, data_dir: Path) -> None:
-        self.data_dir, self.port = data_dir, _free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        self.proc: subprocess.Popen | None = None
-        self.log = data_dir.parent / "server.log"
-
-    def start(self) -> None:
-        env = {k: v for k, v in os.environ.items() if k not in QUIET}
-        env |= {"DRIFTNAV_DATA_DIR": str(self.data_dir), "DRIFTNAV_PORT": str(self.port),
-                "DRIFTNAV_DERIVE_INTERVAL_S": "0.5"}  # fmt: skip
-        with self.log.open("ab") as log:
-            self.proc = subprocess.Popen(
-                [sys.executable, "-m", "app.cli", "serve", "--local-admin"],
-                env=env, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-            )  # fmt: skip
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            assert self.proc.poll() is None, self.log.read_text()[-3000:]
-            try:
-                if httpx.get(f"{self.url}{API}/health", timeout=2).status_code == 200:
-                    return
-            except httpx.TransportError:
-                pass
-            time.sleep(0.2)
-        raise AssertionError("the server did not become healthy in 60 s")
-
-    @property
-    def token(self) -> str:
-        return (self.data_dir / "local-admin.token").read_text().strip()
-
-    def get(self, path: str, **params):
-        headers = {"Authorization": f"Bearer {self.token}"}
-        response = httpx.get(f"{self.url}{API}{path}", headers=headers, params=params, timeout=30)
-        response.raise_for_status()
-        return response.json()
-
-    def kill(self) -> None:
-        """SIGKILL, as a power cut would: requests in flight get no answer."""
-        if self.proc is not None and self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait()
-
-    def stop(self) -> None:
-        if self.proc is None or self.proc.poll() is not None:
-            return
-        os.killpg(self.proc.pid, signal.SIGTERM)
-        try:
-            self.proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            self.kill()
-
-
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
     server = Server(tmp_path_factory.mktemp("e2e") / "data")
     server.start()
     try:
-        deadline = time.monotonic() + 240  # a generous wait on a busy machine, not a limit
-        while time.monotonic() < deadline:
-            jobs = server.get("/jobs")
-            assert not any(j["status"] == "failed" for j in jobs), jobs
-            if len(jobs) == 6 and all(j["status"] == "successful" for j in jobs):
-                break
-            time.sleep(0.5)
-        else:
-            raise AssertionError(f"the demo was not solved: {[j['status'] for j in jobs]}")
+        server.wait_for_demo()
         yield server
     finally:
         server.stop()
