@@ -50,10 +50,41 @@ class Settings(BaseSettings):
     sim_max_duration_s: float = Field(
         4 * 3600.0, gt=0, description="Longest simulation from the planner, simulated s."
     )
+    rate_device_per_s: float = Field(
+        10.0, gt=0, description="Requests per second one drifter may make (per API process)."
+    )
+    rate_device_burst: int = Field(
+        100, ge=1, description="Requests a drifter may make at once before its rate applies."
+    )
+    rate_operator_per_s: float = Field(
+        100.0, gt=0, description="Requests per second one operator token may make (per process)."
+    )
+    rate_operator_burst: int = Field(
+        2000, ge=1, description="Requests an operator token may make at once (a dashboard load)."
+    )
+    rate_auth_failures_per_s: float = Field(
+        0.5, gt=0, description="Failed authentications per second one client address may make."
+    )
+    rate_auth_failures_burst: int = Field(
+        50, ge=1, description="Failed authentications from one address before it gets 429."
+    )
+    max_queued_jobs: int = Field(
+        200, ge=1, description="Most solve jobs accepted or running at once, all missions."
+    )
+    cors_origins: str = Field(
+        "",
+        description="Comma-separated origins (https://host:port) allowed to call the API from "
+        "a browser; empty: same origin only, no CORS headers.",
+    )
     migrations_dir: Path = MIGRATIONS_DIR
     frontend_dir: Path = Field(
         FRONTEND_DIR, description="The built browser app served at / (`make run` builds it)."
     )
+
+    @cached_property
+    def cors_origin_list(self) -> list[str]:
+        """``cors_origins`` as a list, without blanks or trailing slashes."""
+        return [o.strip().rstrip("/") for o in self.cors_origins.split(",") if o.strip()]
 
     @cached_property
     def url(self) -> str:

@@ -10,7 +10,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.routing import APIRoute
 
-from app.api import errors, frontend
+from app.api import errors, frontend, security
 from app.api.limits import BodySizeLimit
 from app.api.live import Broker, PgRelay
 from app.api.routes import (
@@ -119,11 +119,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     routers = (health, config, missions, solves, policies, planner, drifters, telemetry, tokens)
     for module in routers:
         app.include_router(module.router, prefix=API_PREFIX)
-    frontend.install(app, settings.frontend_dir, settings.tile_url)
+    frontend.install(app, settings.frontend_dir)
     app.add_middleware(
         BodySizeLimit,
         default=settings.max_body_bytes,
         uploads=settings.max_upload_bytes,
         upload_suffixes=UPLOAD_PATHS,
     )
+    security.install(app, settings, api_prefix=API_PREFIX)  # outermost: headers, CORS, limits
     return app

@@ -12,6 +12,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from app.api.ratelimit import RateLimits
 from app.db.models import ROLES, ApiToken, Drifter
 from app.services.tokens import check_signature, hash_token
 
@@ -23,6 +24,7 @@ __all__ = [
     "Reader",
     "Viewer",
     "authenticate_device",
+    "device_by_query_secret",
     "require",
 ]
 
@@ -45,32 +47,57 @@ never all hold connections while waiting for threads, nor threads wait for conne
 DB = Annotated[Session, Depends(get_session, scope="function", max_concurrency=SESSION_CONCURRENCY)]
 
 
+def _limits(request: Request) -> RateLimits:
+    return request.app.state.limits
+
+
+def _address(request: Request) -> str:
+    return request.client.host if request.client else "unknown"
+
+
+def _before_credentials(request: Request) -> None:
+    """429 while this client address has spent its failed-authentication allowance."""
+    _limits(request).before_credentials(_address(request))
+
+
+def _refused(request: Request, message: str) -> HTTPException:
+    """The 401 of a credential that did not authenticate, counted against its address."""
+    _limits(request).failed_credentials(_address(request))
+    return _unauthorized(message)
+
+
+def _operator(request: Request, session: Session, secret: str) -> ApiToken | None:
+    token = session.scalar(
+        select(ApiToken).where(
+            ApiToken.token_hash == hash_token(secret), ApiToken.revoked_at.is_(None)
+        )
+    )
+    if token is not None:
+        _limits(request).operator_request(token.id, token.name)
+    return token
+
+
+def _device(request: Request, drifter: Drifter) -> Drifter:
+    _limits(request).device_request(drifter.id, drifter.name)
+    return drifter
+
+
 def require(role: str):
-    """A dependency that admits tokens of ``role`` or a higher one."""
+    """A dependency that admits tokens of ``role`` or a higher one (within the token's
+    request rate, ``app.api.ratelimit``)."""
     needed = ROLES.index(role)
 
     def check(
+        request: Request,
         session: DB,
         credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
     ) -> ApiToken:
         if credentials is None:
-            raise HTTPException(
-                status.HTTP_401_UNAUTHORIZED,
-                "missing bearer token: send 'Authorization: Bearer <token>'",
-                headers={"WWW-Authenticate": "Bearer"},
-            )
-        token = session.scalar(
-            select(ApiToken).where(
-                ApiToken.token_hash == hash_token(credentials.credentials),
-                ApiToken.revoked_at.is_(None),
-            )
-        )
+            raise _unauthorized("missing bearer token: send 'Authorization: Bearer <token>'")
+        _before_credentials(request)
+        token = _operator(request, session, credentials.credentials)
         if token is None:
-            raise HTTPException(
-                status.HTTP_401_UNAUTHORIZED,
-                "unknown or revoked token",
-                headers={"WWW-Authenticate": "Bearer"},
-            )
+            raise _refused(request, "unknown or revoked token")
         if ROLES.index(token.role) < needed:
             raise HTTPException(
                 status.HTTP_403_FORBIDDEN,
@@ -103,12 +130,26 @@ async def raw_body(request: Request) -> bytes:
 RawBody = Annotated[bytes, Depends(raw_body)]
 
 
+def device_by_query_secret(session: Session, request: Request, secret: str) -> Drifter:
+    """The drifter whose secret is ``secret`` (the OsmAnd protocol's device id), rate-limited
+    like any device credential."""
+    _before_credentials(request)
+    drifter = device_by_secret(session, secret)
+    if drifter is None:
+        raise _refused(
+            request, "unknown device id: set the client's device identifier to the drifter's secret"
+        )
+    return _device(request, drifter)
+
+
 def authenticate_device(session: Session, request: Request, body: bytes) -> Drifter:
     """The drifter sending ``request``: by its bearer device secret, or by an HMAC signature
     (``X-Driftnav-Drifter`` name, ``X-Driftnav-Timestamp``, ``X-Driftnav-Signature``) of the
-    timestamp, method, path with query, and body (``docs/telemetry-protocol.md``)."""
+    timestamp, method, path with query, and body (``docs/telemetry-protocol.md``); within
+    the drifter's request rate."""
     headers = request.headers
     if "x-driftnav-signature" in headers:
+        _before_credentials(request)
         name = headers.get("x-driftnav-drifter", "")
         # Names are printable (NUL, which PostgreSQL text cannot hold, never reaches a query).
         drifter = (
@@ -117,7 +158,7 @@ def authenticate_device(session: Session, request: Request, body: bytes) -> Drif
             else None
         )
         if drifter is None or drifter.token_hash is None:
-            raise _unauthorized("unknown drifter in X-Driftnav-Drifter, or it has no secret")
+            raise _refused(request, "unknown drifter in X-Driftnav-Drifter, or it has no secret")
         query = request.url.query
         problem = check_signature(
             drifter.token_hash, headers.get("x-driftnav-timestamp", ""),
@@ -125,15 +166,16 @@ def authenticate_device(session: Session, request: Request, body: bytes) -> Drif
             request.url.path + (f"?{query}" if query else ""), body, datetime.now(UTC),
         )  # fmt: skip
         if problem:
-            raise _unauthorized(problem)
-        return drifter
+            raise _refused(request, problem)
+        return _device(request, drifter)
     scheme, _, secret = headers.get("authorization", "").partition(" ")
     if scheme.lower() != "bearer" or not secret:
         raise _unauthorized("send the drifter's secret as 'Authorization: Bearer <secret>'")
+    _before_credentials(request)
     drifter = device_by_secret(session, secret.strip())
     if drifter is None:
-        raise _unauthorized("unknown or replaced drifter secret")
-    return drifter
+        raise _refused(request, "unknown or replaced drifter secret")
+    return _device(request, drifter)
 
 
 @dataclass(frozen=True)
@@ -148,22 +190,20 @@ class Principal:
 
 
 def reader(
-    session: DB, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+    request: Request,
+    session: DB,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> Principal:
     if credentials is None:
         raise _unauthorized("missing bearer token: send 'Authorization: Bearer <token>'")
-    token = session.scalar(
-        select(ApiToken).where(
-            ApiToken.token_hash == hash_token(credentials.credentials),
-            ApiToken.revoked_at.is_(None),
-        )
-    )
+    _before_credentials(request)
+    token = _operator(request, session, credentials.credentials)
     if token is not None:
         return Principal(operator=token)
     drifter = device_by_secret(session, credentials.credentials)
     if drifter is None:
-        raise _unauthorized("unknown or revoked token")
-    return Principal(drifter=drifter)
+        raise _refused(request, "unknown or revoked token")
+    return Principal(drifter=_device(request, drifter))
 
 
 Reader = Annotated[Principal, Depends(reader)]

@@ -6,7 +6,8 @@ at the top of the directory (``favicon.ico``) are served as they are. Unknown ``
 keep the API's JSON 404. No route is added to the API's route table: this is the router's
 fallback, reached only when no API route matched the path (a wrong method on an API path
 stays a 405). Every page carries a content security policy that admits only this origin,
-``data:``/``blob:`` images and the configured tile server.
+``data:``/``blob:`` images and the configured tile server; ``app.api.security`` adds it, with
+the other security headers, to every response.
 """
 
 from __future__ import annotations
@@ -62,15 +63,6 @@ def content_security_policy(tile_url: str) -> str:
     )
 
 
-def security_headers(tile_url: str) -> dict[str, str]:
-    return {
-        "Content-Security-Policy": content_security_policy(tile_url),
-        "X-Content-Type-Options": "nosniff",
-        "Referrer-Policy": "no-referrer",
-        "X-Frame-Options": "DENY",
-    }
-
-
 NOT_BUILT = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>driftnav: frontend not built</title></head>
 <body style="font-family: sans-serif; max-width: 40em; margin: 3em auto">
@@ -88,10 +80,9 @@ NOT_BUILT = """<!doctype html>
 class FrontendFallback:
     """The router's default handler: the frontend for paths no API route matched."""
 
-    def __init__(self, directory: Path, tile_url: str, api_prefix: str = "/api") -> None:
+    def __init__(self, directory: Path, api_prefix: str = "/api") -> None:
         self.directory = Path(directory)
         self.api_prefix = api_prefix.rstrip("/")
-        self.headers = security_headers(tile_url)
 
     def _file(self, relative: str) -> Path | None:
         """The regular file at ``relative`` inside the directory, never one outside it."""
@@ -114,19 +105,15 @@ class FrontendFallback:
             asset = self._file(relative)
             if asset is None:  # a missing script must not be answered with HTML
                 raise HTTPException(404)
-            return FileResponse(asset, headers={**self.headers, "Cache-Control": ASSET_CACHE})
+            return FileResponse(asset, headers={"Cache-Control": ASSET_CACHE})
         found = self._file(relative) if relative and "/" not in relative else None
         if found is not None and found.name != "index.html":
-            return FileResponse(found, headers={**self.headers, "Cache-Control": INDEX_CACHE})
+            return FileResponse(found, headers={"Cache-Control": INDEX_CACHE})
         index = self._file("index.html")
         if index is None:
             page = NOT_BUILT.format(directory=html.escape(str(self.directory)))
-            return HTMLResponse(
-                page, status_code=503, headers={**self.headers, "Cache-Control": "no-store"}
-            )
-        return FileResponse(
-            index, media_type="text/html", headers={**self.headers, "Cache-Control": INDEX_CACHE}
-        )
+            return HTMLResponse(page, status_code=503, headers={"Cache-Control": "no-store"})
+        return FileResponse(index, media_type="text/html", headers={"Cache-Control": INDEX_CACHE})
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":  # a websocket nobody routes
@@ -137,6 +124,6 @@ class FrontendFallback:
         await response(scope, receive, send)
 
 
-def install(app, directory: Path, tile_url: str) -> None:
+def install(app, directory: Path) -> None:
     """Make the frontend the fallback of ``app``'s router (after every API route)."""
-    app.router.default = FrontendFallback(directory, tile_url)
+    app.router.default = FrontendFallback(directory)

@@ -35,6 +35,7 @@ __all__ = [
     "SolveRequest",
     "SolveResponse",
     "SyntheticFlow",
+    "TokenCreated",
     "TokenIn",
     "TokenOut",
     "Validity",
@@ -284,7 +285,12 @@ class TokenOut(_Out):
     role: str
     created_at: datetime
     revoked_at: datetime | None
-    token: str | None = Field(None, description="Shown once, when created.")
+
+
+class TokenCreated(TokenOut):
+    """A new token: the only answer that carries its secret."""
+
+    token: str = Field(description="The secret: shown once, only its SHA-256 is kept.")
 
 
 class ConfigOut(BaseModel):

@@ -5,17 +5,18 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.core.spec import inputs_hash
 from app.db.models import FlowFile, Job, Mission, PathChoice, Policy, TidalWindow, utcnow
-from app.services.errors import Conflict, NotFound
+from app.services.errors import Busy, Conflict, NotFound
 from app.services.missions import choice_spec, mission_spec, window_spec
 from app.store import BlobStore, CorruptBlob
 
 __all__ = [
     "built_from_current_inputs",
+    "check_queue",
     "current_inputs_hash",
     "enqueue_solves",
     "pick",
@@ -36,6 +37,20 @@ def pick(items: Sequence, names: Sequence[str] | None, what: str) -> list:
     return [by_name[n] for n in dict.fromkeys(names)]
 
 
+def check_queue(session: Session, adding: int, max_queued: int | None) -> None:
+    """Busy (429) when ``adding`` more jobs would put more than ``max_queued`` jobs in the
+    queue (accepted or running, all missions)."""
+    if max_queued is None or adding == 0:
+        return
+    queued = session.scalar(select(func.count()).select_from(Job).where(Job.status.in_(ACTIVE)))
+    if queued + adding > max_queued:
+        raise Busy(
+            f"the solve queue holds {queued} jobs (accepted or running) and takes at most "
+            f"{max_queued}; this request would add {adding}: nothing was queued, wait for "
+            "jobs to finish or cancel some"
+        )
+
+
 def enqueue_solves(
     session: Session,
     mission: Mission,
@@ -46,10 +61,12 @@ def enqueue_solves(
     max_attempts: int,
     max_cells: int,
     store: BlobStore,
+    max_queued: int | None = None,
 ) -> list[Job]:
     """Jobs for every (window, choice): an active job with the same inputs is returned as is;
     a stored policy with the same inputs (and its file present) gives a ``reused`` job that
-    is already successful; otherwise a new ``accepted`` job. The caller commits."""
+    is already successful; otherwise a new ``accepted`` job. All or nothing: Busy when the
+    new accepted jobs would exceed ``max_queued`` (``check_queue``). The caller commits."""
     mission_part = mission_spec(mission)
     flow_files = {
         f.id: f for f in session.scalars(select(FlowFile).where(FlowFile.mission_id == mission.id))
@@ -85,8 +102,10 @@ def enqueue_solves(
                 job.status, job.progress, job.reused = "successful", 100, True
                 job.policy_id, job.finished_at = stored.id, job.created_at
                 job.timings = stored.timings
-            session.add(job)
             jobs.append(job)
+    new = [job for job in jobs if job.id is None]
+    check_queue(session, sum(job.status != "successful" for job in new), max_queued)
+    session.add_all(new)
     session.flush()
     return jobs
 
@@ -111,7 +130,7 @@ def built_from_current_inputs(
     return policy.inputs_hash == current_inputs_hash(session, window, choice, policy.method)
 
 
-def retry_job(session: Session, job: Job) -> Job:
+def retry_job(session: Session, job: Job, *, max_queued: int | None = None) -> Job:
     """Queue a failed or dismissed job again with a fresh attempt budget. Refused when the
     mission, window or path choice changed since it was enqueued (its result would then be
     the newest policy of that window, for inputs no longer current) or when another job is
@@ -128,6 +147,7 @@ def retry_job(session: Session, job: Job) -> Job:
     active = _active_job(session, job.inputs_hash, job.window_id, job.path_choice_id)
     if active is not None:
         raise Conflict(f"job {active.id} is solving the same inputs already")
+    check_queue(session, 1, max_queued)
     job.status, job.attempts, job.progress = "accepted", 0, 0
     job.error = job.finished_at = job.started_at = job.worker = None
     return job

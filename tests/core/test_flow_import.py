@@ -462,8 +462,12 @@ def test_oversized_netcdf_file_and_decoded_arrays(tmp_path):
     packed = tmp_path / "bomb.nc"
     bomb.to_netcdf(packed, engine="h5netcdf", encoding={k: {"zlib": True} for k in ("u", "v")})
     assert packed.stat().st_size < 1_000_000
-    with pytest.raises(errors.FlowFileTooLarge, match="decode to 16,000,000 bytes"):
+    # Refused from the declared shapes, before anything is decompressed.
+    with pytest.raises(errors.FlowFileTooLarge, match=r"'u' .* decompresses to 8,000,000 bytes"):
         read_netcdf_flow(packed, GRID, WATER, max_bytes=1_000_000)
+    # Each variable fits but the chosen u and v together do not: refused before reading them.
+    with pytest.raises(errors.FlowFileTooLarge, match="decode to 16,000,000 bytes"):
+        read_netcdf_flow(packed, GRID, WATER, max_bytes=10_000_000)
 
 
 # ---------------------------------------------------------------- regrid checks

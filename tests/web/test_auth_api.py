@@ -99,7 +99,10 @@ def test_the_route_table_is_complete(service):
     assert sum(m in MUTATING for m, _, _ in routes) >= 18
 
 
-def test_every_route_refuses_missing_bad_and_revoked_tokens(service):
+def test_every_route_refuses_missing_bad_and_revoked_tokens(service_factory):
+    # Each route's own 401, not the 429 of too many failures from one address
+    # (tests/web/test_security.py shows that limit).
+    service = service_factory(rate_auth_failures_burst=10_000)
     revoked = revoked_token(service)
     bad = {
         "no header": None,
@@ -220,7 +223,7 @@ def test_created_token_is_shown_once_and_stored_hashed(service):
     assert r.status_code == 200
     listed = r.json()
     assert [t["name"] for t in listed] == ["viewer", "planner", "admin", "field laptop"]
-    assert all(t["token"] is None for t in listed)
+    assert not any("token" in t for t in listed)
     for value in [secret, *service.tokens.values()]:
         assert value not in r.text
     # The database holds the SHA-256 of the secret, and the secret nowhere.

@@ -74,8 +74,10 @@ def test_api_paths_are_untouched(service_factory, dist):
     assert r.status_code == 405 and r.json() == {"detail": "Method Not Allowed"}
     assert client.get(f"{API}/health").json()["status"] == "ok"
     assert client.get(f"{API}/openapi.json").json()["info"]["title"] == "driftnav"
-    # The API's answers carry no page CSP (the docs page loads its own scripts).
-    assert "Content-Security-Policy" not in client.get(f"{API}/health").headers
+    # The API's answers carry the API's CSP, not the page's (app.api.security).
+    assert client.get(f"{API}/health").headers["Content-Security-Policy"] == (
+        "default-src 'none'; frame-ancestors 'none'"
+    )
     # Writes to frontend paths are refused.
     r = client.post("/planner", json={})
     assert r.status_code == 405 and r.headers["Allow"] == "GET, HEAD"

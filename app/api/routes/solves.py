@@ -64,7 +64,7 @@ def enqueue_mission_solves(
     jobs = enqueue_solves(
         session, mission, windows, choices, method=body.method,
         max_attempts=settings.job_max_attempts, max_cells=settings.max_cells,
-        store=request.app.state.store,
+        store=request.app.state.store, max_queued=settings.max_queued_jobs,
     )  # fmt: skip
     session.commit()
     request.app.state.dispatcher.wake()
@@ -110,7 +110,9 @@ def cancel_job(request: Request, job_id: int, session: DB, _: Planner) -> JobOut
 def retry_job(request: Request, job_id: int, session: DB, _: Planner) -> JobOut:
     """Queue a failed or dismissed job again with a fresh attempt budget, if its inputs are
     still current."""
-    job = requeue(session, _job(session, job_id))
+    job = requeue(
+        session, _job(session, job_id), max_queued=request.app.state.settings.max_queued_jobs
+    )
     session.commit()
     request.app.state.dispatcher.wake()
     return job_out(session, job)

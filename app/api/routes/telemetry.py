@@ -11,7 +11,7 @@ import json
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, HTTPException, Query, Request, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.responses import JSONResponse, PlainTextResponse, StreamingResponse
 from sqlalchemy import select
 from sqlalchemy.exc import DBAPIError
@@ -24,7 +24,7 @@ from app.api.deps import (
     Reader,
     Viewer,
     authenticate_device,
-    device_by_secret,
+    device_by_query_secret,
 )
 from app.core.track import (
     drift_velocities,
@@ -139,12 +139,7 @@ def _osmand(request: Request, session: Session, body: bytes) -> Response:
             if device_id != drifter.name:
                 raise Forbidden(f"device id {device_id!r} is not this drifter ({drifter.name!r})")
         else:
-            drifter = device_by_secret(session, device_id)
-            if drifter is None:
-                raise HTTPException(
-                    status.HTTP_401_UNAUTHORIZED,
-                    "unknown device id: set the client's device identifier to the drifter's secret",
-                )
+            drifter = device_by_query_secret(session, request, device_id)
         reply = _ingest(request, session, drifter, items, "osmand")
     except DBAPIError as error:
         return _unavailable(error)

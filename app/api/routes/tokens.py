@@ -6,7 +6,7 @@ from fastapi import APIRouter, Response, status
 from sqlalchemy import select
 
 from app.api.deps import DB, Admin
-from app.api.schemas import TokenIn, TokenOut
+from app.api.schemas import TokenCreated, TokenIn, TokenOut
 from app.db.models import ApiToken, utcnow
 from app.services.errors import NotFound
 from app.services.tokens import create_token
@@ -19,11 +19,13 @@ def list_tokens(session: DB, _: Admin) -> list[ApiToken]:
     return session.scalars(select(ApiToken).order_by(ApiToken.id)).all()
 
 
-@router.post("", response_model=TokenOut, status_code=status.HTTP_201_CREATED)
-def create_api_token(body: TokenIn, session: DB, _: Admin) -> TokenOut:
+@router.post("", response_model=TokenCreated, status_code=status.HTTP_201_CREATED)
+def create_api_token(body: TokenIn, session: DB, _: Admin) -> TokenCreated:
     row, secret = create_token(session, body.name, body.role)
     session.commit()
-    return TokenOut.model_validate(row).model_copy(update={"token": secret})
+    return TokenCreated.model_validate(
+        {**TokenOut.model_validate(row).model_dump(), "token": secret}
+    )
 
 
 @router.delete("/{token_id}", status_code=status.HTTP_204_NO_CONTENT)

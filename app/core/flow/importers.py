@@ -173,7 +173,7 @@ def read_netcdf_flow(
     """
     path = Path(path)
     size = _file_size(path, max_bytes)
-    with _open_netcdf(path, size) as ds:
+    with _open_netcdf(path, size, max_bytes) as ds:
         u_da, v_da = _velocity_variables(ds, variables)
         u_da = _select_time(u_da, time, time_index)
         v_da = _select_time(v_da, time, time_index)
@@ -288,7 +288,44 @@ def _csv_number(path: Path, line: int, name: str, cell: str) -> float:
     return value
 
 
-def _open_netcdf(path: Path, size: int) -> xr.Dataset:
+def _check_declared_sizes(path: Path, max_bytes: int) -> None:
+    """Refuse an HDF5 (NetCDF4) file whose variables would decompress to more than
+    ``max_bytes`` before anything is decompressed: xarray reads every dimension coordinate
+    when it opens a file, so a few kilobytes of zlib-compressed (or never written, fill-value)
+    chunks could otherwise become gigabytes. Each variable must fit the limit, and the 1-D
+    ones (those xarray loads at once) together too. Classic NetCDF has no compression: its
+    data cannot outgrow the file, whose size is checked already."""
+    import h5py
+
+    sizes: dict[str, tuple[int, tuple[int, ...], str]] = {}
+
+    def visit(name: str, item: object) -> None:
+        if isinstance(item, h5py.Dataset):
+            sizes[name] = (int(item.size) * item.dtype.itemsize, item.shape, str(item.dtype))
+
+    try:
+        with h5py.File(path, "r") as f:
+            f.visititems(visit)
+    except Exception as exc:  # h5py raises many types for corrupt files
+        raise UnreadableFlowFile(
+            f"{path.name!r} cannot be read as NetCDF ({type(exc).__name__}: {str(exc)[:200]})"
+        ) from None
+    for name, (decoded, shape, dtype) in sizes.items():
+        if decoded > max_bytes:
+            raise FlowFileTooLarge(
+                f"{path.name!r}: variable {name!r} ({dtype}, shape {shape}) decompresses to "
+                f"{decoded:,} bytes, more than the limit of {max_bytes:,}; crop the file to "
+                "the mission area"
+            )
+    axes = sum(decoded for decoded, shape, _ in sizes.values() if len(shape) <= 1)
+    if axes > max_bytes:
+        raise FlowFileTooLarge(
+            f"{path.name!r}: its 1-D variables decompress to {axes:,} bytes together, more "
+            f"than the limit of {max_bytes:,}"
+        )
+
+
+def _open_netcdf(path: Path, size: int, max_bytes: int = DEFAULT_MAX_BYTES) -> xr.Dataset:
     # xarray (and pandas under it) is imported here, not at module level, so that importing
     # app.core stays light and cannot pull in optional parallel backends it would probe.
     import xarray as xr
@@ -296,6 +333,7 @@ def _open_netcdf(path: Path, size: int) -> xr.Dataset:
     with path.open("rb") as f:
         head = f.read(8)
     if head.startswith(_HDF5_SIGNATURE):
+        _check_declared_sizes(path, max_bytes)
         engine = "h5netcdf"
     elif head.startswith(_NETCDF3_SIGNATURE):
         engine = "scipy"
