@@ -58,6 +58,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         engine = make_engine(settings.url)
         sessions = make_sessionmaker(engine)
         store = BlobStore(settings.data_dir / "blobs")
+        store.sweep_temporary()  # what a killed process left half-written
         if settings.seed_demo:  # once, however many processes start together
             with exclusive(settings.url, "seed-demo"), sessions.begin() as session:
                 if seed_demo(
@@ -91,7 +92,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.sessions = sessions
         app.state.store = store
         app.state.dispatcher = dispatcher
-        app.state.verified = set()
         dispatcher.start()
         deriver.start()
         ingest.start()

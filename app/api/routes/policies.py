@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Annotated
 
 from fastapi import APIRouter, Header, Request, Response, status
@@ -18,6 +19,8 @@ from app.services.missions import get_policy as policy_row  # get_policy is the 
 from app.store import CorruptBlob, sha256_hex
 
 router = APIRouter(tags=["policies"])
+
+log = logging.getLogger(__name__)
 
 POLICY_MEDIA_TYPE = "application/vnd.driftnav.policy"
 CACHE = "private, max-age=0, must-revalidate"
@@ -102,10 +105,14 @@ def download_policy(
     path = request.app.state.store.path("policies", policy.sha256)
     if not path.is_file():
         raise NotFound(f"policy {policy_id}'s file is missing from the data directory")
-    if policy.id not in request.app.state.verified:  # checked once per process
-        if sha256_hex(path.read_bytes()) != policy.sha256:
-            raise CorruptBlob(f"policy {policy_id}'s file does not match its SHA-256")
-        request.app.state.verified.add(policy.id)
+    # Checked on every download, ranges too (a 50 kB file hashes in a tenth of a
+    # millisecond): a file damaged on disk after an earlier download is not served either.
+    if sha256_hex(path.read_bytes()) != policy.sha256:
+        log.error("policy %s: %s does not match its SHA-256", policy_id, path)
+        raise CorruptBlob(
+            f"policy {policy_id}'s file policies/{policy.sha256} does not match its SHA-256 "
+            "(damaged in the data directory); solve its window again to rebuild it"
+        )
     return FileResponse(
         path,
         media_type=POLICY_MEDIA_TYPE,
