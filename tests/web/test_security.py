@@ -27,7 +27,7 @@ from test_telemetry_api import API, as_lines, device, seconds_ago, solve, track
 from webtools import channel_spec, create_channel_mission, mission_body
 
 from app.api.security import redact_target
-from app.db.models import Job, PathChoice, Policy, TidalWindow, utcnow
+from app.db.models import Job, PathChoice, TidalWindow, utcnow
 
 ROOT = Path(__file__).resolve().parents[2]
 HEADERS = {
@@ -262,10 +262,24 @@ def test_security_headers_on_every_kind_of_api_response(service_factory):
         assert r.headers["Cache-Control"] == "no-store", case
     docs = client.get(f"{API}/docs")
     assert_security_headers(docs, csp="frame-ancestors 'none'")  # Swagger UI's CDN scripts
-    # The policy file keeps its own revalidation policy (ETag, 304, Range).
     solve(service, mission["id"])
     (policy,) = service.as_("viewer").get(f"{API}/missions/{mission['id']}/policies").json()
     url = f"{API}/policies/{policy['id']}/file"
+    # A 500 (the stored file no longer matches its hash) carries them too.
+    path = service.client.app.state.store.path("policies", policy["sha256"])
+    original = path.read_bytes()
+    mode = path.stat().st_mode
+    try:
+        path.chmod(0o644)
+        path.write_bytes(original[:-1] + bytes([original[-1] ^ 1]))
+        broken = client.get(url, headers=planner)
+        assert broken.status_code == 500, broken.text
+        assert_security_headers(broken)
+        assert broken.headers["Cache-Control"] == "no-store"
+    finally:
+        path.write_bytes(original)
+        path.chmod(mode)
+    # The policy file keeps its own revalidation policy (ETag, 304, Range).
     full = client.get(url, headers=planner)
     assert full.status_code == 200 and full.headers["ETag"] == f'"{policy["sha256"]}"'
     cached = client.get(url, headers={**planner, "If-None-Match": full.headers["ETag"]})
@@ -275,21 +289,6 @@ def test_security_headers_on_every_kind_of_api_response(service_factory):
     for r in (full, cached, part):
         assert_security_headers(r)
         assert r.headers["Cache-Control"] == "private, max-age=0, must-revalidate"
-    # A 500 (a stored file that no longer matches its hash) carries them too.
-    with service.client.app.state.sessions() as s:
-        other = s.scalar(select(Policy).where(Policy.id == policy["id"]))
-        store = service.client.app.state.store
-        path = store.path("policies", other.sha256)
-    service.client.app.state.verified.discard(policy["id"])
-    original = path.read_bytes()
-    try:
-        path.chmod(0o644)
-        path.write_bytes(original[:-1] + bytes([original[-1] ^ 1]))
-        broken = client.get(url, headers=planner)
-        assert broken.status_code == 500, broken.text
-        assert_security_headers(broken)
-    finally:
-        path.write_bytes(original)
 
 
 # -- API2/API8: no secrets in logs ------------------------------------------------------
