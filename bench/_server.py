@@ -70,6 +70,11 @@ class Server:
                 "DRIFTNAV_HOST": "127.0.0.1",
                 "DRIFTNAV_PORT": str(self.port),
                 "DRIFTNAV_DATABASE_URL": self._database(),
+                # The download bench's 100 clients share one operator token where drifters
+                # would each have their own (and their own rate limit): lift the per-token
+                # limit so the figures are the server's throughput, not the limiter's.
+                "DRIFTNAV_RATE_OPERATOR_PER_S": "1000000",
+                "DRIFTNAV_RATE_OPERATOR_BURST": "1000000",
             }
             with self.log.open("wb") as log:
                 self.proc = subprocess.Popen(
