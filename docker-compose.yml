@@ -1,6 +1,7 @@
-# driftnav with PostgreSQL and a Dask cluster: `docker compose up --build`, then open
-# http://127.0.0.1:8000. Only the API is published, on the host's loopback; the database and
-# the Dask ports (which run any code sent to them) stay on the compose network.
+# The scale-out deployment of docs/deployment.md on one Docker host: nginx in front of two API
+# replicas (`docker compose up --scale api=N` for more), PostgreSQL, a Dask scheduler and
+# workers. Only nginx is published, on loopback; the API, the database and the Dask ports
+# (which run any code sent to them) stay on the compose network.
 name: driftnav
 
 x-image: &image
@@ -11,11 +12,14 @@ x-image: &image
 services:
   api:
     <<: *image
+    command: ["driftnav", "serve"]
     environment:
       DRIFTNAV_DATABASE_URL: postgresql+psycopg://driftnav:${DRIFTNAV_DB_PASSWORD:-driftnav}@db:5432/driftnav
       DRIFTNAV_DASK_SCHEDULER: tcp://scheduler:8786
-    ports:
-      - "127.0.0.1:8000:8000"
+      # uvicorn trusts X-Forwarded-For/-Proto from these addresses: nginx, on this network.
+      FORWARDED_ALLOW_IPS: "*"
+    deploy:
+      replicas: 2
     volumes:
       - data:/data
     depends_on:
@@ -25,8 +29,29 @@ services:
         condition: service_healthy
     restart: unless-stopped
 
+  nginx:
+    image: nginx:1.27-alpine
+    environment:
+      UPSTREAM_SERVERS: "server api:8000 max_fails=3 fail_timeout=10s;"
+      LISTEN_ADDRESS: "80"
+      ACCESS_LOG: /var/log/nginx/access.log
+    volumes:
+      - ./deploy/nginx/default.conf.template:/etc/nginx/templates/default.conf.template:ro
+    ports:
+      - "127.0.0.1:8000:80"
+    healthcheck:
+      test: ["CMD", "wget", "-q", "-O", "/dev/null", "http://127.0.0.1:80/api/v1/health"]
+      interval: 10s
+      timeout: 5s
+      retries: 6
+    depends_on:
+      api:
+        condition: service_healthy
+    restart: unless-stopped
+
   db:
     image: postgres:15
+    command: ["postgres", "-c", "max_connections=200"]
     environment:
       POSTGRES_USER: driftnav
       POSTGRES_PASSWORD: ${DRIFTNAV_DB_PASSWORD:-driftnav}
@@ -53,6 +78,8 @@ services:
   worker:
     <<: *image
     command: ["dask", "worker", "tcp://scheduler:8786", "--nworkers", "1", "--nthreads", "1", "--dashboard-address", ":8788"]
+    deploy:
+      replicas: 2
     healthcheck:
       test: ["CMD", "python", "-c", "import urllib.request as u; u.urlopen('http://localhost:8788/health', timeout=4)"]
       interval: 10s

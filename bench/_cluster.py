@@ -239,8 +239,7 @@ class Cluster:
             if self.db_name:
                 self._drop_database()
         finally:
-            if os.environ.get("DRIFTNAV_KEEP_CLUSTER") != "1":
-                shutil.rmtree(self.tmp, ignore_errors=True)
+            shutil.rmtree(self.tmp, ignore_errors=True)
 
     # -- use -------------------------------------------------------------------------------
 

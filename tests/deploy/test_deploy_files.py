@@ -299,14 +299,20 @@ def test_image_healthcheck_asks_the_health_route_on_the_served_port(
     assert (result.returncode == 0) == healthy, result.stderr
 
 
-def test_api_listens_on_the_exposed_and_published_port() -> None:
-    api = compose()["services"]["api"]
+def test_api_listens_on_the_exposed_port_and_nginx_forwards_to_it() -> None:
+    services = compose()["services"]
+    api = services["api"]
     assert "healthcheck" not in api, "the api uses the image's HEALTHCHECK"
     env = runtime_env()
     assert env["DRIFTNAV_HOST"] == "0.0.0.0", "the server must listen beyond the container"
     port = env["DRIFTNAV_PORT"]
     assert instructions(runtime_stage(), "EXPOSE") == [port]
-    assert api["ports"] == [f"127.0.0.1:{port}:{port}"]
+    assert "ports" not in api, "the API replicas are reached through nginx only"
+    nginx = services["nginx"]["environment"]
+    assert re.fullmatch(rf"server api:{port}( \S+)*;", nginx["UPSTREAM_SERVERS"])
+    assert services["nginx"]["ports"] == [f"127.0.0.1:8000:{nginx['LISTEN_ADDRESS']}"]
+    health = urlsplit(healthcheck_url(services["nginx"]["healthcheck"]["test"]))
+    assert (health.port, health.path) == (int(nginx["LISTEN_ADDRESS"]), HEALTH_PATH)
 
 
 def test_health_route_is_served_by_the_app() -> None:
@@ -366,15 +372,16 @@ def test_depends_on_healthy_only_services_with_a_healthcheck() -> None:
     for name, service in services.items():
         for dependency, condition in service.get("depends_on", {}).items():
             assert condition == {"condition": "service_healthy"}, f"{name} → {dependency}"
-            assert "healthcheck" in services[dependency], f"{dependency} has no healthcheck"
+            ours = built_from_dockerfile(services[dependency])  # the image's HEALTHCHECK
+            assert ours or "healthcheck" in services[dependency], f"{dependency}: no healthcheck"
 
 
-def test_only_the_api_is_published_and_only_on_loopback() -> None:
+def test_only_nginx_is_published_and_only_on_loopback() -> None:
     # The Dask scheduler runs whatever code it is sent and the database holds the tokens.
     for name, service in compose()["services"].items():
         ports = service.get("ports", [])
-        if name == "api":
-            assert all(str(p).startswith("127.0.0.1:") for p in ports)
+        if name == "nginx":
+            assert ports and all(str(p).startswith("127.0.0.1:") for p in ports)
         else:
             assert not ports, f"service {name} publishes {ports}"
 
@@ -435,3 +442,79 @@ def test_services_refuses_an_unknown_subcommand() -> None:
         [str(ROOT / ".ci" / "services"), "start"], capture_output=True, text=True, check=False
     )
     assert result.returncode == 2 and "up|down|env" in result.stderr
+
+
+# ------------------------------------------------------- scale-out: nginx, docs, CI test
+
+NGINX_TEMPLATE = "deploy/nginx/default.conf.template"
+
+
+def nginx_template() -> str:
+    return (ROOT / NGINX_TEMPLATE).read_text()
+
+
+def scale_out_cluster():
+    """``bench/_cluster.py``, which tests/deploy/test_scale_out.py and bench/load.py run."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        import _cluster
+    finally:
+        sys.path.remove(str(ROOT / "bench"))
+    return _cluster
+
+
+def test_compose_and_the_ci_test_run_the_same_nginx_config() -> None:
+    nginx = compose()["services"]["nginx"]
+    mount = f"./{NGINX_TEMPLATE}:/etc/nginx/templates/default.conf.template:ro"
+    assert nginx["volumes"] == [mount]
+    cluster = scale_out_cluster()
+    assert cluster.NGINX_TEMPLATE == ROOT / NGINX_TEMPLATE
+    # The template's placeholders are exactly what compose sets (envsubst leaves others as
+    # they are, and nginx would fail on them) and what the CI test fills in.
+    placeholders = set(re.findall(r"\$\{(\w+)\}", nginx_template()))
+    assert placeholders == set(nginx["environment"])
+    rendered = cluster.render_nginx(["127.0.0.1:1", "127.0.0.1:2"], "127.0.0.1:3", "/dev/null")
+    assert "${" not in rendered and rendered.count("server 127.0.0.1:") == 2
+
+
+def test_the_nginx_config_streams_unbuffered_and_takes_the_largest_body() -> None:
+    text = nginx_template()
+    (stream,) = re.findall(r"location = (\S+) \{([^}]*)\}", text)
+    assert stream[0] == "/api/v1/stream"
+    assert stream[0] in create_app(Settings()).openapi()["paths"]
+    assert "proxy_buffering off;" in stream[1]
+    (size,) = re.findall(r"client_max_body_size (\d+)m;", text)
+    assert int(size) * 2**20 == Settings().max_upload_bytes >= Settings().max_body_bytes
+    assert "proxy_set_header Host $http_host;" in text, "absolute URLs need the port"
+
+
+def test_the_ci_cluster_runs_the_api_as_compose_does() -> None:
+    api = compose()["services"]["api"]
+    assert service_argv(api) == image_cmd() == ["driftnav", "serve"]
+    source = (ROOT / "bench" / "_cluster.py").read_text()
+    assert '[str(ROOT / ".venv/bin/driftnav"), "serve"]' in source
+    set_by_the_test = set(re.findall(r'"(DRIFTNAV_[A-Z_]+)"', source))
+    assert set_by_the_test, "the CI cluster sets no DRIFTNAV_ variable"
+    configured = set(api["environment"]) | set(runtime_env())
+    assert set_by_the_test <= configured | {"DRIFTNAV_PORT"}, set_by_the_test - configured
+
+
+def test_the_deployment_doc_matches_compose() -> None:
+    doc = (ROOT / "docs" / "deployment.md").read_text()
+    services = compose()["services"]
+    assert NGINX_TEMPLATE.rsplit("/", 1)[1] in doc and "tests/deploy/test_scale_out.py" in doc
+    for name in re.findall(r"`(DRIFTNAV_[A-Z_]+)`", doc):
+        assert name.removeprefix("DRIFTNAV_").lower() in Settings.model_fields, name
+    # The connection budget it states is what compose gives PostgreSQL and what app.db opens.
+    from app.db import POOL_CONNECTIONS
+
+    (per_process,) = {int(n) for n in re.findall(r"≥ (\d+) × API processes", doc)}
+    assert per_process == POOL_CONNECTIONS + 3  # + the live relay's 2 + a start-up lock's 1
+    (limit,) = re.findall(r"max_connections=(\d+)", " ".join(services["db"]["command"]))
+    assert f"max_connections={limit}" in doc
+    assert f"replicas: {services['api']['deploy']['replicas']}" in doc
+    assert per_process * services["api"]["deploy"]["replicas"] + 10 <= int(limit)
+    for argv in (service_argv(services[n]) for n in ("scheduler", "worker")):
+        assert shlex.join(argv[:3]).replace("tcp://scheduler:8786", "") in doc or (
+            " ".join(argv[:2]) in doc
+        )
