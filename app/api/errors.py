@@ -20,7 +20,10 @@ __all__ = ["Conflict", "NotFound", "install"]
 
 RETRY_AFTER_S = "5"
 DATABASE_UNAVAILABLE = "the database is unavailable (down, restarting or unreachable); retry later"
-DATABASE_FULL = "the database's disk is full: free disk space there, then retry"
+DATABASE_FULL = (
+    "the database's disk is full (with SQLite, the data directory DRIFTNAV_DATA_DIR): free disk "
+    "space there, then retry"
+)
 
 
 def _disk_full(error: OperationalError) -> bool:

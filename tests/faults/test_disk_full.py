@@ -5,12 +5,14 @@ test`` does here; the database is a SQLite file outside it), filled with a fille
 a page or a few are left. A solve whose policy file no longer fits must fail naming the full
 data directory and leave neither a file nor a row; an upload that no longer fits is a 507
 that leaves neither. With the space freed, the same job retried and the same upload succeed.
+The default layout, SQLite in the data directory, answers 507 (telemetry: 503) and recovers.
 """
 
 from __future__ import annotations
 
 import os
 import subprocess
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -18,10 +20,18 @@ import pytest
 from missions import ORIGIN
 from pyproj import Transformer
 from sqlalchemy import func, select
-from webtools import create_channel_mission, start_service, wait_for_jobs
+from webtools import (
+    channel_spec,
+    create_channel_mission,
+    mission_body,
+    start_service,
+    wait_for_jobs,
+)
 
+from app.core.fixes import Fix
 from app.db.models import FlowFile, Job, Policy
 from app.store import sha256_hex
+from app.telemetry import encode_line
 
 API = "/api/v1"
 PAGE = 4096
@@ -190,3 +200,41 @@ def test_an_upload_that_does_not_fit_is_a_507_and_leaves_nothing(service, disk):
     assert r.json()["sha256"] == sha256_hex(data)
     assert_only_whole_blobs(disk)
     assert _rows(service, Job) == 0  # an upload alone solves nothing
+
+
+def test_sqlite_in_the_full_data_directory_answers_507_and_loses_no_fix(disk):
+    """The default layout: the SQLite database in the data directory fills with it. Writes
+    that need a new page answer 507 (telemetry 503 with Retry-After, so a drifter keeps its
+    fixes and resends); nothing is half-written, and everything works once space is freed."""
+    service = start_service(f"sqlite:///{disk.path / 'driftnav.sqlite3'}", disk.path)
+    try:
+        client = service.as_("planner")
+        mission = create_channel_mission(client)
+        body = {"name": "d-1", "mission_id": mission["id"], "path_choice": "only"}
+        drifter = client.post(f"{API}/drifters", json=body).json()
+        line = (encode_line(_recent_fix()) + "\n").encode()
+        device = {"Authorization": f"Bearer {drifter['token']}", "Content-Type": "text/plain"}
+        disk.fill(leave=0)
+
+        spec = channel_spec()
+        r = client.post(f"{API}/missions", json=mission_body(spec, name="second"))
+        assert r.status_code == 507, r.text
+        assert r.json()["detail"].startswith("the database's disk is full (with SQLite, the data")
+        r = client.post(f"{API}/telemetry", content=line, headers=device)
+        assert r.status_code == 503 and r.headers["Retry-After"] == "5", r.text
+        assert "nothing was stored" in r.json()["detail"]
+        assert [m["name"] for m in client.get(f"{API}/missions").json()] == ["channel"]
+        assert client.get(f"{API}/drifters/{drifter['id']}/fixes").json() == []
+
+        disk.empty()
+        r = client.post(f"{API}/missions", json=mission_body(spec, name="second"))
+        assert r.status_code == 201, r.text
+        r = client.post(f"{API}/telemetry", content=line, headers=device)
+        assert r.text == "OK 1 0 0\n", r.text  # stored now, and not before
+    finally:
+        service.stop()
+
+
+def _recent_fix() -> Fix:
+    t = datetime.now(UTC).replace(microsecond=0) - timedelta(seconds=5)
+    return Fix(t=t, lat=38.2385, lon=-121.5195, mode="drift", seq=0)
