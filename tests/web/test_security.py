@@ -6,6 +6,7 @@ compressed NetCDF bombs refused before decompression (API4, API10); no request f
 server would fetch (API7) and no secret-looking field in any response schema (API3).
 """
 
+import gzip
 import hashlib
 import json
 import logging
@@ -482,6 +483,22 @@ def test_a_compressed_netcdf_bomb_is_refused_before_decompressing(service, tmp_p
     assert peak < 64 * 2**20, peak  # nothing was decompressed
     assert time.monotonic() - started < 30
     assert client.get(f"{API}/missions/{mission['id']}/flow-files").json() == []
+
+
+def test_compressed_request_bodies_are_not_inflated(service):
+    """No parser decodes Content-Encoding: a gzip body is refused as the bytes it is, so a
+    small body cannot become a large one behind the size limit."""
+    _, a, _ = two_drifters(service)
+    fixes = as_lines(track([60.0], "d", seconds_ago(30))).encode()
+    r = service.client.post(
+        f"{API}/telemetry",
+        content=gzip.compress(fixes),
+        headers={**device(a["token"]), "Content-Type": "text/plain", "Content-Encoding": "gzip"},
+    )
+    # Read as the text it claims to be: compressed bytes, so no line is a fix.
+    assert r.status_code == 200, r.text
+    assert r.text.startswith("OK 0 0 ") and "not a DN1 line" in r.text, r.text
+    assert service.as_("viewer").get(f"{API}/drifters/{a['id']}/fixes").json() == []
 
 
 # -- API7 and API3: the OpenAPI schema ---------------------------------------------------
