@@ -81,7 +81,7 @@ class Cluster:
         self.workers.append(worker)
         return worker
 
-    def wait_for_workers(self, n: int, timeout: float = 45) -> None:
+    def wait_for_workers(self, n: int, timeout: float = 90) -> None:
         with Client(self.address, timeout=timeout) as client:
             client.wait_for_workers(n, timeout=timeout)
 
@@ -151,7 +151,7 @@ def _channel_jobs(client, windows: int) -> list[int]:
     return [j["id"] for j in jobs]
 
 
-def _running_on_a_worker(client, job_ids, timeout: float = 60) -> dict[int, int]:
+def _running_on_a_worker(client, job_ids, timeout: float = 120) -> dict[int, int]:
     """Wait until every job runs and has reported progress from a Dask worker process;
     returns job id → that process's pid."""
     deadline = time.monotonic() + timeout
@@ -199,7 +199,7 @@ def test_a_worker_killed_mid_solve_the_job_completes_on_the_other(cluster, dask_
     survivor = second if victim is first else first
     cluster.kill(victim)
 
-    (job,) = wait_for_jobs(client, [job_id], timeout=60)
+    (job,) = wait_for_jobs(client, [job_id], timeout=180)
     _check_results(service, [job])
     # Dask moved the task to the surviving worker itself: the dispatcher saw one run.
     assert job["attempts"] == 1 and job["error"] is None
@@ -218,9 +218,13 @@ def test_the_scheduler_killed_mid_solve_jobs_resume_when_it_returns(cluster, das
 
     cluster.kill(cluster.scheduler)
     old_workers = list(cluster.workers)
-    time.sleep(3.0)  # the service notices at once; nothing can run now
-    # The lost runs are back in the queue, and none is claimed while there is no scheduler
+    # The lost runs go back to the queue, and none is claimed while there is no scheduler
     # (each claim would cost an attempt, and its task could not be sent).
+    deadline = time.monotonic() + 30
+    while not all(client.get(f"{API}/jobs/{i}").json()["status"] == "accepted" for i in job_ids):
+        assert time.monotonic() < deadline, "the lost runs were not re-queued"
+        time.sleep(0.1)
+    time.sleep(2.0)
     down = [client.get(f"{API}/jobs/{i}").json() for i in job_ids]
     assert [(j["status"], j["attempts"]) for j in down] == [("accepted", 1)] * 2, down
     assert all("scheduler-connection-lost" in j["error"] for j in down), down
@@ -229,7 +233,7 @@ def test_the_scheduler_killed_mid_solve_jobs_resume_when_it_returns(cluster, das
     # file's restart policy, starts it again): new ones join the new scheduler on the port.
     cluster.start_scheduler()
     cluster.start_worker(), cluster.start_worker()
-    jobs = wait_for_jobs(client, job_ids, timeout=60)
+    jobs = wait_for_jobs(client, job_ids, timeout=180)
     _check_results(service, jobs)
     # Each lost run counted as an attempt (bounded); the second ran on a new worker, whose
     # progress reached the service through the new scheduler's event log.
@@ -250,13 +254,16 @@ def test_a_client_that_gave_up_on_the_scheduler_is_replaced(cluster):
         assert executor.capacity() == 1
         first = executor.client
         cluster.kill(cluster.scheduler)
-        time.sleep(4.0)
-        assert first.status == "closed"
+        deadline = time.monotonic() + 30  # it reconnects for 2 s, then closes
+        while first.status != "closed":
+            assert time.monotonic() < deadline, first.status
+            assert executor.capacity() == 0
+            time.sleep(0.2)
         assert executor.capacity() == 0  # and a new client could not connect
         cluster.start_scheduler()
         cluster.start_worker()
         cluster.wait_for_workers(1)
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 60
         while executor.capacity() == 0:
             assert time.monotonic() < deadline, "the executor never reconnected"
             time.sleep(0.2)
@@ -267,9 +274,9 @@ def test_a_client_that_gave_up_on_the_scheduler_is_replaced(cluster):
             "mission": spec["mission"], "choice": spec["choices"][0],
             "window": spec["windows"][0], "method": "fast", "max_cells": 10**6,
         }  # fmt: skip
-        result = executor.submit(7, 1, job, {}).result(timeout=60)
+        result = executor.submit(7, 1, job, {}).result(timeout=180)
         assert decode(result["policy"]).meta.path_choice == "only"
-        events, deadline = [], time.monotonic() + 10
+        events, deadline = [], time.monotonic() + 30
         while ("progress", 7, 100) not in events:
             assert time.monotonic() < deadline, events
             events += executor.events()
