@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import logging
 from typing import Annotated
 
@@ -16,7 +17,7 @@ from app.jobs.task import PREVIEW_LAYERS
 from app.services.errors import Forbidden, NotFound
 from app.services.missions import get_mission
 from app.services.missions import get_policy as policy_row  # get_policy is the route's name
-from app.store import CorruptBlob, sha256_hex
+from app.store import CorruptBlob
 
 router = APIRouter(tags=["policies"])
 
@@ -107,7 +108,9 @@ def download_policy(
         raise NotFound(f"policy {policy_id}'s file is missing from the data directory")
     # Checked on every download, ranges too (a 50 kB file hashes in a tenth of a
     # millisecond): a file damaged on disk after an earlier download is not served either.
-    if sha256_hex(path.read_bytes()) != policy.sha256:
+    with path.open("rb") as f:  # in chunks: a large mission's file is tens of MB
+        digest = hashlib.file_digest(f, "sha256").hexdigest()
+    if digest != policy.sha256:
         log.error("policy %s: %s does not match its SHA-256", policy_id, path)
         raise CorruptBlob(
             f"policy {policy_id}'s file policies/{policy.sha256} does not match its SHA-256 "
