@@ -13,6 +13,7 @@ from fastapi.routing import APIRoute
 from app.api import errors, frontend, security
 from app.api.limits import BodySizeLimit
 from app.api.live import Broker, PgRelay
+from app.api.responses import document_errors
 from app.api.routes import (
     config,
     drifters,
@@ -119,6 +120,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     routers = (health, config, missions, solves, policies, planner, drifters, telemetry, tokens)
     for module in routers:
         app.include_router(module.router, prefix=API_PREFIX)
+    document_errors(app)
     frontend.install(app, settings.frontend_dir)
     app.add_middleware(
         BodySizeLimit,

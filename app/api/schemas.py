@@ -5,6 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
+from fastapi import Path, Query
 from pydantic import BaseModel, ConfigDict, Field
 
 __all__ = [
@@ -27,9 +28,13 @@ __all__ = [
     "MissionPatch",
     "PathChoiceIn",
     "PathChoiceOut",
+    "PathId",
     "PolicyOut",
     "PolicySample",
+    "Problem",
     "PublicationOut",
+    "QueryId",
+    "RowId",
     "SimulationIn",
     "SimulationOut",
     "SolveRequest",
@@ -38,6 +43,7 @@ __all__ = [
     "TokenCreated",
     "TokenIn",
     "TokenOut",
+    "ValidationProblem",
     "Validity",
     "WindowIn",
     "WindowOut",
@@ -48,6 +54,14 @@ Name = Annotated[str, Field(min_length=1, max_length=32, pattern=NO_CONTROL)]
 MissionName = Annotated[str, Field(min_length=1, max_length=64, pattern=NO_CONTROL)]
 Title = Annotated[str, Field(max_length=200, pattern=NO_CONTROL)]
 GeoJSON = dict[str, Any]
+MAX_ROW_ID = 2**31 - 1
+"""Record ids are 32-bit integers (PostgreSQL ``integer`` columns). An id outside that range is
+refused (422) before it reaches a database that could not compare or store it (SQLite raised
+OverflowError, a 500); one inside it that names no record is a 404."""
+_ID = {"ge": -MAX_ROW_ID - 1, "le": MAX_ROW_ID}
+RowId = Annotated[int, Field(**_ID)]
+PathId = Annotated[int, Path(**_ID)]
+QueryId = Annotated[int | None, Query(**_ID)]
 
 
 class _In(BaseModel):
@@ -153,7 +167,7 @@ class SyntheticFlow(_In):
 
 class FileFlow(_In):
     kind: Literal["file"]
-    flow_file_id: int
+    flow_file_id: RowId
     time: str | None = Field(None, max_length=40, description="ISO time to select, NetCDF.")
 
 
@@ -228,12 +242,12 @@ class PolicyOut(_Out):
 
 class DrifterIn(_In):
     name: MissionName
-    mission_id: int
+    mission_id: RowId
     path_choice: Name
 
 
 class DrifterPatch(_In):
-    mission_id: int | None = None
+    mission_id: RowId | None = None
     path_choice: Name | None = None
 
 
@@ -484,3 +498,16 @@ class PublicationOut(BaseModel):
     created_at: datetime
     created_by: str = Field(description="Name of the token that published it.")
     entries: list[PublicationEntryOut]
+
+
+class Problem(BaseModel):
+    """Every error: one sentence saying what is wrong and what to change."""
+
+    detail: str
+
+
+class ValidationProblem(Problem):
+    """A 422 from request validation also lists each problem (field location, message, type);
+    a 422 from a domain check has ``detail`` only."""
+
+    errors: list[dict[str, Any]] | None = None

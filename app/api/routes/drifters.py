@@ -15,6 +15,7 @@ from app.api.schemas import (
     DrifterPatch,
     Manifest,
     ManifestEntry,
+    PathId,
 )
 from app.db.models import Drifter, Mission, PathChoice
 from app.services.errors import Conflict, Forbidden, NotFound
@@ -76,7 +77,7 @@ def register_drifter(body: DrifterIn, session: DB, _: Planner) -> DrifterCreated
 
 
 @router.post("/{drifter_id}/token", response_model=DeviceToken)
-def rotate_drifter_token(drifter_id: int, session: DB, _: Planner) -> DeviceToken:
+def rotate_drifter_token(drifter_id: PathId, session: DB, _: Planner) -> DeviceToken:
     """Issue a new device secret; the previous one stops working at once."""
     drifter = _drifter(session, drifter_id)
     secret = issue_device_token(drifter)
@@ -85,12 +86,12 @@ def rotate_drifter_token(drifter_id: int, session: DB, _: Planner) -> DeviceToke
 
 
 @router.get("/{drifter_id}", response_model=DrifterOut)
-def get_drifter(drifter_id: int, session: DB, _: Viewer) -> DrifterOut:
+def get_drifter(drifter_id: PathId, session: DB, _: Viewer) -> DrifterOut:
     return drifter_out(session, _drifter(session, drifter_id))
 
 
 @router.patch("/{drifter_id}", response_model=DrifterOut)
-def assign_drifter(drifter_id: int, body: DrifterPatch, session: DB, _: Planner) -> DrifterOut:
+def assign_drifter(drifter_id: PathId, body: DrifterPatch, session: DB, _: Planner) -> DrifterOut:
     """Move a drifter to another mission and/or path choice."""
     drifter = _drifter(session, drifter_id)
     mission_id = drifter.mission_id if body.mission_id is None else body.mission_id
@@ -104,14 +105,16 @@ def assign_drifter(drifter_id: int, body: DrifterPatch, session: DB, _: Planner)
 
 
 @router.delete("/{drifter_id}", status_code=status.HTTP_204_NO_CONTENT)
-def delete_drifter(drifter_id: int, session: DB, _: Planner) -> Response:
+def delete_drifter(drifter_id: PathId, session: DB, _: Planner) -> Response:
     session.delete(_drifter(session, drifter_id))
     session.commit()
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
 @router.get("/{drifter_id}/manifest", response_model=Manifest)
-def get_drifter_manifest(request: Request, drifter_id: int, session: DB, who: Reader) -> Manifest:
+def get_drifter_manifest(
+    request: Request, drifter_id: PathId, session: DB, who: Reader
+) -> Manifest:
     """For each tidal window of the drifter's mission, the policy for its path choice (URL,
     SHA-256, size), so the drifter can sync once and cycle policies through the day.
 

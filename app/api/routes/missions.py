@@ -17,6 +17,7 @@ from app.api.schemas import (
     MissionPatch,
     PathChoiceIn,
     PathChoiceOut,
+    PathId,
     WindowIn,
     WindowOut,
 )
@@ -93,13 +94,13 @@ def create_mission(request: Request, body: MissionIn, session: DB, _: Planner) -
 
 
 @router.get("/{mission_id}", response_model=MissionOut)
-def get_mission_by_id(mission_id: int, session: DB, _: Viewer) -> MissionOut:
+def get_mission_by_id(mission_id: PathId, session: DB, _: Viewer) -> MissionOut:
     return mission_out(get_mission(session, mission_id))
 
 
 @router.patch("/{mission_id}", response_model=MissionOut)
 def update_mission(
-    request: Request, mission_id: int, body: MissionPatch, session: DB, _: Planner
+    request: Request, mission_id: PathId, body: MissionPatch, session: DB, _: Planner
 ) -> MissionOut:
     mission = get_mission(session, mission_id)
     changes = body.model_dump(exclude_unset=True)
@@ -116,7 +117,7 @@ def update_mission(
 
 
 @router.delete("/{mission_id}", status_code=status.HTTP_204_NO_CONTENT)
-def delete_mission(mission_id: int, session: DB, _: Planner) -> Response:
+def delete_mission(mission_id: PathId, session: DB, _: Planner) -> Response:
     session.delete(get_mission(session, mission_id))
     session.commit()
     return Response(status_code=status.HTTP_204_NO_CONTENT)
@@ -126,7 +127,7 @@ def delete_mission(mission_id: int, session: DB, _: Planner) -> Response:
 
 
 @router.get("/{mission_id}/regions")
-def get_regions(mission_id: int, session: DB, _: Viewer) -> dict[str, Any]:
+def get_regions(mission_id: PathId, session: DB, _: Viewer) -> dict[str, Any]:
     """The regions as a GeoJSON FeatureCollection (labels in ``properties.label``)."""
     return region_collection(get_mission(session, mission_id))
 
@@ -143,7 +144,7 @@ def _replace_regions(session, mission: Mission, collection: dict[str, Any]) -> d
 
 @router.put("/{mission_id}/regions")
 def put_regions(
-    mission_id: int,
+    mission_id: PathId,
     session: DB,
     _: Planner,
     collection: Annotated[dict[str, Any], Body(description="GeoJSON FeatureCollection")],
@@ -154,7 +155,7 @@ def put_regions(
 
 @router.post("/{mission_id}/regions/kml")
 def import_regions_kml(
-    mission_id: int, session: DB, _: Planner, file: Annotated[UploadFile, File()]
+    mission_id: PathId, session: DB, _: Planner, file: Annotated[UploadFile, File()]
 ) -> dict[str, Any]:
     """Replace all regions with the polygon placemarks of a KML or KMZ file (names → labels)."""
     mission = get_mission(session, mission_id)
@@ -175,7 +176,7 @@ def _choice(session, mission_id: int, name: str) -> PathChoice:
 
 
 @router.get("/{mission_id}/path-choices", response_model=list[PathChoiceOut])
-def list_path_choices(mission_id: int, session: DB, _: Viewer) -> list[PathChoice]:
+def list_path_choices(mission_id: PathId, session: DB, _: Viewer) -> list[PathChoice]:
     return get_mission(session, mission_id).path_choices
 
 
@@ -183,7 +184,7 @@ def list_path_choices(mission_id: int, session: DB, _: Viewer) -> list[PathChoic
     "/{mission_id}/path-choices", response_model=PathChoiceOut, status_code=status.HTTP_201_CREATED
 )
 def create_path_choice(
-    request: Request, mission_id: int, body: PathChoiceIn, session: DB, _: Planner
+    request: Request, mission_id: PathId, body: PathChoiceIn, session: DB, _: Planner
 ) -> PathChoice:
     mission = get_mission(session, mission_id)
     if any(c.name == body.name for c in mission.path_choices):
@@ -197,7 +198,7 @@ def create_path_choice(
 
 @router.put("/{mission_id}/path-choices/{name}", response_model=PathChoiceOut)
 def update_path_choice(
-    request: Request, mission_id: int, name: str, body: PathChoiceIn, session: DB, _: Planner
+    request: Request, mission_id: PathId, name: str, body: PathChoiceIn, session: DB, _: Planner
 ) -> PathChoice:
     mission = get_mission(session, mission_id)
     choice = _choice(session, mission_id, name)
@@ -208,7 +209,7 @@ def update_path_choice(
 
 
 @router.delete("/{mission_id}/path-choices/{name}", status_code=status.HTTP_204_NO_CONTENT)
-def delete_path_choice(mission_id: int, name: str, session: DB, _: Planner) -> Response:
+def delete_path_choice(mission_id: PathId, name: str, session: DB, _: Planner) -> Response:
     """Refused while drifters are assigned to it (reassign them first)."""
     choice = _choice(session, mission_id, name)
     assigned = session.scalars(select(Drifter.name).where(Drifter.path_choice_id == choice.id))
@@ -246,7 +247,7 @@ def _flow_format(name: str, head: bytes, declared: str | None) -> str:
 
 
 @router.get("/{mission_id}/flow-files", response_model=list[FlowFileOut])
-def list_flow_files(mission_id: int, session: DB, _: Viewer) -> list[FlowFile]:
+def list_flow_files(mission_id: PathId, session: DB, _: Viewer) -> list[FlowFile]:
     get_mission(session, mission_id)
     return session.scalars(
         select(FlowFile).where(FlowFile.mission_id == mission_id).order_by(FlowFile.id)
@@ -262,7 +263,7 @@ def list_flow_files(mission_id: int, session: DB, _: Viewer) -> list[FlowFile]:
 def upload_flow_file(
     request: Request,
     response: Response,
-    mission_id: int,
+    mission_id: PathId,
     session: DB,
     _: Planner,
     file: Annotated[UploadFile, File(description="CSV points or CF/UGRID NetCDF")],
@@ -332,13 +333,13 @@ def _apply_window(request, session, mission: Mission, body: WindowIn, window: Ti
 
 
 @router.get("/{mission_id}/windows", response_model=list[WindowOut])
-def list_windows(mission_id: int, session: DB, _: Viewer) -> list[WindowOut]:
+def list_windows(mission_id: PathId, session: DB, _: Viewer) -> list[WindowOut]:
     return [window_out(w) for w in get_mission(session, mission_id).windows]
 
 
 @router.post("/{mission_id}/windows", response_model=WindowOut, status_code=201)
 def create_window(
-    request: Request, mission_id: int, body: WindowIn, session: DB, _: Planner
+    request: Request, mission_id: PathId, body: WindowIn, session: DB, _: Planner
 ) -> WindowOut:
     mission = get_mission(session, mission_id)
     taken = session.scalar(
@@ -357,7 +358,7 @@ def create_window(
 
 @router.put("/{mission_id}/windows/{name}", response_model=WindowOut)
 def update_window(
-    request: Request, mission_id: int, name: str, body: WindowIn, session: DB, _: Planner
+    request: Request, mission_id: PathId, name: str, body: WindowIn, session: DB, _: Planner
 ) -> WindowOut:
     mission = get_mission(session, mission_id)
     window = get_window(session, mission_id, name)
@@ -368,7 +369,7 @@ def update_window(
 
 
 @router.delete("/{mission_id}/windows/{name}", status_code=status.HTTP_204_NO_CONTENT)
-def delete_window(mission_id: int, name: str, session: DB, _: Planner) -> Response:
+def delete_window(mission_id: PathId, name: str, session: DB, _: Planner) -> Response:
     session.delete(get_window(session, mission_id, name))
     session.commit()
     return Response(status_code=status.HTTP_204_NO_CONTENT)

@@ -14,6 +14,7 @@ from app.api.deps import DB, Planner, Viewer
 from app.api.schemas import (
     FeasibilityOut,
     FlowArrows,
+    PathId,
     PolicySample,
     PublicationEntryOut,
     PublicationOut,
@@ -32,7 +33,7 @@ router = APIRouter(tags=["planner"])
 @router.get("/missions/{mission_id}/windows/{name}/flow", response_model=FlowArrows)
 def get_window_flow(
     request: Request,
-    mission_id: int,
+    mission_id: PathId,
     name: str,
     session: DB,
     _: Viewer,
@@ -59,7 +60,7 @@ def get_window_flow(
 @router.get("/policies/{policy_id}/sample", response_model=PolicySample)
 def sample_policy(
     request: Request,
-    policy_id: int,
+    policy_id: PathId,
     session: DB,
     _: Viewer,
     lon: Annotated[float, Query(ge=-180, le=180, allow_inf_nan=False, description="Degrees.")],
@@ -73,7 +74,7 @@ def sample_policy(
 
 @router.get("/policies/{policy_id}/feasibility", response_model=FeasibilityOut)
 def get_policy_feasibility(
-    request: Request, policy_id: int, session: DB, _: Viewer
+    request: Request, policy_id: PathId, session: DB, _: Viewer
 ) -> dict[str, Any]:
     """The feasibility report and its failing cells as GeoJSON Points (lon/lat), each with
     its times and deficit."""
@@ -82,7 +83,7 @@ def get_policy_feasibility(
 
 @router.post("/missions/{mission_id}/simulations", response_model=SimulationOut)
 async def run_fleet_simulation(
-    request: Request, mission_id: int, body: SimulationIn, session: DB, _: Planner
+    request: Request, mission_id: PathId, body: SimulationIn, session: DB, _: Planner
 ) -> dict[str, Any]:
     """Roll a fleet out from a launch line with the policies the manifest serves for the
     window, and return per drifter its track (segments by mode) and outcome, with the
@@ -133,7 +134,7 @@ def publication_out(session, publication) -> PublicationOut:
     "/missions/{mission_id}/publish", response_model=PublicationOut, status_code=201,
     tags=["publications"],
 )  # fmt: skip
-def publish_mission(mission_id: int, session: DB, token: Planner) -> PublicationOut:
+def publish_mission(mission_id: PathId, session: DB, token: Planner) -> PublicationOut:
     """Freeze the policy set drifters download: per (window, path choice), the newest policy
     built from the current inputs. From now on every drifter manifest of the mission serves
     this publication until the next one. 409 naming every (window, path choice) without a
@@ -148,7 +149,7 @@ def publish_mission(mission_id: int, session: DB, token: Planner) -> Publication
     "/missions/{mission_id}/publications", response_model=list[PublicationOut],
     tags=["publications"],
 )  # fmt: skip
-def list_publications(mission_id: int, session: DB, _: Viewer) -> list[PublicationOut]:
+def list_publications(mission_id: PathId, session: DB, _: Viewer) -> list[PublicationOut]:
     """The mission's publications, newest first; the first is what manifests serve."""
     get_mission(session, mission_id)
     rows = session.scalars(

@@ -11,7 +11,7 @@ from fastapi.responses import FileResponse
 from sqlalchemy import select
 
 from app.api.deps import DB, Reader, Viewer
-from app.api.schemas import PolicyOut
+from app.api.schemas import PathId, PolicyOut
 from app.db.models import PathChoice, Policy, TidalWindow
 from app.jobs.task import PREVIEW_LAYERS
 from app.services.errors import Forbidden, NotFound
@@ -61,7 +61,7 @@ def _artifact(request: Request, policy: Policy, kind: str, suffix: str) -> bytes
 
 
 @router.get("/missions/{mission_id}/policies", response_model=list[PolicyOut])
-def list_policies(request: Request, mission_id: int, session: DB, _: Viewer) -> list[PolicyOut]:
+def list_policies(request: Request, mission_id: PathId, session: DB, _: Viewer) -> list[PolicyOut]:
     get_mission(session, mission_id)
     policies = session.scalars(
         select(Policy).where(Policy.mission_id == mission_id).order_by(Policy.id)
@@ -70,7 +70,7 @@ def list_policies(request: Request, mission_id: int, session: DB, _: Viewer) -> 
 
 
 @router.get("/policies/{policy_id}", response_model=PolicyOut)
-def get_policy(request: Request, policy_id: int, session: DB, _: Viewer) -> PolicyOut:
+def get_policy(request: Request, policy_id: PathId, session: DB, _: Viewer) -> PolicyOut:
     return policy_out(request, session, policy_row(session, policy_id))
 
 
@@ -85,7 +85,7 @@ def get_policy(request: Request, policy_id: int, session: DB, _: Viewer) -> Poli
 )
 def download_policy(
     request: Request,
-    policy_id: int,
+    policy_id: PathId,
     session: DB,
     who: Reader,
     if_none_match: Annotated[str | None, Header()] = None,
@@ -124,8 +124,12 @@ def download_policy(
     )
 
 
-@router.get("/policies/{policy_id}/contours")
-def get_policy_contours(request: Request, policy_id: int, session: DB, _: Viewer) -> Response:
+@router.get(
+    "/policies/{policy_id}/contours",
+    response_class=Response,
+    responses={200: {"content": {"application/geo+json": {}}}},
+)
+def get_policy_contours(request: Request, policy_id: PathId, session: DB, _: Viewer) -> Response:
     """GeoJSON of the danger line, the target line and infeasible cells (lon/lat)."""
     policy = policy_row(session, policy_id)
     data = _artifact(request, policy, "contours", ".geojson")
@@ -138,7 +142,7 @@ def get_policy_contours(request: Request, policy_id: int, session: DB, _: Viewer
     responses={200: {"content": {"image/png": {}}}},
 )
 def get_policy_preview(
-    request: Request, policy_id: int, layer: str, session: DB, _: Viewer
+    request: Request, policy_id: PathId, layer: str, session: DB, _: Viewer
 ) -> Response:
     """A map overlay of ``v_shore``, ``v_center``, ``heading`` or ``flow``; its lon/lat
     bounds and colour scale are in the policy's ``preview`` metadata."""

@@ -8,7 +8,7 @@ from fastapi import APIRouter, HTTPException, Query, Request, status
 from sqlalchemy import select
 
 from app.api.deps import DB, Planner, Viewer
-from app.api.schemas import JobOut, SolveRequest, SolveResponse
+from app.api.schemas import JobOut, PathId, QueryId, SolveRequest, SolveResponse
 from app.db.models import Job, PathChoice, TidalWindow, utcnow
 from app.services.errors import Conflict, NotFound
 from app.services.missions import get_mission
@@ -43,7 +43,7 @@ def _job(session, job_id: int) -> Job:
     status_code=status.HTTP_202_ACCEPTED,
 )
 def enqueue_mission_solves(
-    request: Request, mission_id: int, body: SolveRequest, session: DB, _: Planner
+    request: Request, mission_id: PathId, body: SolveRequest, session: DB, _: Planner
 ) -> SolveResponse:
     """One job per (tidal window × path choice); unchanged inputs reuse the stored policy."""
     for names, field in ((body.windows, "windows"), (body.path_choices, "path_choices")):
@@ -75,7 +75,7 @@ def enqueue_mission_solves(
 def list_jobs(
     session: DB,
     _: Viewer,
-    mission_id: int | None = None,
+    mission_id: QueryId = None,
     status_: Literal["accepted", "running", "successful", "failed", "dismissed"] | None = Query(
         None, alias="status"
     ),
@@ -90,12 +90,12 @@ def list_jobs(
 
 
 @router.get("/jobs/{job_id}", response_model=JobOut)
-def get_job(job_id: int, session: DB, _: Viewer) -> JobOut:
+def get_job(job_id: PathId, session: DB, _: Viewer) -> JobOut:
     return job_out(session, _job(session, job_id))
 
 
 @router.post("/jobs/{job_id}/cancel", response_model=JobOut)
-def cancel_job(request: Request, job_id: int, session: DB, _: Planner) -> JobOut:
+def cancel_job(request: Request, job_id: PathId, session: DB, _: Planner) -> JobOut:
     """Dismiss a queued or running job; a result that still arrives is dropped."""
     job = _job(session, job_id)
     if job.status not in ("accepted", "running"):
@@ -107,7 +107,7 @@ def cancel_job(request: Request, job_id: int, session: DB, _: Planner) -> JobOut
 
 
 @router.post("/jobs/{job_id}/retry", response_model=JobOut)
-def retry_job(request: Request, job_id: int, session: DB, _: Planner) -> JobOut:
+def retry_job(request: Request, job_id: PathId, session: DB, _: Planner) -> JobOut:
     """Queue a failed or dismissed job again with a fresh attempt budget, if its inputs are
     still current."""
     job = requeue(

@@ -26,6 +26,7 @@ from app.api.deps import (
     authenticate_device,
     device_by_query_secret,
 )
+from app.api.schemas import PathId, QueryId
 from app.core.track import (
     drift_velocities,
     mode_segments,
@@ -101,7 +102,10 @@ def _text_reply(reply: dict[str, Any]) -> PlainTextResponse:
 @router.post(
     "/telemetry",
     responses={
-        200: {"description": "Per-fix results (JSON, or text for text formats)."},
+        200: {
+            "description": "Per-fix results (JSON, or text for text formats).",
+            "content": {"text/plain": {"schema": {"type": "string"}}},
+        },
         503: {"description": "Database unavailable: nothing stored, resend (Retry-After)."},
     },
 )
@@ -174,7 +178,7 @@ def _readable_drifter(session: Session, who, drifter_id: int) -> Drifter:
 
 @router.get("/drifters/{drifter_id}/fixes")
 def list_drifter_fixes(
-    drifter_id: int,
+    drifter_id: PathId,
     session: DB,
     who: Reader,
     since: datetime | None = None,
@@ -190,7 +194,7 @@ def list_drifter_fixes(
 
 
 @router.get("/drifters/{drifter_id}/segments")
-def list_drifter_segments(drifter_id: int, session: DB, who: Reader) -> list[dict[str, Any]]:
+def list_drifter_segments(drifter_id: PathId, session: DB, who: Reader) -> list[dict[str, Any]]:
     """Controller-mode segments in time order."""
     _readable_drifter(session, who, drifter_id)
     return [
@@ -208,7 +212,7 @@ def list_drifter_segments(drifter_id: int, session: DB, who: Reader) -> list[dic
     },
 )
 def export_drift_velocities(
-    drifter_id: int, extension: Literal["csv", "geojson", "nc"], session: DB, who: Reader
+    drifter_id: PathId, extension: Literal["csv", "geojson", "nc"], session: DB, who: Reader
 ) -> Response:
     """Drift-only current estimates (2-element moving average, finite differences inside
     drift segments) as CSV, GeoJSON or a CF-1.6 trajectory NetCDF for assimilation."""
@@ -231,7 +235,7 @@ def export_drift_velocities(
 def list_events(
     session: DB,
     _: Viewer,
-    drifter_id: int | None = None,
+    drifter_id: QueryId = None,
     kind: str | None = Query(None, max_length=32),
     open_only: bool = Query(False, alias="open"),
     limit: int = Query(1000, ge=1, le=10_000),
@@ -260,7 +264,7 @@ def _event_json(event: FleetEvent) -> dict[str, Any]:
 
 
 @router.post("/events/{event_id}/acknowledge")
-def acknowledge_event(event_id: int, session: DB, token: Planner) -> dict[str, Any]:
+def acknowledge_event(event_id: PathId, session: DB, token: Planner) -> dict[str, Any]:
     """Mark an event as seen to (it stays in the record)."""
     event = session.get(FleetEvent, event_id)
     if event is None:
@@ -272,9 +276,7 @@ def acknowledge_event(event_id: int, session: DB, token: Planner) -> dict[str, A
 
 
 @router.get("/fleet")
-def get_fleet_summary(
-    session: DB, _: Viewer, mission_id: int | None = None
-) -> list[dict[str, Any]]:
+def get_fleet_summary(session: DB, _: Viewer, mission_id: QueryId = None) -> list[dict[str, Any]]:
     """Per drifter: last fix, mode, battery, path choice, branch reached, open alerts."""
     return fleet_summary(session, mission_id)
 

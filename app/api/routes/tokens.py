@@ -6,7 +6,7 @@ from fastapi import APIRouter, Response, status
 from sqlalchemy import select
 
 from app.api.deps import DB, Admin
-from app.api.schemas import TokenCreated, TokenIn, TokenOut
+from app.api.schemas import PathId, TokenCreated, TokenIn, TokenOut
 from app.db.models import ApiToken, utcnow
 from app.services.errors import NotFound
 from app.services.tokens import create_token
@@ -29,7 +29,7 @@ def create_api_token(body: TokenIn, session: DB, _: Admin) -> TokenCreated:
 
 
 @router.delete("/{token_id}", status_code=status.HTTP_204_NO_CONTENT)
-def revoke_token(token_id: int, session: DB, _: Admin) -> Response:
+def revoke_token(token_id: PathId, session: DB, _: Admin) -> Response:
     token = session.get(ApiToken, token_id)
     if token is None:
         raise NotFound(f"no token with id {token_id}")
