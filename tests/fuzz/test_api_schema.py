@@ -213,6 +213,28 @@ def test_the_schema_is_the_one_the_service_serves(world):
     assert served == SCHEMA.raw_schema
 
 
+@pytest.mark.parametrize(
+    "method, path, body",
+    [
+        ("GET", "/api/v1/missions/143829063010400774194724864", None),
+        ("GET", "/api/v1/missions/-143829063010400774194724864/windows", None),
+        ("DELETE", "/api/v1/tokens/771074357403281732403200000", None),
+        ("GET", f"/api/v1/fleet?mission_id={2**31}", None),
+        ("POST", "/api/v1/drifters", {"name": "x", "mission_id": 2**63, "path_choice": "only"}),
+    ],
+)
+def test_ids_beyond_32_bits_are_refused_not_a_server_error(world, method, path, body):
+    """Found by the run below: on SQLite these were 500s (OverflowError binding the id)."""
+    r = world.http.request(method, path, json=body)
+    assert r.status_code == 422, r.text
+    assert "less than or equal to" in r.text or "greater than or equal to" in r.text
+
+
+def test_unknown_ids_in_range_are_still_404(world):
+    for path in ("/api/v1/missions/0", "/api/v1/missions/-1", f"/api/v1/missions/{2**31 - 1}"):
+        assert world.http.get(path).status_code == 404, path
+
+
 @SCHEMA.parametrize()
 @SCHEMA.given(data=st.data())
 @settings(
