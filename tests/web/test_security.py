@@ -424,6 +424,16 @@ def test_no_secret_reaches_the_server_output(tmp_path):
         assert secret not in output, secret
 
 
+def test_the_proxys_access_log_has_no_query_strings():
+    """deploy/nginx's log format writes the path without its query (where OsmAnd clients put
+    the device secret); nginx's variables that carry the query are not in it."""
+    template = (ROOT / "deploy/nginx/default.conf.template").read_text()
+    (log_format,) = re.findall(r"^log_format\b[^;]*;", template, re.M)
+    assert "$uri" in log_format
+    for variable in ("$request ", '$request"', "$request_uri", "$args", "$query_string", "$arg_"):
+        assert variable not in log_format, variable
+
+
 def test_no_secret_reaches_the_logs_at_debug(service, caplog):
     """Every logger of the service at DEBUG, and SQLAlchemy's statement log (off by default,
     which an operator might turn on) at INFO: statements, with their parameters hidden.
