@@ -19,9 +19,11 @@ examples, boundary values) plus at most 25 fuzzing examples per operation, valid
 data, no example database; the whole file takes one to two minutes on a 2-core machine
 (SQLite).
 
-Not covered here: ``GET /stream`` (excluded below, it never ends), and the telemetry bodies,
-which the schema does not describe (the routes read the raw body), so schemathesis sends them
-empty; tests/fuzz/test_decoders_fuzz.py fuzzes the decoders behind them directly.
+Not covered here: ``GET /stream`` (excluded below, it never ends), and the OsmAnd routes'
+parameters, which the schema does not describe (the route reads whatever query or form the
+phone sends), so those requests only get the 400 naming the missing device id;
+tests/fuzz/test_decoders_fuzz.py fuzzes the decoders behind them (and behind POST /telemetry,
+whose JSON and text bodies the schema describes and this file sends) directly.
 """
 
 from __future__ import annotations

@@ -38,6 +38,7 @@ from app.db.models import Drifter, FleetEvent, utcnow
 from app.services.errors import Forbidden, NotFound
 from app.services.telemetry import drifter_fixes, fix_json, fleet_summary
 from app.telemetry import (
+    MAX_FIXES_PER_REQUEST,
     MalformedTelemetry,
     decode_json_batch,
     decode_lines,
@@ -99,8 +100,43 @@ def _text_reply(reply: dict[str, Any]) -> PlainTextResponse:
     return PlainTextResponse("\n".join(lines) + "\n")
 
 
+_JSON_FIX = {
+    "type": "object",
+    "required": ["t", "lat", "lon", "mode"],
+    "properties": {
+        "t": {"type": ["string", "number"], "description": "ISO 8601 with offset, or unix s."},
+        "lat": {"type": "number", "minimum": -90, "maximum": 90},
+        "lon": {"type": "number", "minimum": -180, "maximum": 180},
+        "mode": {"enum": ["drift", "actuate"]},
+        "seq": {"type": ["integer", "null"], "minimum": 0},
+        "policy_sha": {"type": ["string", "null"], "pattern": "^[0-9a-f]{8,64}$"},
+        "battery_v": {"type": ["number", "null"], "minimum": 0, "maximum": 100},
+        "hdop": {"type": ["number", "null"], "minimum": 0, "maximum": 100},
+        "sats": {"type": ["integer", "null"], "minimum": 0, "maximum": 255},
+    },
+}
+_JSON_FIXES = {"type": "array", "items": _JSON_FIX, "maxItems": MAX_FIXES_PER_REQUEST}
+TELEMETRY_BODY = {
+    "description": "A JSON batch (a list of fixes or {fixes: [...]}), DN1 lines or NMEA 0183 "
+    "(docs/telemetry-protocol.md); a bad fix is rejected alone, in the answer.",
+    "required": True,
+    "content": {
+        "application/json": {
+            "schema": {
+                "anyOf": [
+                    _JSON_FIXES,
+                    {"type": "object", "required": ["fixes"], "properties": {"fixes": _JSON_FIXES}},
+                ]
+            }
+        },
+        "text/plain": {"schema": {"type": "string"}},
+    },
+}
+
+
 @router.post(
     "/telemetry",
+    openapi_extra={"requestBody": TELEMETRY_BODY},
     responses={
         200: {
             "description": "Per-fix results (JSON, or text for text formats).",
