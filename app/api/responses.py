@@ -28,6 +28,8 @@ DEVICE_INGEST = frozenset({"post_telemetry", "osmand_query", "osmand_post"})
 device id), so the schema shows no security requirement for them."""
 REFERENCES_IN_BODY = frozenset({"register_drifter"})
 """Operations without path parameters whose body names a record (a mission, a path choice)."""
+UNCHECKED = frozenset({"osmand_query", "osmand_post"})
+"""Operations whose parameters the handler reads as sent (FastAPI validates none: no 422)."""
 WITHOUT_DATABASE = frozenset({"get_config"})
 
 _WRITES = {"post", "put", "patch", "delete"}
@@ -63,7 +65,7 @@ def error_codes(method: str, operation: dict[str, Any]) -> set[int]:
         codes |= {400, 413}
     if device:
         codes.add(400)
-    if parameters or "requestBody" in operation:
+    if (parameters or "requestBody" in operation) and operation.get("operationId") not in UNCHECKED:
         codes.add(422)
     if method in _WRITES:
         codes |= {409, 507}

@@ -19,11 +19,10 @@ examples, boundary values) plus at most 25 fuzzing examples per operation, valid
 data, no example database; the whole file takes one to two minutes on a 2-core machine
 (SQLite).
 
-Not covered here: ``GET /stream`` (excluded below, it never ends), and the OsmAnd routes'
-parameters, which the schema does not describe (the route reads whatever query or form the
-phone sends), so those requests only get the 400 naming the missing device id;
-tests/fuzz/test_decoders_fuzz.py fuzzes the decoders behind them (and behind POST /telemetry,
-whose JSON and text bodies the schema describes and this file sends) directly.
+The telemetry routes get the drifter's secret, POST /telemetry the JSON and text bodies its
+schema describes, the OsmAnd routes half the time the drifter's own name as the device id;
+tests/fuzz/test_decoders_fuzz.py fuzzes the decoders behind them directly. Not covered here:
+``GET /stream`` (excluded below: it never ends).
 """
 
 from __future__ import annotations
@@ -67,6 +66,7 @@ CHECKS = [
 # 3.1 response schema; this operation's responses are checked against the same schema by a
 # Draft 2020-12 validator instead (assert_conforms).
 OWN_SCHEMA_CHECK = {"sample_policy"}
+OSMAND = {"osmand_query", "osmand_post"}
 # Operations that destroy or replace what their path names get a scratch record of their own.
 SCRATCH_OPERATIONS = {"rotate_drifter_token"}
 
@@ -258,6 +258,10 @@ def test_api(case, data, world):
                 case.path_parameters[name] = data.draw(
                     st.sampled_from(world.values[name]), label=name
                 )
+    if operation_id in OSMAND and data.draw(st.booleans(), label="own device id"):
+        # The device id of an authenticated OsmAnd request is the drifter's name.
+        case.query = {**(case.query or {}), "id": "d1"}
+        case.query.pop("deviceid", None)
     headers = world.device if operation_id in DEVICE_INGEST else world.admin
     if operation_id not in OWN_SCHEMA_CHECK:
         case.call_and_validate(base_url=world.base, headers=headers, checks=CHECKS)

@@ -186,7 +186,26 @@ def _osmand(request: Request, session: Session, body: bytes) -> Response:
     return JSONResponse(reply)
 
 
-@router.get("/telemetry/osmand")
+_OSMAND_PARAMETERS = [
+    {"name": name, "in": "query", "required": False, "schema": {"type": "string"},
+     "description": description}
+    for name, description in (
+        ("id", "Device id: the drifter's secret, or its name when the request authenticates."),
+        ("deviceid", "The same as id (both given must agree)."),
+        ("lat", "Latitude, decimal degrees."),
+        ("lon", "Longitude, decimal degrees."),
+        ("location", "lat,lon instead of lat and lon."),
+        ("timestamp", "Unix s (an integer from 2^31 on is ms) or ISO 8601; required."),
+        ("hdop", "HDOP."),
+        ("valid", "true or 1; anything else marks the fix invalid."),
+        ("mode", "drift (default) or actuate."),
+    )
+]  # fmt: skip
+"""The query the decoder reads (docs/telemetry-protocol.md); others (batt, speed, …) are
+accepted and ignored. The route reads them as sent, so FastAPI neither checks nor lists them."""
+
+
+@router.get("/telemetry/osmand", openapi_extra={"parameters": _OSMAND_PARAMETERS})
 def osmand_query(request: Request, session: DB) -> Response:
     """The OsmAnd / Traccar Client protocol (query form). The device id is the drifter's
     secret; clients that can send headers may instead authenticate (bearer secret or HMAC
@@ -194,7 +213,7 @@ def osmand_query(request: Request, session: DB) -> Response:
     return _osmand(request, session, b"")
 
 
-@router.post("/telemetry/osmand")
+@router.post("/telemetry/osmand", openapi_extra={"parameters": _OSMAND_PARAMETERS})
 def osmand_post(request: Request, session: DB, body: RawBody) -> Response:
     """The OsmAnd / Traccar Client protocol (query, form or JSON body)."""
     return _osmand(request, session, body)
