@@ -253,8 +253,9 @@ def text(r: dict) -> str:
         f"(statuses {r['statuses']}{', errors ' + str(r['errors']) if r['errors'] else ''})",
         f"  fixes      offered {r['fixes_sent']} ({r['offered_fixes_per_s']}/s), acknowledged "
         f"{r['fixes_acknowledged']} ({r['achieved_fixes_per_s']}/s), stored {r['fixes_in_db']}: "
-        f"lost {r['lost']}, unacknowledged {r['stored_unacknowledged']}, twice "
-        f"{r['stored_twice']} -> {'ZERO LOSS' if r['zero_loss'] else 'LOSS'}; kept up: "
+        f"lost {r['lost']} (acknowledged, not stored), twice {r['stored_twice']}, stored but "
+        f"not acknowledged {r['stored_unacknowledged']} (replies given up on at the drain "
+        f"deadline) -> {'stored == acknowledged' if r['zero_loss'] else 'stored != acknowledged'}; kept up: "
         f"{'yes' if r['kept_up'] else 'no'}; {r['elapsed_s']} s to the last reply",
         f"  operators  /fleet p50 {r['operator_fleet_p50_ms']} p99 {r['operator_fleet_p99_ms']} ms "
         f"({r['operator_fleet_requests']}), /events p50 {r['operator_events_p50_ms']} p99 "
