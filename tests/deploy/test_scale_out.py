@@ -243,6 +243,15 @@ def test_three_api_processes_behind_nginx_share_one_fleet(tmp_path):
             mine = {i for i, d in event_rows if d in ids}
             assert mine, "no event was derived (every drifter turns stale at least)"
             assert mine <= set(published), sorted(mine - set(published))[:10]
+            # Last, as it spends the proxy address's failed-authentication allowance: a client
+            # cannot name its own address through nginx (each process keeps its own bucket).
+            guesser = {"Authorization": "Bearer dn_guess", "X-Forwarded-For": "198.51.100.7"}
+            for _ in range(2 * PROCESSES * (Settings().rate_auth_failures_burst + 1)):
+                refused = operator.get(f"{API}/missions", headers=guesser)
+                if refused.status_code == 429:
+                    break
+            assert refused.status_code == 429, refused.text
+            assert "client address 127.0.0.1 " in refused.json()["detail"], refused.text
             assert not cluster.errors(), cluster.errors()
             cluster.check_running()
             print(
