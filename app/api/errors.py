@@ -16,7 +16,10 @@ from app.services.errors import Busy, Conflict, Forbidden, NotFound
 from app.store import CorruptBlob, StorageFull
 from app.telemetry import MalformedTelemetry
 
-__all__ = ["Conflict", "NotFound", "install"]
+__all__ = [
+    "DATABASE_FULL", "DATABASE_UNAVAILABLE", "RETRY_AFTER_S", "Conflict", "NotFound", "disk_full",
+    "install",
+]  # fmt: skip
 
 RETRY_AFTER_S = "5"
 DATABASE_UNAVAILABLE = "the database is unavailable (down, restarting or unreachable); retry later"
@@ -26,7 +29,7 @@ DATABASE_FULL = (
 )
 
 
-def _disk_full(error: OperationalError) -> bool:
+def disk_full(error: OperationalError) -> bool:
     """SQLite's SQLITE_FULL, PostgreSQL's disk_full (SQLSTATE 53100)."""
     orig = error.orig
     return getattr(orig, "sqlite_errorname", None) == "SQLITE_FULL" or (
@@ -77,7 +80,7 @@ def install(app: FastAPI) -> None:
     async def database_down(request: Request, exc: OperationalError) -> JSONResponse:
         """The database server is down, refused the connection or dropped it mid-transaction
         (or SQLite stayed locked): a 503 with ``Retry-After``, not a 500; its disk full: 507."""
-        if isinstance(exc, OperationalError) and _disk_full(exc):
+        if isinstance(exc, OperationalError) and disk_full(exc):
             return JSONResponse(
                 {"detail": DATABASE_FULL}, status_code=status.HTTP_507_INSUFFICIENT_STORAGE
             )

@@ -222,7 +222,7 @@ def test_sqlite_in_the_full_data_directory_answers_507_and_loses_no_fix(disk):
         assert r.json()["detail"].startswith("the database's disk is full (with SQLite, the data")
         r = client.post(f"{API}/telemetry", content=line, headers=device)
         assert r.status_code == 503 and r.headers["Retry-After"] == "5", r.text
-        assert "nothing was stored" in r.json()["detail"]
+        assert r.json()["detail"].startswith("nothing was stored: the database's disk is full")
         assert [m["name"] for m in client.get(f"{API}/missions").json()] == ["channel"]
         assert client.get(f"{API}/drifters/{drifter['id']}/fixes").json() == []
 

@@ -696,7 +696,7 @@ def assert_unavailable(response) -> None:
     assert "nothing was stored" in response.json()["detail"]
 
 
-def test_database_failure_rejects_the_request_and_loses_nothing(service):
+def test_database_failure_rejects_the_request_and_loses_nothing(service, caplog):
     _, drifter = mission_with_drifter(service)
     did, secret = drifter["id"], drifter["token"]
     fixes = track([0] * 1000, "d" * 1000, seconds_ago(3000))
@@ -730,9 +730,13 @@ def test_database_failure_rejects_the_request_and_loses_nothing(service):
     # The database fails on the second INSERT chunk: the first chunk is not kept either.
     rest = fixes[20:]
     assert len(rest) > INSERT_CHUNK
-    with insert_fails_at_seq(service, rest[INSERT_CHUNK + 10].seq):
+    caplog.clear()
+    with insert_fails_at_seq(service, rest[INSERT_CHUNK + 10].seq), caplog.at_level("ERROR"):
         assert_unavailable(post_text(service, secret, as_lines(rest)))
         assert content(stored(service, did)) == acknowledged
+    # Not an outage: the device resends, and the operator is told with the database's error.
+    (refused,) = [r for r in caplog.records if r.name == "app.api.routes.telemetry"]
+    assert refused.exc_info and "disk I/O error" in str(refused.exc_info[1])
     assert text_reply(post_text(service, secret, as_lines(rest))) == ((len(rest), 0, 0), {})
     acknowledged += [row_of(f) for f in rest]
     assert content(stored(service, did)) == acknowledged

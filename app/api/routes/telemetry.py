@@ -8,13 +8,14 @@ drifter resends and nothing already acknowledged is lost.
 from __future__ import annotations
 
 import json
+import logging
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.responses import JSONResponse, PlainTextResponse, StreamingResponse
 from sqlalchemy import select
-from sqlalchemy.exc import DBAPIError
+from sqlalchemy.exc import DBAPIError, InterfaceError, OperationalError
 from sqlalchemy.orm import Session
 
 from app.api.deps import (
@@ -26,6 +27,7 @@ from app.api.deps import (
     authenticate_device,
     device_by_query_secret,
 )
+from app.api.errors import DATABASE_FULL, DATABASE_UNAVAILABLE, RETRY_AFTER_S, disk_full
 from app.api.schemas import PathId, QueryId
 from app.core.track import (
     drift_velocities,
@@ -48,14 +50,21 @@ from app.telemetry import (
 from app.telemetry.protocols.common import text_lines
 
 router = APIRouter(tags=["telemetry"])
+log = logging.getLogger(__name__)
 
-RETRY_AFTER_S = "5"
 TEXT_FORMATS = ("lines", "nmea")
 
 
 def _unavailable(error: DBAPIError) -> JSONResponse:
+    """503 with ``Retry-After`` whatever the database refused, so a drifter keeps its fixes and
+    resends them: telemetry is never dropped on a server-side failure. An outage (server down,
+    connection lost, disk full) is expected and says so; anything else the database refused is
+    a server fault, logged with its traceback for the operator."""
+    if not isinstance(error, OperationalError | InterfaceError):
+        log.error("telemetry not stored: the database refused it", exc_info=error)
+    problem = DATABASE_FULL if isinstance(error, OperationalError) and disk_full(error) else None
     return JSONResponse(
-        {"detail": "the database is unavailable; nothing was stored, resend later"},
+        {"detail": f"nothing was stored: {problem or DATABASE_UNAVAILABLE}"},
         status_code=status.HTTP_503_SERVICE_UNAVAILABLE,
         headers={"Retry-After": RETRY_AFTER_S},
     )
