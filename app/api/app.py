@@ -31,6 +31,8 @@ from app.jobs.dispatcher import Dispatcher
 from app.jobs.executors import make_executor
 from app.jobs.ingest import IngestWriter
 from app.services.demo import seed_demo
+from app.services.policyfiles import LRU
+from app.services.telemetry import TRACK_CACHE_SIZE
 from app.settings import Settings
 from app.store import BlobStore
 
@@ -89,6 +91,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.broker = broker
         app.state.deriver = deriver
         app.state.ingest = ingest
+        app.state.fleet_tracks = LRU(TRACK_CACHE_SIZE)
         app.state.settings = settings
         app.state.sessions = sessions
         app.state.store = store

@@ -12,9 +12,11 @@ answer as timely ones.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
+from functools import partial
 from typing import Any
 
 import shapely
@@ -30,11 +32,12 @@ from app.core.track import Event, actuated_fraction, detect_events
 from app.db.models import Drifter, FleetEvent, Mission, PathChoice, TelemetryFix
 from app.services.errors import NotFound
 from app.services.manifest import manifest_policies
-from app.services.policyfiles import decoded_policy
+from app.services.policyfiles import LRU, decoded_policy
 from app.store import BlobStore
 
 __all__ = [
     "INSERT_CHUNK",
+    "TRACK_CACHE_SIZE",
     "IngestResult",
     "PolicyContext",
     "branch_regions",
@@ -285,52 +288,95 @@ def detail_json(detail: dict[str, Any]) -> dict[str, Any]:
 # -- fleet summary ----------------------------------------------------------------------
 
 
-def fleet_summary(session: Session, mission_id: int | None) -> list[dict[str, Any]]:
-    """Per drifter: last fix (by fix time), mode, battery, path choice, branch reached (the
-    path choice whose own branch holds its latest fix there), time actuated, open alerts."""
+TRACK_CACHE_SIZE = 20_000
+"""Drifters' track summaries one process keeps for :func:`fleet_summary` (a few hundred bytes
+each)."""
+
+
+def _track_summary(session: Session, drifter_id: int, branches: dict[str, Any]) -> dict[str, Any]:
+    """From a drifter's stored fixes: count, last fix, mode, battery, branch reached (the path
+    choice whose own branch holds its latest fix there), time actuated."""
+    fixes = drifter_fixes(session, drifter_id)
+    last = fixes[-1] if fixes else None
+    reached = None
+    for fix in reversed(fixes):
+        point = shapely.Point(fix.lon, fix.lat)
+        hits = [name for name, area in branches.items() if area is not None and area.covers(point)]
+        if hits:
+            reached = hits[0]
+            break
+    return {
+        "fixes": len(fixes),
+        "last_fix": None if last is None else fix_json(last),
+        "mode": None if last is None else last.mode,
+        "battery_v": None if last is None else last.battery_v,
+        "branch_reached": reached,
+        "actuated_fraction": actuated_fraction(fixes),
+    }
+
+
+def fleet_summary(session: Session, mission_id: int | None, cache: LRU) -> list[dict[str, Any]]:
+    """Per drifter: path choice, open alerts and its track summary (:func:`_track_summary`).
+
+    ``cache`` keeps the track summaries by what they were computed from: fixes are only
+    ever inserted, so a drifter's (fix count, largest fix id) changes exactly when its track
+    does, and the branch areas' digest when the regions do. Every operator's dashboard polls
+    this; with the cache a poll reads the tracks of the drifters that reported since, not
+    every fix of the fleet (which made 20 dashboards saturate the API under 1,000 drifters).
+    One cache per database: drifter ids mean nothing across databases.
+    """
     query = select(Drifter).order_by(Drifter.id)
     if mission_id is not None:
         if session.get(Mission, mission_id) is None:
             raise NotFound(f"no mission with id {mission_id}")
         query = query.where(Drifter.mission_id == mission_id)
-    branches: dict[int, dict[str, Any]] = {}
-    out = []
-    for drifter in session.scalars(query):
-        if drifter.mission_id not in branches:
-            branches[drifter.mission_id] = branch_regions(session.get(Mission, drifter.mission_id))[
-                0
-            ]
-        fixes = drifter_fixes(session, drifter.id)
-        last = fixes[-1] if fixes else None
-        reached = None
-        for fix in reversed(fixes):
-            point = shapely.Point(fix.lon, fix.lat)
-            hits = [
-                name
-                for name, area in branches[drifter.mission_id].items()
-                if area is not None and area.covers(point)
-            ]
-            if hits:
-                reached = hits[0]
-                break
-        alerts = session.execute(
-            select(FleetEvent.kind, func.count())
-            .where(FleetEvent.drifter_id == drifter.id, FleetEvent.acknowledged_at.is_(None))
-            .group_by(FleetEvent.kind)
+    drifters = session.scalars(query).all()
+    ids = [d.id for d in drifters]
+    fingerprints = {
+        drifter_id: (count, last_id)
+        for drifter_id, count, last_id in session.execute(
+            select(TelemetryFix.drifter_id, func.count(), func.max(TelemetryFix.id))
+            .where(TelemetryFix.drifter_id.in_(ids))
+            .group_by(TelemetryFix.drifter_id)
+        )
+    }
+    alerts: dict[int, dict[str, int]] = {}
+    for drifter_id, kind, count in session.execute(
+        select(FleetEvent.drifter_id, FleetEvent.kind, func.count())
+        .where(FleetEvent.drifter_id.in_(ids), FleetEvent.acknowledged_at.is_(None))
+        .group_by(FleetEvent.drifter_id, FleetEvent.kind)
+    ):
+        alerts.setdefault(drifter_id, {})[kind] = count
+    choices = dict(
+        session.execute(
+            select(PathChoice.id, PathChoice.name).where(
+                PathChoice.id.in_({d.path_choice_id for d in drifters})
+            )
         ).all()
+    )
+    branches: dict[int, tuple[dict[str, Any], bytes]] = {}  # mission -> areas, their digest
+    out = []
+    for drifter in drifters:
+        if drifter.mission_id not in branches:
+            areas = branch_regions(session.get(Mission, drifter.mission_id))[0]
+            shape = hashlib.sha256(
+                b"|".join(
+                    name.encode() + b"=" + (b"" if area is None else shapely.to_wkb(area))
+                    for name, area in sorted(areas.items())
+                )
+            ).digest()
+            branches[drifter.mission_id] = (areas, shape)
+        areas, shape = branches[drifter.mission_id]
+        key = (drifter.id, fingerprints.get(drifter.id, (0, None)), shape)
+        track = cache.get(key, partial(_track_summary, session, drifter.id, areas))
         out.append(
             {
                 "drifter_id": drifter.id,
                 "name": drifter.name,
                 "mission_id": drifter.mission_id,
-                "path_choice": session.get(PathChoice, drifter.path_choice_id).name,
-                "fixes": len(fixes),
-                "last_fix": None if last is None else fix_json(last),
-                "mode": None if last is None else last.mode,
-                "battery_v": None if last is None else last.battery_v,
-                "branch_reached": reached,
-                "actuated_fraction": actuated_fraction(fixes),
-                "alerts": dict(sorted(alerts)),
+                "path_choice": choices[drifter.path_choice_id],
+                **track,
+                "alerts": dict(sorted(alerts.get(drifter.id, {}).items())),
             }
         )
     return out

@@ -192,6 +192,32 @@ def test_fleet_summary_filters_by_mission(service):
     assert r.status_code == 404 and "424242" in r.json()["detail"]
 
 
+def test_fleet_summary_follows_late_fixes_and_region_changes(service):
+    """The summary is cached per drifter between polls; what it was computed from changing
+    (a late fix, the mission's regions) shows at the next poll."""
+    mission = forked_mission(service)
+    a = register(service, mission["id"], "a")
+    now = seconds_ago(60)
+    post_all(service, a, [fix_at(-30, 100, now)])
+    viewer = service.as_("viewer")
+    (first,) = viewer.get(f"{API}/fleet").json()
+    assert (first["fixes"], first["branch_reached"], first["actuated_fraction"]) == (1, "west", 0)
+    # A fix from before the last one: counted, and its interval is actuated; last fix unchanged.
+    post_all(service, a, [fix_at(-30, 90, now - timedelta(seconds=60), mode="actuate")])
+    (late,) = viewer.get(f"{API}/fleet").json()
+    assert (late["fixes"], late["actuated_fraction"]) == (2, 1.0)
+    assert late["last_fix"] == first["last_fix"]
+    # The west lane moves downstream: the fixes are no longer on any branch.
+    base = f"{API}/missions/{mission['id']}/regions"
+    regions = viewer.get(base).json()
+    for feature in regions["features"]:
+        if feature["properties"]["label"] == "W":
+            feature["geometry"] = box(-50, 300, -15, 400)
+    assert service.as_("planner").put(base, json=regions).status_code == 200
+    (moved,) = viewer.get(f"{API}/fleet").json()
+    assert moved["branch_reached"] is None and moved["fixes"] == 2
+
+
 class Subscriber:
     """An SSE client on ``/stream``: a thread reads lines into a queue, so every wait has a
     timeout instead of blocking the test."""

@@ -340,9 +340,11 @@ def acknowledge_event(event_id: PathId, session: DB, token: Planner) -> dict[str
 
 
 @router.get("/fleet")
-def get_fleet_summary(session: DB, _: Viewer, mission_id: QueryId = None) -> list[dict[str, Any]]:
+def get_fleet_summary(
+    request: Request, session: DB, _: Viewer, mission_id: QueryId = None
+) -> list[dict[str, Any]]:
     """Per drifter: last fix, mode, battery, path choice, branch reached, open alerts."""
-    return fleet_summary(session, mission_id)
+    return fleet_summary(session, mission_id, request.app.state.fleet_tracks)
 
 
 @router.get("/stream", response_class=StreamingResponse)
