@@ -18,7 +18,6 @@ import os
 import re
 import shutil
 import signal
-import socket
 import subprocess
 import tempfile
 import time
@@ -27,37 +26,13 @@ from collections import Counter
 from pathlib import Path
 
 import httpx
+from _server import API, ROOT, free_port, tree_cpu_s
 
-__all__ = ["NGINX", "NGINX_TEMPLATE", "Cluster", "free_port", "render_nginx", "tree_cpu_s"]
+__all__ = ["NGINX", "NGINX_TEMPLATE", "Cluster", "render_nginx"]
 
-ROOT = Path(__file__).resolve().parent.parent
-API = "/api/v1"
 NGINX = Path("/usr/sbin/nginx")
 NGINX_TEMPLATE = ROOT / "deploy" / "nginx" / "default.conf.template"
-CLOCK_TICK = os.sysconf("SC_CLK_TCK")
 UPSTREAM = re.compile(r" upstream=(\S+) ")
-
-
-def free_port() -> int:
-    """A loopback port nobody listens on now (the server binds it a moment later)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def tree_cpu_s(pid: int) -> float:
-    """User + system CPU seconds of ``pid`` and its live descendants."""
-    total, todo = 0.0, [pid]
-    while todo:
-        p = todo.pop()
-        try:
-            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
-            total += (int(fields[11]) + int(fields[12])) / CLOCK_TICK
-            for task in Path(f"/proc/{p}/task").iterdir():
-                todo += [int(c) for c in (task / "children").read_text().split()]
-        except (FileNotFoundError, ProcessLookupError):
-            continue
-    return total
 
 
 def render_nginx(upstreams: list[str], listen: str, access_log: str) -> str:

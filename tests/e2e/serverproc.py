@@ -13,12 +13,15 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import httpx
 
-__all__ = ["API", "ROOT", "Server", "free_port"]
+from app.emulator import emulate
+
+__all__ = ["API", "ROOT", "BackgroundFleet", "Server", "free_port"]
 
 ROOT = Path(__file__).resolve().parents[2]
 API = "/api/v1"
@@ -97,3 +100,27 @@ class Server:
             self.proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
             self.kill()
+
+
+class BackgroundFleet(threading.Thread):
+    """``emulate(options)`` on a thread of its own, so a test can break the server while the
+    fleet runs; :meth:`report` waits for it and re-raises what it raised."""
+
+    def __init__(self, options) -> None:
+        super().__init__(daemon=True)
+        self.options = options
+        self.outcome = None
+        self.error: BaseException | None = None
+
+    def run(self) -> None:
+        try:
+            self.outcome = emulate(self.options, log=lambda _: None)
+        except BaseException as error:  # re-raised in the test's thread
+            self.error = error
+
+    def report(self, timeout: float = 120):
+        self.join(timeout=timeout)
+        assert not self.is_alive(), "the emulator did not finish"
+        if self.error is not None:
+            raise self.error
+        return self.outcome

@@ -15,13 +15,12 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import threading
 import time
 from datetime import UTC, datetime, timedelta
 
 import numpy as np
 import pytest
-from serverproc import Server
+from serverproc import BackgroundFleet, Server
 
 from app.cli import main
 from app.core.grid import Grid
@@ -230,30 +229,18 @@ def test_fixes_buffered_through_a_server_outage_are_stored_exactly_once(server):
         speedup=100.0, fix_interval=2.0, seed=1, duration=2400.0, prefix="outage-",
         post_interval=0.5,
     )  # fmt: skip
-    result: dict = {}
-
-    def run() -> None:
-        try:
-            result["report"] = emulate(options, log=lambda _: None)
-        except BaseException as error:  # re-raised in the test's thread
-            result["error"] = error
-
-    emulator = threading.Thread(target=run)
+    emulator = BackgroundFleet(options)
     emulator.start()
     mission_id = _demo_id(server)
     deadline = time.monotonic() + 60
     while not any(d["fixes"] for d in server.get("/fleet", mission_id=mission_id)
                   if d["name"].startswith("outage-")):  # fmt: skip
-        assert time.monotonic() < deadline and emulator.is_alive(), result
+        assert time.monotonic() < deadline and emulator.is_alive(), emulator.error
         time.sleep(0.2)
     server.kill()  # mid-run, with posts in flight
     time.sleep(3.0)
     server.start()  # same data directory and port
-    emulator.join(timeout=120)
-    assert not emulator.is_alive(), "the emulator did not finish"
-    if "error" in result:
-        raise result["error"]
-    report = result["report"]
+    report = emulator.report()
 
     assert report.complete
     assert sum(d.failed_posts for d in report.drifters) > 0, "the outage was not noticed"

@@ -19,13 +19,13 @@ from datetime import UTC, datetime, timedelta
 import httpx
 import pytest
 from pgserver import PgServer
-from serverproc import API, Server
+from serverproc import API, BackgroundFleet, Server
 from sqlalchemy import create_engine, func, select, text
 from sqlalchemy.pool import NullPool
 
 from app.core.fixes import Fix
 from app.db.models import Drifter, TelemetryFix
-from app.emulator import EmulatorOptions, emulate
+from app.emulator import EmulatorOptions
 from app.telemetry import decode_lines, encode_line
 
 OUTAGE_S = 4.0
@@ -107,15 +107,7 @@ def test_fixes_sent_through_a_database_outage_are_stored_exactly(api, pg, db):
         speedup=100.0, fix_interval=2.0, seed=7, duration=1200.0, prefix="pgout-",
         post_interval=0.5, keep_lines=True,
     )  # fmt: skip
-    result: dict = {}
-
-    def run() -> None:
-        try:
-            result["report"] = emulate(options, log=lambda _: None)
-        except BaseException as error:  # re-raised in the test's thread
-            result["error"] = error
-
-    emulator = threading.Thread(target=run)
+    emulator = BackgroundFleet(options)
     emulator.start()
     stored_query = (
         select(func.count())
@@ -126,7 +118,7 @@ def test_fixes_sent_through_a_database_outage_are_stored_exactly(api, pg, db):
     deadline = time.monotonic() + 60
     with db.connect() as c:
         while c.scalar(stored_query) < 50:  # the fleet is reporting
-            assert time.monotonic() < deadline and emulator.is_alive(), result
+            assert time.monotonic() < deadline and emulator.is_alive(), emulator.error
             time.sleep(0.2)
 
     pg.stop("immediate")  # a crash: posts in flight lose their connections mid-transaction
@@ -144,11 +136,7 @@ def test_fixes_sent_through_a_database_outage_are_stored_exactly(api, pg, db):
     # Recovered by itself: the very first request after the restart is stored.
     r = _post_fix(api, probe, _fix(0))
     assert r.status_code == 200 and r.text == "OK 1 0 0\n", r.text
-    emulator.join(timeout=120)
-    assert not emulator.is_alive(), "the emulator did not finish"
-    if "error" in result:
-        raise result["error"]
-    report = result["report"]
+    report = emulator.report()
 
     assert report.complete
     assert sum(d.unavailable for d in report.drifters) > 0, "no post was answered 503"
