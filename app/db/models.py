@@ -242,6 +242,9 @@ class Drifter(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     token_hash: Mapped[str | None] = mapped_column(String(64), unique=True)
     token_created_at: Mapped[datetime | None]
+    fixes_stored: Mapped[int] = mapped_column(default=0, server_default="0")
+    """How many fixes are stored for it: raised by ingest in the transaction that stores
+    them, so a statement that reads it with fixes sees the count of exactly those fixes."""
 
 
 class TelemetryFix(Base):

@@ -1,9 +1,11 @@
 """Background derivation of fleet events from stored fixes.
 
 Ingest only stores fixes and marks the drifter; this thread recomputes the marked drifters'
-events from all their fixes (so the answer depends on the set of fixes, not on when they
+events from their fixes (so the answer depends on the set of fixes, not on when they
 arrived), at most once per ``interval_s`` per drifter, and re-checks every drifter for
-staleness every ``stale_check_s``.
+staleness every ``stale_check_s``. Each derivation resumes from the drifter's last replay
+checkpoint (kept per process, by the inputs it was made under), so its cost follows the fixes
+that arrived since, not the length of the track.
 """
 
 from __future__ import annotations
@@ -20,7 +22,14 @@ from sqlalchemy.exc import DBAPIError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.db.models import Drifter, Mission, PathChoice
-from app.services.telemetry import PolicyContext, derive_events, detail_json, policy_context
+from app.services.policyfiles import LRU
+from app.services.telemetry import (
+    TRACK_CACHE_SIZE,
+    PolicyContext,
+    derive_events,
+    detail_json,
+    policy_context,
+)
 from app.store import BlobStore
 
 __all__ = ["EventDeriver"]
@@ -50,6 +59,9 @@ class EventDeriver:
         self._wake = threading.Event()
         self._thread: threading.Thread | None = None
         self._last_sweep = 0.0
+        # (drifter id, created_at) -> (context digest, checkpoint); created_at tells a
+        # drifter from a deleted one whose id SQLite reuses.
+        self._checkpoints = LRU(TRACK_CACHE_SIZE)
 
     def mark(self, drifter_id: int) -> None:
         with self._lock:
@@ -123,12 +135,17 @@ class EventDeriver:
             if key not in contexts:
                 mission, choice = s.get(Mission, key[0]), s.get(PathChoice, key[1])
                 contexts[key] = policy_context(s, mission, choice, self.store)
-            added = derive_events(
+            context = contexts[key]
+            drifter_key = (drifter_id, drifter.created_at)
+            digest, since = self._checkpoints.find(drifter_key) or (None, None)
+            derived = derive_events(
                 s, drifter, self.store, now=datetime.now(UTC), stale_after_s=self.stale_after_s,
-                context=contexts[key],
+                context=context, since=since if digest == context.digest else None,
             )  # fmt: skip
             name = drifter.name
-        for event_id, event in added:  # published once committed
+        # Kept once committed: a rolled-back derivation's checkpoint would skip its events.
+        self._checkpoints.put(drifter_key, (context.digest, derived.checkpoint))
+        for event_id, event in derived.added:  # published once committed
             self.publish(
                 "event",
                 {"id": event_id, "drifter_id": drifter_id, "drifter": name, "kind": event.kind,

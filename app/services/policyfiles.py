@@ -24,17 +24,28 @@ class LRU:
         self._lock = threading.Lock()
 
     def get(self, key: Any, make: Callable[[], Any]) -> Any:
+        """The value of ``key``, made (and kept) when there is none."""
+        value = self.find(key)
+        if value is None:
+            value = make()
+            self.put(key, value)
+        return value
+
+    def find(self, key: Any) -> Any | None:
+        """The value kept for ``key``, or None."""
         with self._lock:
             if key in self._items:
                 self._items.move_to_end(key)
                 return self._items[key]
-        value = make()
+        return None
+
+    def put(self, key: Any, value: Any) -> None:
+        """Keep ``value`` for ``key`` (the most recently used), forgetting the least."""
         with self._lock:
             self._items[key] = value
             self._items.move_to_end(key)
             while len(self._items) > self.size:
                 self._items.popitem(last=False)
-        return value
 
 
 _POLICIES = LRU(32)  # decoded files, ~7 bytes a cell

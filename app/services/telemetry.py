@@ -16,11 +16,10 @@ import hashlib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
-from functools import partial
 from typing import Any
 
 import shapely
-from sqlalchemy import Select, delete, func, select
+from sqlalchemy import Select, and_, delete, func, or_, select, update
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
@@ -28,7 +27,14 @@ from app.core.fixes import Fix, Rejected
 from app.core.geometry import parse_regions
 from app.core.mission import own_labels
 from app.core.onboard import OnboardPolicy
-from app.core.track import Event, actuated_fraction, detect_events
+from app.core.track import (
+    ActuatedTime,
+    Event,
+    EventReplay,
+    ReplayCheckpoint,
+    fix_key,
+    replay_events,
+)
 from app.db.models import Drifter, FleetEvent, Mission, PathChoice, TelemetryFix
 from app.services.errors import NotFound
 from app.services.manifest import manifest_policies
@@ -38,6 +44,7 @@ from app.store import BlobStore
 __all__ = [
     "INSERT_CHUNK",
     "TRACK_CACHE_SIZE",
+    "Derived",
     "IngestResult",
     "PolicyContext",
     "branch_regions",
@@ -45,6 +52,7 @@ __all__ = [
     "detail_json",
     "drifter_fixes",
     "fix_json",
+    "fixes_from",
     "fleet_summary",
     "policy_context",
     "store_fixes",
@@ -125,6 +133,12 @@ def store_fixes(
         chunk = keys[start : start + INSERT_CHUNK]
         rows = [_row(drifter_id, items[keyed[k]], protocol, now) for k in chunk]
         fresh.update((t, seq) for t, seq in session.execute(statement, rows))
+    if fresh:
+        session.execute(
+            update(Drifter)
+            .where(Drifter.id == drifter_id)
+            .values(fixes_stored=Drifter.fixes_stored + len(fresh))
+        )
     accepted = []
     for key in fresh:
         index = keyed[key]
@@ -159,6 +173,32 @@ def fixes_query(drifter_id: int) -> Select:
 def drifter_fixes(session: Session, drifter_id: int) -> list[Fix]:
     """All stored fixes of a drifter in fix-time order."""
     return [_as_fix(row) for row in session.scalars(fixes_query(drifter_id))]
+
+
+def fixes_from(
+    session: Session, drifter_id: int, key: tuple[datetime, int], count: int
+) -> list[Fix] | None:
+    """The drifter's fixes ordered from ``key`` (``fix_key``) on, in order, if exactly
+    ``count`` of its fixes are ordered before ``key``; None if not (a late fix arrived before
+    it: read the whole track).
+
+    One statement reads the fixes and the drifter's ``fixes_stored``, so both are of one
+    snapshot: the fixes before ``key`` are then ``fixes_stored`` minus those read, without
+    reading them.
+    """
+    t, seq = key
+    stored = select(Drifter.fixes_stored).where(Drifter.id == drifter_id).scalar_subquery()
+    rows = session.execute(
+        select(TelemetryFix, stored)
+        .where(
+            TelemetryFix.drifter_id == drifter_id,
+            or_(TelemetryFix.t > t, and_(TelemetryFix.t == t, TelemetryFix.seq_key >= seq)),
+        )
+        .order_by(TelemetryFix.t, TelemetryFix.seq_key)
+    ).all()
+    if not rows or count + len(rows) != rows[0][1]:
+        return None
+    return [_as_fix(row) for row, _ in rows]
 
 
 # -- regions the fleet is judged by -----------------------------------------------------
@@ -199,11 +239,13 @@ def branch_regions(mission: Mission) -> tuple[dict[str, Any], dict[str, Any]]:
 class PolicyContext:
     """What a path choice's drifters are judged by: the policies the manifest serves (by
     window), decoded, and the area of the branch not taken. The same for every drifter of the
-    choice, so a derivation run builds it once per (mission, path choice)."""
+    choice, so a derivation run builds it once per (mission, path choice). ``digest`` names
+    these inputs: a replay checkpoint is only valid for the digest it was made under."""
 
     served_sha: dict[str, str]
     policies: list[OnboardPolicy]
     wrong_branch: Any
+    digest: bytes
 
 
 def policy_context(
@@ -211,11 +253,33 @@ def policy_context(
 ) -> PolicyContext:
     served = manifest_policies(session, mission, choice)
     _, wrong = branch_regions(mission)
+    served_sha = {name: p.sha256 for name, (_, p) in served.items()}
+    wrong_branch = wrong.get(choice.name)
     return PolicyContext(
-        served_sha={name: p.sha256 for name, (_, p) in served.items()},
+        served_sha=served_sha,
         policies=[decoded_policy(store, p.sha256) for _, p in served.values()],
-        wrong_branch=wrong.get(choice.name),
+        wrong_branch=wrong_branch,
+        digest=_digest(served_sha, {"wrong": wrong_branch}),
     )
+
+
+def _digest(names: dict[str, str], areas: dict[str, Any]) -> bytes:
+    """SHA-256 of named strings and named areas (None or a geometry), in name order."""
+    parts = [f"{k}={v}".encode() for k, v in sorted(names.items())]
+    parts += [
+        k.encode() + b"=" + (b"" if area is None else shapely.to_wkb(area))
+        for k, area in sorted(areas.items())
+    ]
+    return hashlib.sha256(b"|".join(parts)).digest()
+
+
+@dataclass(frozen=True)
+class Derived:
+    """What :func:`derive_events` did: the events it added (with their row ids), and where
+    the next derivation of the drifter can resume (None: from the start)."""
+
+    added: list[tuple[int, Event]]
+    checkpoint: ReplayCheckpoint | None
 
 
 def derive_events(
@@ -226,36 +290,47 @@ def derive_events(
     now: datetime,
     stale_after_s: float,
     context: PolicyContext | None = None,
-) -> list[tuple[int, Event]]:
-    """Recompute the drifter's events from all its fixes and bring the stored set in line:
-    new events are added, events no longer raised are removed, acknowledgements are kept.
-    Returns the events added, with their row ids. ``context`` is the drifter's path choice's, built when omitted."""
-    fixes = drifter_fixes(session, drifter.id)
+    since: ReplayCheckpoint | None = None,
+) -> Derived:
+    """Recompute the drifter's events from its fixes and bring the stored set in line: new
+    events are added, events no longer raised are removed, acknowledgements are kept.
+
+    ``since`` (a checkpoint of an earlier derivation under the same ``context.digest``)
+    resumes the replay there: only the fixes from it on are read and replayed, and only the
+    stored events at their times compared, with the result a replay of the whole track gives;
+    a fix that arrived late before it voids it (the whole track is then replayed).
+    ``context`` is the drifter's path choice's, built when omitted.
+    """
     if context is None:
         mission = session.get(Mission, drifter.mission_id)
         choice = session.get(PathChoice, drifter.path_choice_id)
         context = policy_context(session, mission, choice, store)
-    events: list[Event] = []
+    fixes = None if since is None else fixes_from(session, drifter.id, since.key, since.count)
+    if fixes is None:
+        since = None
+        fixes = drifter_fixes(session, drifter.id)
+    replay = EventReplay([], None)
     if fixes and context.policies:
-        events = detect_events(
+        replay = replay_events(
             fixes,
             policies=context.policies,
             wrong_branch=context.wrong_branch,
             served_sha=context.served_sha,
             now=now,
             stale_after_s=stale_after_s,
+            since=since,
         )
-    wanted = {(e.kind, e.t): e for e in events}
-    stored = {
-        (row.kind, row.t): row
-        for row in session.scalars(select(FleetEvent).where(FleetEvent.drifter_id == drifter.id))
-    }
+    wanted = {(e.kind, e.t): e for e in replay.events}
+    compared = select(FleetEvent).where(FleetEvent.drifter_id == drifter.id)
+    if since is not None:
+        compared = compared.where(FleetEvent.t >= since.key[0])
+    stored = {(row.kind, row.t): row for row in session.scalars(compared)}
     gone = [row.id for key, row in stored.items() if key not in wanted]
     if gone:
         session.execute(delete(FleetEvent).where(FleetEvent.id.in_(gone)))
     new = [event for key, event in wanted.items() if key not in stored]
     if not new:
-        return []
+        return Derived([], replay.checkpoint)
     # ON CONFLICT DO NOTHING: another process deriving the same drifter at the same time
     # inserts the same events; each is added (and published) once.
     table = FleetEvent.__table__
@@ -270,7 +345,8 @@ def derive_events(
         for e in new
     ]  # fmt: skip
     inserted = {(kind, t): id_ for id_, kind, t in session.execute(statement, rows)}
-    return [(inserted[e.kind, e.t], e) for e in new if (e.kind, e.t) in inserted]
+    added = [(inserted[e.kind, e.t], e) for e in new if (e.kind, e.t) in inserted]
+    return Derived(added, replay.checkpoint)
 
 
 def detail_json(detail: dict[str, Any]) -> dict[str, Any]:
@@ -293,37 +369,82 @@ TRACK_CACHE_SIZE = 20_000
 each)."""
 
 
-def _track_summary(session: Session, drifter_id: int, branches: dict[str, Any]) -> dict[str, Any]:
-    """From a drifter's stored fixes: count, last fix, mode, battery, branch reached (the path
-    choice whose own branch holds its latest fix there), time actuated."""
-    fixes = drifter_fixes(session, drifter_id)
-    last = fixes[-1] if fixes else None
-    reached = None
+@dataclass(frozen=True)
+class _Track:
+    """A drifter's track summary (count, last fix, mode, battery, branch reached: the path
+    choice whose own branch holds its latest fix there, time actuated) and what extends it."""
+
+    count: int
+    time: ActuatedTime
+    reached: str | None
+
+    def extended(self, later: Sequence[Fix], branches: dict[str, Any]) -> _Track:
+        """With the fixes after ``time.last`` counted."""
+        return _Track(
+            self.count + len(later),
+            self.time.extended(later),
+            _branch_reached(later, branches) or self.reached,
+        )
+
+    def summary(self) -> dict[str, Any]:
+        last = self.time.last
+        return {
+            "fixes": self.count,
+            "last_fix": fix_json(last),
+            "mode": last.mode,
+            "battery_v": last.battery_v,
+            "branch_reached": self.reached,
+            "actuated_fraction": self.time.fraction,
+        }
+
+
+NO_TRACK = {
+    "fixes": 0,
+    "last_fix": None,
+    "mode": None,
+    "battery_v": None,
+    "branch_reached": None,
+    "actuated_fraction": 0.0,
+}
+
+
+def _branch_reached(fixes: Sequence[Fix], branches: dict[str, Any]) -> str | None:
+    """The path choice whose own branch holds the latest of ``fixes`` that is in one."""
     for fix in reversed(fixes):
         point = shapely.Point(fix.lon, fix.lat)
         hits = [name for name, area in branches.items() if area is not None and area.covers(point)]
         if hits:
-            reached = hits[0]
-            break
-    return {
-        "fixes": len(fixes),
-        "last_fix": None if last is None else fix_json(last),
-        "mode": None if last is None else last.mode,
-        "battery_v": None if last is None else last.battery_v,
-        "branch_reached": reached,
-        "actuated_fraction": actuated_fraction(fixes),
-    }
+            return hits[0]
+    return None
+
+
+def _track(
+    session: Session, drifter_id: int, branches: dict[str, Any], known: _Track | None
+) -> _Track | None:
+    """The drifter's track summary, extended from ``known`` by the fixes after its last one
+    when no fix arrived before that (else read whole); None for a drifter without fixes."""
+    if known is not None:
+        last = known.time.last
+        later = fixes_from(session, drifter_id, fix_key(last), known.count - 1)
+        if later is not None:
+            return known.extended(later[1:], branches)  # later[0] is ``last`` itself
+    fixes = drifter_fixes(session, drifter_id)
+    if not fixes:
+        return None
+    time = ActuatedTime.at(fixes[0]).extended(fixes[1:])
+    return _Track(len(fixes), time, _branch_reached(fixes, branches))
 
 
 def fleet_summary(session: Session, mission_id: int | None, cache: LRU) -> list[dict[str, Any]]:
-    """Per drifter: path choice, open alerts and its track summary (:func:`_track_summary`).
+    """Per drifter: path choice, open alerts and its track summary (:class:`_Track`).
 
-    ``cache`` keeps the track summaries by what they were computed from: fixes are only
-    ever inserted, so a drifter's (fix count, largest fix id) changes exactly when its track
-    does, and the branch areas' digest when the regions do. Every operator's dashboard polls
-    this; with the cache a poll reads the tracks of the drifters that reported since, not
-    every fix of the fleet (which made 20 dashboards saturate the API under 1,000 drifters).
-    One cache per database: drifter ids mean nothing across databases.
+    ``cache`` keeps each drifter's track summary under the branch areas' digest: fixes are
+    only ever inserted, so the summary holds while the drifter's ``fixes_stored`` is its
+    count, and is otherwise extended by the fixes after its last one (read whole when a fix
+    arrived before that). Every operator's dashboard polls this; a poll reads only the fixes
+    that arrived since the last (reading every fix of the fleet made 20 dashboards saturate
+    the API under 1,000 drifters). One cache per database: drifter ids mean nothing across
+    databases; ``created_at`` tells a drifter from a deleted one whose id SQLite reuses.
     """
     query = select(Drifter).order_by(Drifter.id)
     if mission_id is not None:
@@ -332,14 +453,6 @@ def fleet_summary(session: Session, mission_id: int | None, cache: LRU) -> list[
         query = query.where(Drifter.mission_id == mission_id)
     drifters = session.scalars(query).all()
     ids = [d.id for d in drifters]
-    fingerprints = {
-        drifter_id: (count, last_id)
-        for drifter_id, count, last_id in session.execute(
-            select(TelemetryFix.drifter_id, func.count(), func.max(TelemetryFix.id))
-            .where(TelemetryFix.drifter_id.in_(ids))
-            .group_by(TelemetryFix.drifter_id)
-        )
-    }
     alerts: dict[int, dict[str, int]] = {}
     for drifter_id, kind, count in session.execute(
         select(FleetEvent.drifter_id, FleetEvent.kind, func.count())
@@ -359,16 +472,15 @@ def fleet_summary(session: Session, mission_id: int | None, cache: LRU) -> list[
     for drifter in drifters:
         if drifter.mission_id not in branches:
             areas = branch_regions(session.get(Mission, drifter.mission_id))[0]
-            shape = hashlib.sha256(
-                b"|".join(
-                    name.encode() + b"=" + (b"" if area is None else shapely.to_wkb(area))
-                    for name, area in sorted(areas.items())
-                )
-            ).digest()
-            branches[drifter.mission_id] = (areas, shape)
+            branches[drifter.mission_id] = (areas, _digest({}, areas))
         areas, shape = branches[drifter.mission_id]
-        key = (drifter.id, fingerprints.get(drifter.id, (0, None)), shape)
-        track = cache.get(key, partial(_track_summary, session, drifter.id, areas))
+        key = (drifter.id, drifter.created_at, shape)
+        known = cache.find(key)
+        if known is None or known.count != drifter.fixes_stored:
+            known = _track(session, drifter.id, areas, known)
+            if known is not None:
+                cache.put(key, known)
+        track = NO_TRACK if known is None else known.summary()
         out.append(
             {
                 "drifter_id": drifter.id,

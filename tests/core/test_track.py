@@ -9,6 +9,7 @@ cells make positions with |x| ≥ 52 m unsafe), all relative to ``missions.ORIGI
 
 import dataclasses
 import io
+import itertools
 import json
 import math
 from datetime import UTC, datetime, timedelta, timezone
@@ -38,7 +39,9 @@ from app.core.track import (
     canonical_fixes,
     detect_events,
     drift_velocities,
+    fix_key,
     mode_segments,
+    replay_events,
     trajectory_netcdf,
     velocities_csv,
     velocities_geojson,
@@ -693,3 +696,80 @@ def test_the_base_set_exercises_every_derivation(reference):
 def test_any_permutation_and_duplication_gives_the_same_results(policy, reference, order, repeats):
     fixes = [BASE[k] for k in order] + [BASE[k] for k in repeats]
     _same(_derived(fixes, policy), reference)
+
+
+# Resumed replays --------------------------------------------------------------------------------
+
+
+def _stored_after(arrivals, policy):
+    """Events a store keeps when it replays after each arrival from its last checkpoint (as
+    the service's deriver does), starting over whenever a fix ordered before the checkpoint
+    arrived; and how many of the replays were resumed."""
+    seen, stored, checkpoint, resumed = [], set(), None, 0
+    for batch in arrivals:
+        seen.extend(batch)
+        track = canonical_fixes(seen)
+        if checkpoint is not None:
+            earlier = sum(fix_key(f) < checkpoint.key for f in track)
+            if earlier != checkpoint.count:
+                checkpoint = None
+        if checkpoint is None:
+            replay = replay_events(track, policies=[policy], now=at(3600))
+            stored = set(replay.events)
+        else:
+            tail = [f for f in track if fix_key(f) >= checkpoint.key]
+            replay = replay_events(tail, policies=[policy], now=at(3600), since=checkpoint)
+            stored = {e for e in stored if e.t < checkpoint.key[0]} | set(replay.events)
+            resumed += 1
+        checkpoint = replay.checkpoint
+    return sorted(stored, key=lambda e: (e.fix_index, EVENT_KINDS.index(e.kind))), resumed
+
+
+@settings(max_examples=40, deadline=None)
+@given(cuts=st.sets(st.integers(1, len(BASE) - 1), max_size=12))
+def test_replays_resumed_after_each_timely_batch_give_the_whole_tracks_events(
+    policy, reference, cuts
+):
+    ordered = canonical_fixes(BASE)
+    bounds = [0, *sorted(cuts), len(ordered)]
+    arrivals = [ordered[a:b] for a, b in itertools.pairwise(bounds)]
+    stored, resumed = _stored_after(arrivals, policy)
+    assert stored == reference["events"]
+    # The fixes are at distinct times: every replay after two fixes starts from a checkpoint.
+    assert resumed == sum(a >= 2 for a in bounds[1:-1])
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    order=st.permutations(range(len(BASE))),
+    cuts=st.sets(st.integers(1, len(BASE) - 1), max_size=8),
+)
+def test_late_fixes_void_the_checkpoint_and_the_events_stay_those_of_the_whole_track(
+    policy, reference, order, cuts
+):
+    shuffled = [BASE[k] for k in order]
+    bounds = [0, *sorted(cuts), len(shuffled)]
+    arrivals = [shuffled[a:b] for a, b in itertools.pairwise(bounds)]
+    assert _stored_after(arrivals, policy)[0] == reference["events"]
+
+
+def test_a_late_fix_at_the_checkpoints_time_but_before_its_fix_is_refused(policy):
+    """Two fixes at one time: the checkpoint is at the first, so a late fix between them in
+    (t, seq) order, which would change the beaching judgement of the fix before, voids it."""
+    fixes = BEACHING[:5]
+    twin = dataclasses.replace(fixes[4], seq=10)
+    replay = replay_events([*fixes, twin], policies=[policy], now=LATER)
+    assert replay.checkpoint.key == (fixes[4].t, 4) and replay.checkpoint.count == 4
+    late = dataclasses.replace(fixes[3], seq=2, t=fixes[3].t + timedelta(seconds=1))
+    with pytest.raises(InvalidInput, match=r"ordered before the checkpoint.*replay the whole"):
+        replay_events([late, fixes[4]], policies=[policy], now=LATER, since=replay.checkpoint)
+    with pytest.raises(InvalidInput, match="since must be a ReplayCheckpoint"):
+        replay_events(fixes, policies=[policy], now=LATER, since={"count": 4})
+
+
+def test_a_track_at_one_time_has_no_checkpoint_and_resuming_without_fixes_keeps_it(policy):
+    same_time = [dataclasses.replace(BEACHING[0], seq=k) for k in range(3)]
+    assert replay_events(same_time, policies=[policy], now=LATER).checkpoint is None
+    checkpoint = replay_events(BEACHING, policies=[policy], now=LATER).checkpoint
+    nothing = replay_events([], policies=[policy], now=LATER, since=checkpoint)
+    assert nothing.events == [] and nothing.checkpoint is checkpoint

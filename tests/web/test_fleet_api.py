@@ -8,6 +8,7 @@ across and along the channel, as in tests/core/test_track.py, whose regions at y
 L |x| <= 12.8 m, D |x| >= 19.6 m, T_shore |x| >= 54 m) and the deriver runs synchronously.
 """
 
+import dataclasses
 import json
 import queue
 import threading
@@ -31,7 +32,11 @@ from test_telemetry_api import (
 )
 from webtools import channel_spec, create_channel_mission, window_body
 
+from app.core.track import fix_key
 from app.jobs.deriver import EventDeriver
+from app.services import telemetry as telemetry_service
+from app.services.policyfiles import LRU
+from app.services.telemetry import fixes_from, fleet_summary
 
 
 def box(x0: float, y0: float, x1: float, y1: float) -> dict:
@@ -367,3 +372,88 @@ def test_derivation_is_once_per_event_and_a_failing_drifter_holds_up_no_other(se
     # with the stored event's id, so a dashboard can acknowledge what it was sent
     assert sorted(p["id"] for p in published) == sorted(e["id"] for e in stored)
     assert events(service, drifter_id=first["id"]) == []
+
+
+def test_fixes_from_reads_the_tail_only_while_no_fix_arrived_before_it(service):
+    mission = create_channel_mission(service.as_("planner"), name="tail")
+    a = register(service, mission["id"], "a")
+    fixes = track([0.0] * 10, "d" * 10, seconds_ago(300))
+    post_all(service, a, fixes[:6])
+    sessions = service.client.app.state.sessions
+
+    def tail(key_fix, count):
+        with sessions() as s:
+            found = fixes_from(s, a["id"], fix_key(key_fix), count)
+        return None if found is None else [f.seq for f in found]
+
+    assert tail(fixes[4], 4) == [4, 5]
+    assert tail(fixes[4], 3) is None  # a count that is not the drifter's: read it whole
+    post_all(service, a, fixes[6:])
+    assert tail(fixes[4], 4) == [4, 5, 6, 7, 8, 9]
+    # A fix at the key's time with a greater seq is in the tail; one with a smaller seq, or
+    # any earlier fix, arrived before the key.
+    post_all(service, a, [dataclasses.replace(fixes[4], seq=40)])
+    assert tail(fixes[4], 4) == [4, 40, 5, 6, 7, 8, 9]
+    post_all(service, a, [dataclasses.replace(fixes[4], seq=3, t=fixes[4].t)])
+    assert tail(fixes[4], 4) is None and tail(fixes[4], 5) == [4, 40, 5, 6, 7, 8, 9]
+    post_all(service, a, [dataclasses.replace(fixes[0], seq=50, t=fixes[0].t - timedelta(1))])
+    assert tail(fixes[4], 5) is None
+    assert tail(fixes[0], 0) is None and tail(fixes[0], 1) is not None
+
+
+def test_resumed_derivations_and_extended_summaries_equal_ones_from_scratch(service, monkeypatch):
+    """The deriver resumes each drifter's replay from its checkpoint and the fleet summary
+    extends its cached summaries: after timely batches, fixes at a time already stored and a
+    late fix, both equal what a deriver and a summary with nothing kept compute."""
+    state = service.client.app.state
+    state.deriver.stop()  # derived below, when each batch is stored
+    mission = forked_mission(service)
+    a, b = register(service, mission["id"], "a"), register(service, mission["id"], "b")
+    rescue = track([0, 0, 16, 36, 36, 30, 15, 4, 0, 0], "dddaaaaddd", seconds_ago(500))
+    beaching = track([0, 0, 30, 44, 50, 56, 58, 50, 56], "dddaaaaaa", seconds_ago(400))
+    beaching = [dataclasses.replace(f, seq=100 + k) for k, f in enumerate(beaching)]
+    west = track([-30.0] * 4, "dddd", seconds_ago(300), y0=110.0)  # the branch not taken
+    west = [dataclasses.replace(f, seq=200 + k) for k, f in enumerate(west)]
+    twin = dataclasses.replace(beaching[3], seq=150)  # at a stored time, after its fix
+    early_twin = dataclasses.replace(west[3], seq=199)  # at a stored time, before its fix
+    late = dataclasses.replace(rescue[5], t=rescue[5].t + timedelta(seconds=1), seq=55)
+    batches = [rescue[:3], rescue[3:7], rescue[7:], beaching[:4], [twin], beaching[4:8],
+               [beaching[8], *west[:2]], west[2:], [early_twin], [late]]  # fmt: skip
+    whole_reads: list[int] = []  # drifters whose whole track was read
+    read_whole = telemetry_service.drifter_fixes
+    monkeypatch.setattr(
+        telemetry_service, "drifter_fixes",
+        lambda session, drifter_id: whole_reads.append(drifter_id) or read_whole(session, drifter_id),
+    )  # fmt: skip
+    reads = []
+    for batch in batches:
+        for drifter in (a, b):
+            post_all(service, drifter, batch)
+        whole_reads.clear()
+        state.deriver.run_once(sweep=False)
+        with state.sessions() as s:
+            extended = fleet_summary(s, mission["id"], state.fleet_tracks)
+        reads.append(whole_reads.count(a["id"]))
+        # b again from scratch: a new deriver has no checkpoint, an empty cache no summary.
+        scratch = EventDeriver(state.sessions, state.store, interval_s=3600.0,
+                               stale_after_s=600.0, publish=lambda kind, data: None)  # fmt: skip
+        scratch.mark(b["id"])
+        scratch.run_once(sweep=False)
+        with state.sessions() as s:
+            from_scratch = fleet_summary(s, mission["id"], LRU(4))
+        assert [_track_of(d) for d in extended] == [_track_of(from_scratch[1])] * 2
+        assert _events_of(service, a) == _events_of(service, b)
+    # Read whole by both at the first batch and after each fix that arrived before the
+    # checkpoints (the early twin, the late fix); otherwise only the fixes since.
+    assert reads == [2] + [0] * 7 + [2, 2]
+    assert extended[0]["fixes"] == len(rescue) + len(beaching) + len(west) + 3
+    kinds = {kind for kind, _, _ in _events_of(service, a)}
+    assert {"danger", "target", "beached", "wrong_branch"} <= kinds
+
+
+def _track_of(summary: dict) -> dict:
+    return {k: v for k, v in summary.items() if k not in ("drifter_id", "name")}
+
+
+def _events_of(service, drifter: dict) -> list[tuple]:
+    return [(e["kind"], e["t"], e["detail"]) for e in events(service, drifter_id=drifter["id"])]

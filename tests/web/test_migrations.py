@@ -5,9 +5,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+from alembic import command
 from alembic.autogenerate import compare_metadata
+from alembic.config import Config
 from alembic.migration import MigrationContext
-from sqlalchemy import create_engine, inspect
+from sqlalchemy import create_engine, inspect, text
+from test_telemetry_api import as_json, post_json, register, seconds_ago, track
+from webtools import create_channel_mission
 
 from app.db import upgrade
 from app.db.models import Base
@@ -39,3 +43,24 @@ def test_cli_db_upgrade(tmp_path):
     engine = create_engine(f"sqlite:///{database}")
     assert "jobs" in inspect(engine).get_table_names()
     engine.dispose()
+
+
+def test_the_fix_count_is_backfilled_from_the_stored_fixes(service):
+    """0004 adds ``drifters.fixes_stored``: on a database that had fixes before it, each
+    drifter's count is that of its fixes."""
+    mission = create_channel_mission(service.as_("planner"))
+    drifters = [register(service, mission["id"], name) for name in ("a", "b")]
+    fixes = track([0.0] * 5, "ddaad", seconds_ago(120))
+    assert post_json(service, drifters[0]["token"], [as_json(f) for f in fixes]).status_code == 200
+    service.stop()
+    url = service.settings.url
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
+    command.downgrade(config, "0003")
+    upgrade(url, MIGRATIONS_DIR)
+    engine = create_engine(url)
+    with engine.connect() as connection:
+        counts = dict(connection.execute(text("SELECT name, fixes_stored FROM drifters")).all())
+    engine.dispose()
+    assert counts == {"a": 5, "b": 0}

@@ -10,8 +10,11 @@ from app.core.track.events import (
     DEFAULT_STALE_AFTER_S,
     EVENT_KINDS,
     Event,
+    EventReplay,
+    ReplayCheckpoint,
     ServedSha,
     detect_events,
+    replay_events,
 )
 from app.core.track.export import (
     CSV_COLUMNS,
@@ -21,7 +24,7 @@ from app.core.track.export import (
     velocities_geojson,
 )
 from app.core.track.order import canonical_fixes, fix_key
-from app.core.track.segments import Segment, actuated_fraction, mode_segments
+from app.core.track.segments import ActuatedTime, Segment, actuated_fraction, mode_segments
 from app.core.track.velocity import DEFAULT_MAX_GAP_S, DriftVelocities, drift_velocities
 
 __all__ = [
@@ -30,8 +33,11 @@ __all__ = [
     "DEFAULT_STALE_AFTER_S",
     "EVENT_KINDS",
     "MAX_DRIFTER_ID",
+    "ActuatedTime",
     "DriftVelocities",
     "Event",
+    "EventReplay",
+    "ReplayCheckpoint",
     "Segment",
     "ServedSha",
     "actuated_fraction",
@@ -40,6 +46,7 @@ __all__ = [
     "drift_velocities",
     "fix_key",
     "mode_segments",
+    "replay_events",
     "trajectory_netcdf",
     "velocities_csv",
     "velocities_geojson",

@@ -28,6 +28,11 @@ positions, projected as the firmware does (:func:`~app.core.onboard.utm.utm_forw
 
 Every event is keyed by ``(kind, t, seq)`` of its fix, which no later fix changes, so a store
 can insert recomputed events idempotently.
+
+A replay can be resumed (:func:`replay_events`): an event at a fix earlier than the newest
+fix's time is final (it needs at most the next fix), so a :class:`ReplayCheckpoint` taken at
+the first fix at that time lets the next replay start there, with the same events as a replay
+of the whole track, as long as no fix ordered before the checkpoint arrived since.
 """
 
 from __future__ import annotations
@@ -45,9 +50,18 @@ from app.core.errors import InvalidInput
 from app.core.fixes import Fix
 from app.core.onboard import Controller, Mode, OnboardPolicy, seconds_of_day, select_policy
 from app.core.onboard.utm import utm_forward
-from app.core.track.order import canonical_fixes, epoch_us
+from app.core.track.order import canonical_fixes, epoch_us, fix_key
 
-__all__ = ["DEFAULT_STALE_AFTER_S", "EVENT_KINDS", "Event", "ServedSha", "detect_events"]
+__all__ = [
+    "DEFAULT_STALE_AFTER_S",
+    "EVENT_KINDS",
+    "Event",
+    "EventReplay",
+    "ReplayCheckpoint",
+    "ServedSha",
+    "detect_events",
+    "replay_events",
+]
 
 EVENT_KINDS = (
     "danger",
@@ -106,6 +120,40 @@ class Event:
         return hash(self.key)
 
 
+@dataclass(frozen=True)
+class ReplayCheckpoint:
+    """Where a replay stands before the fix keyed ``key`` (``fix_key``: time, then seq):
+    resume it with the fixes from that key on instead of the whole track.
+
+    No fix before it shares its time, so the events of the fixes from ``key`` on are exactly
+    those at times from ``key[0]`` on. Valid only while the drifter has exactly ``count``
+    fixes ordered before ``key`` (a late one voids it), and only for the inputs it was made
+    with (policies, wrong-branch area, served hashes, smoothing): the caller keys it by them.
+    """
+
+    key: tuple[datetime, int]
+    count: int
+    """Fixes ordered before ``key``, all replayed."""
+    previous: Fix
+    """The last of them: smoothing and beaching look one fix back."""
+    was_danger: bool
+    was_wrong: bool
+    armed: bool
+    reference: Mode
+    disagreeing: Mode | None
+    mismatch: tuple[str, str] | None
+
+
+@dataclass(frozen=True)
+class EventReplay:
+    """What :func:`replay_events` found: ``events`` at the fixes it replayed (those from
+    ``since.key`` on when resumed), and the checkpoint to resume from next time (None when
+    every fix replayed is at the newest time and there was no checkpoint to start with)."""
+
+    events: list[Event]
+    checkpoint: ReplayCheckpoint | None
+
+
 def detect_events(
     fixes: Iterable[Fix],
     *,
@@ -151,6 +199,38 @@ def detect_events(
         ``served_sha`` misses a window or holds a malformed hash, ``wrong_branch`` is not a
         geometry, ``now`` is naive, or ``stale_after_s`` is not a positive number.
     """
+    return replay_events(
+        fixes, policies=policies, wrong_branch=wrong_branch, served_sha=served_sha, now=now,
+        stale_after_s=stale_after_s, smooth=smooth,
+    ).events  # fmt: skip
+
+
+def replay_events(
+    fixes: Iterable[Fix],
+    *,
+    policies: Sequence[OnboardPolicy],
+    wrong_branch: shapely.Geometry | None = None,
+    served_sha: ServedSha | None = None,
+    now: datetime,
+    stale_after_s: float = DEFAULT_STALE_AFTER_S,
+    smooth: bool = True,
+    since: ReplayCheckpoint | None = None,
+) -> EventReplay:
+    """:func:`detect_events`, resumable: the events of the fixes replayed and a checkpoint.
+
+    Parameters are those of :func:`detect_events`, and
+
+    since : ReplayCheckpoint, optional
+        Resume here: ``fixes`` are then the track's fixes from ``since.key`` on, and the
+        events returned are those at them, with ``fix_index`` counted over the whole track.
+        Resuming gives the events a replay of the whole track gives at those fixes.
+
+    Raises
+    ------
+    InvalidInput
+        As :func:`detect_events`, or a fix is ordered before ``since.key`` (the checkpoint
+        no longer describes the track: replay it whole).
+    """
     policies = _checked_policies(policies)
     served = _served(served_sha, policies)
     if wrong_branch is not None and not isinstance(wrong_branch, shapely.Geometry):
@@ -167,9 +247,22 @@ def detect_events(
         raise InvalidInput(
             f"stale_after_s must be a finite number of seconds > 0, got {stale_after_s!r}"
         )
-    ordered = canonical_fixes(fixes)
-    if not ordered:
-        return []
+    if since is not None and not isinstance(since, ReplayCheckpoint):
+        raise InvalidInput(f"since must be a ReplayCheckpoint, got {type(since).__name__}")
+    new = canonical_fixes(fixes)
+    if since is not None and new and fix_key(new[0]) < since.key:
+        t, seq = fix_key(new[0])
+        raise InvalidInput(
+            f"the fix at {t.isoformat()} (seq {seq}) is ordered before the checkpoint "
+            f"({since.key[0].isoformat()}, seq {since.key[1]}): replay the whole track"
+        )
+    if not new:
+        return EventReplay([], since)
+    # The fix before the first new one is replayed again for its position and shore state
+    # (pure functions of it), never for events: index 0 of ``ordered`` when resuming.
+    ordered = new if since is None else [since.previous, *new]
+    first = 0 if since is None else 1
+    offset = 0 if since is None else since.count - 1  # ordered[k] is fix k + offset
 
     in_force = [select_policy(policies, seconds_of_day(t * 1e-6)) for t in epoch_us(ordered)]
     positions = {
@@ -189,18 +282,29 @@ def detect_events(
     def emit(kind: str, k: int, **detail: Any) -> None:
         fix = ordered[k]
         where = {"lon": fix.lon, "lat": fix.lat}
-        events.append(Event(kind, fix.t, k, {**where, **detail}, fix.seq))
+        events.append(Event(kind, fix.t, k + offset, {**where, **detail}, fix.seq))
 
     ashore = []
     for k, policy in enumerate(in_force):
         x, y = positions[policy.meta.grid.epsg][k]
         ashore.append(_in_grid(policy, x, y) and not policy.safe_at(x, y))
 
-    was_danger = was_wrong = armed = False
-    reference = Mode.DRIFT
-    disagreeing: Mode | None = None
-    mismatch: tuple[str, str] | None = None
-    for k, fix in enumerate(ordered):
+    if since is None:
+        was_danger = was_wrong = armed = False
+        reference, disagreeing, mismatch = Mode.DRIFT, None, None
+    else:
+        was_danger, was_wrong, armed = since.was_danger, since.was_wrong, since.armed
+        reference, disagreeing, mismatch = since.reference, since.disagreeing, since.mismatch
+    newest = ordered[-1].t
+    checkpoint = since
+    for k in range(first, len(ordered)):
+        fix = ordered[k]
+        if fix.t == newest and k > 0 and ordered[k - 1].t < newest:
+            checkpoint = ReplayCheckpoint(
+                key=fix_key(fix), count=k + offset, previous=ordered[k - 1],
+                was_danger=was_danger, was_wrong=was_wrong, armed=armed,
+                reference=reference, disagreeing=disagreeing, mismatch=mismatch,
+            )  # fmt: skip
         policy = in_force[k]
         window = policy.meta.window
         xy = positions[policy.meta.grid.epsg]
@@ -247,7 +351,7 @@ def detect_events(
     age = (now - ordered[-1].t).total_seconds()
     if age > stale_after_s:
         emit("stale", len(ordered) - 1, age_s=age, stale_after_s=float(stale_after_s))
-    return events
+    return EventReplay(events, checkpoint)
 
 
 def _checked_policies(policies: object) -> list[OnboardPolicy]:

@@ -7,7 +7,7 @@ figure the controller is designed to maximise.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 
@@ -16,7 +16,7 @@ import numpy as np
 from app.core.fixes import Fix
 from app.core.track.order import canonical_fixes, epoch_us
 
-__all__ = ["Segment", "actuated_fraction", "mode_segments"]
+__all__ = ["ActuatedTime", "Segment", "actuated_fraction", "mode_segments"]
 
 
 @dataclass(frozen=True)
@@ -86,11 +86,47 @@ def actuated_fraction(fixes: Iterable[Fix]) -> float:
         In ``[0, 1]``; 0 for fewer than two fixes or fixes that span no time.
     """
     ordered = canonical_fixes(fixes)
-    if len(ordered) < 2:
+    if not ordered:
         return 0.0
-    steps = np.diff(epoch_us(ordered))
-    total = int(steps.sum())
-    if total == 0:
-        return 0.0
-    actuating = np.array([f.mode == "actuate" for f in ordered[:-1]])
-    return int(steps[actuating].sum()) / total
+    return ActuatedTime.at(ordered[0]).extended(ordered[1:]).fraction
+
+
+@dataclass(frozen=True)
+class ActuatedTime:
+    """Tracked and actuated time of a track up to its ``last`` fix, extendable by the fixes
+    after it: :func:`actuated_fraction` of a growing track without reading it again.
+
+    Attributes
+    ----------
+    last : Fix
+        The newest fix counted; the interval to the next belongs to its mode.
+    tracked_us, actuated_us : int
+        Microseconds from the first fix to ``last``, and of them those actuated (exact).
+    """
+
+    last: Fix
+    tracked_us: int = 0
+    actuated_us: int = 0
+
+    @classmethod
+    def at(cls, first: Fix) -> ActuatedTime:
+        """A track of one fix: no time yet."""
+        return cls(first)
+
+    def extended(self, later: Sequence[Fix]) -> ActuatedTime:
+        """With ``later`` counted: fixes after ``last``, in ``canonical_fixes`` order."""
+        if not later:
+            return self
+        run = [self.last, *later]
+        steps = np.diff(epoch_us(run))
+        actuating = np.array([f.mode == "actuate" for f in run[:-1]])
+        return ActuatedTime(
+            later[-1],
+            self.tracked_us + int(steps.sum()),
+            self.actuated_us + int(steps[actuating].sum()),
+        )
+
+    @property
+    def fraction(self) -> float:
+        """``actuated_us / tracked_us``; 0 while no time is tracked."""
+        return self.actuated_us / self.tracked_us if self.tracked_us else 0.0
