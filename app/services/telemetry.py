@@ -19,7 +19,7 @@ from datetime import datetime
 from typing import Any
 
 import shapely
-from sqlalchemy import Select, and_, delete, func, or_, select, update
+from sqlalchemy import Select, delete, func, or_, select, update
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
@@ -192,7 +192,8 @@ def fixes_from(
         select(TelemetryFix, stored)
         .where(
             TelemetryFix.drifter_id == drifter_id,
-            or_(TelemetryFix.t > t, and_(TelemetryFix.t == t, TelemetryFix.seq_key >= seq)),
+            TelemetryFix.t >= t,  # a range of the (drifter, t, seq_key) index
+            or_(TelemetryFix.t > t, TelemetryFix.seq_key >= seq),
         )
         .order_by(TelemetryFix.t, TelemetryFix.seq_key)
     ).all()
