@@ -18,8 +18,9 @@ from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
 
+import numpy as np
 import shapely
-from sqlalchemy import Select, delete, func, or_, select, update
+from sqlalchemy import and_, delete, func, or_, select, update
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
@@ -56,6 +57,7 @@ __all__ = [
     "fleet_summary",
     "policy_context",
     "store_fixes",
+    "tails_from",
 ]
 
 INSERT_CHUNK = 500
@@ -148,58 +150,97 @@ def store_fixes(
     return IngestResult(results, accepted)
 
 
-def _as_fix(row: TelemetryFix) -> Fix:
+FIX_COLUMNS = (
+    TelemetryFix.t,
+    TelemetryFix.seq_key,
+    TelemetryFix.lat,
+    TelemetryFix.lon,
+    TelemetryFix.mode,
+    TelemetryFix.policy_sha,
+    TelemetryFix.battery_v,
+    TelemetryFix.hdop,
+    TelemetryFix.sats,
+)
+"""What a :class:`Fix` is made of, read as plain rows (no ORM objects: tracks are read often)."""
+
+
+def _as_fix(row) -> Fix:
+    """A row holding :data:`FIX_COLUMNS` (by name: ``Row.t`` is SQLAlchemy's own) as a Fix."""
+    values = row._mapping
+    seq = values["seq_key"]
     return Fix(
-        t=row.t,
-        lat=row.lat,
-        lon=row.lon,
-        mode=row.mode,
-        seq=None if row.seq_key == NO_SEQ else row.seq_key,
-        policy_sha=row.policy_sha,
-        battery_v=row.battery_v,
-        hdop=row.hdop,
-        sats=row.sats,
-    )
-
-
-def fixes_query(drifter_id: int) -> Select:
-    return (
-        select(TelemetryFix)
-        .where(TelemetryFix.drifter_id == drifter_id)
-        .order_by(TelemetryFix.t, TelemetryFix.seq_key)
+        t=values["t"],
+        lat=values["lat"],
+        lon=values["lon"],
+        mode=values["mode"],
+        seq=None if seq == NO_SEQ else seq,
+        policy_sha=values["policy_sha"],
+        battery_v=values["battery_v"],
+        hdop=values["hdop"],
+        sats=values["sats"],
     )
 
 
 def drifter_fixes(session: Session, drifter_id: int) -> list[Fix]:
     """All stored fixes of a drifter in fix-time order."""
-    return [_as_fix(row) for row in session.scalars(fixes_query(drifter_id))]
+    rows = session.execute(
+        select(*FIX_COLUMNS)
+        .where(TelemetryFix.drifter_id == drifter_id)
+        .order_by(TelemetryFix.t, TelemetryFix.seq_key)
+    )
+    return [_as_fix(row) for row in rows]
+
+
+TAILS_PER_STATEMENT = 100
+"""Drifters whose tails one statement of :func:`tails_from` reads (4 parameters each)."""
+
+TrackCursor = tuple[tuple[datetime, int], int]
+"""Where a reader of a track stopped: a fix's ``fix_key`` and how many fixes are before it."""
+
+
+def tails_from(session: Session, cursors: dict[int, TrackCursor]) -> dict[int, list[Fix] | None]:
+    """Per drifter id, its fixes ordered from the cursor's key on, in order, if exactly the
+    cursor's count of its fixes are ordered before that key; None if not (a late fix arrived
+    before it, or the drifter is gone: read the whole track).
+
+    Each statement reads the fixes with their drifter's ``fixes_stored``, so both are of one
+    snapshot: the fixes before a key are then ``fixes_stored`` minus those read, without
+    reading them. One statement serves up to :data:`TAILS_PER_STATEMENT` drifters.
+    """
+    found: dict[int, list] = {drifter_id: [] for drifter_id in cursors}
+    stored: dict[int, int] = {}
+    items = list(cursors.items())
+    for start in range(0, len(items), TAILS_PER_STATEMENT):
+        ranges = [
+            and_(
+                TelemetryFix.drifter_id == drifter_id,
+                TelemetryFix.t >= t,  # a range of the (drifter, t, seq_key) index
+                or_(TelemetryFix.t > t, TelemetryFix.seq_key >= seq),
+            )
+            for drifter_id, ((t, seq), _) in items[start : start + TAILS_PER_STATEMENT]
+        ]
+        rows = session.execute(
+            select(TelemetryFix.drifter_id, *FIX_COLUMNS, Drifter.fixes_stored)
+            .join(Drifter, Drifter.id == TelemetryFix.drifter_id)
+            .where(or_(*ranges))
+            .order_by(TelemetryFix.drifter_id, TelemetryFix.t, TelemetryFix.seq_key)
+        )
+        for row in rows:
+            found[row.drifter_id].append(row)
+            stored[row.drifter_id] = row.fixes_stored
+    return {
+        drifter_id: [_as_fix(row) for row in found[drifter_id]]
+        if found[drifter_id] and count + len(found[drifter_id]) == stored[drifter_id]
+        else None
+        for drifter_id, (_, count) in cursors.items()
+    }
 
 
 def fixes_from(
     session: Session, drifter_id: int, key: tuple[datetime, int], count: int
 ) -> list[Fix] | None:
-    """The drifter's fixes ordered from ``key`` (``fix_key``) on, in order, if exactly
-    ``count`` of its fixes are ordered before ``key``; None if not (a late fix arrived before
-    it: read the whole track).
-
-    One statement reads the fixes and the drifter's ``fixes_stored``, so both are of one
-    snapshot: the fixes before ``key`` are then ``fixes_stored`` minus those read, without
-    reading them.
-    """
-    t, seq = key
-    stored = select(Drifter.fixes_stored).where(Drifter.id == drifter_id).scalar_subquery()
-    rows = session.execute(
-        select(TelemetryFix, stored)
-        .where(
-            TelemetryFix.drifter_id == drifter_id,
-            TelemetryFix.t >= t,  # a range of the (drifter, t, seq_key) index
-            or_(TelemetryFix.t > t, TelemetryFix.seq_key >= seq),
-        )
-        .order_by(TelemetryFix.t, TelemetryFix.seq_key)
-    ).all()
-    if not rows or count + len(rows) != rows[0][1]:
-        return None
-    return [_as_fix(row) for row, _ in rows]
+    """:func:`tails_from` of one drifter."""
+    return tails_from(session, {drifter_id: (key, count)})[drifter_id]
 
 
 # -- regions the fleet is judged by -----------------------------------------------------
@@ -410,25 +451,24 @@ NO_TRACK = {
 
 
 def _branch_reached(fixes: Sequence[Fix], branches: dict[str, Any]) -> str | None:
-    """The path choice whose own branch holds the latest of ``fixes`` that is in one."""
-    for fix in reversed(fixes):
-        point = shapely.Point(fix.lon, fix.lat)
-        hits = [name for name, area in branches.items() if area is not None and area.covers(point)]
-        if hits:
-            return hits[0]
-    return None
+    """The path choice whose own branch holds the latest of ``fixes`` that is in one (the
+    first such choice in the mission's order where branches overlap; boundary included)."""
+    if not fixes:
+        return None
+    lon = np.array([f.lon for f in fixes])
+    lat = np.array([f.lat for f in fixes])
+    latest, reached = -1, None
+    for name, area in branches.items():
+        if area is None:
+            continue
+        inside = np.flatnonzero(shapely.intersects_xy(area, lon, lat))
+        if inside.size and inside[-1] > latest:
+            latest, reached = int(inside[-1]), name
+    return reached
 
 
-def _track(
-    session: Session, drifter_id: int, branches: dict[str, Any], known: _Track | None
-) -> _Track | None:
-    """The drifter's track summary, extended from ``known`` by the fixes after its last one
-    when no fix arrived before that (else read whole); None for a drifter without fixes."""
-    if known is not None:
-        last = known.time.last
-        later = fixes_from(session, drifter_id, fix_key(last), known.count - 1)
-        if later is not None:
-            return known.extended(later[1:], branches)  # later[0] is ``last`` itself
+def _whole_track(session: Session, drifter_id: int, branches: dict[str, Any]) -> _Track | None:
+    """The drifter's track summary from all its fixes; None for a drifter without fixes."""
     fixes = drifter_fixes(session, drifter_id)
     if not fixes:
         return None
@@ -447,12 +487,15 @@ def fleet_summary(session: Session, mission_id: int | None, cache: LRU) -> list[
     the API under 1,000 drifters). One cache per database: drifter ids mean nothing across
     databases; ``created_at`` tells a drifter from a deleted one whose id SQLite reuses.
     """
-    query = select(Drifter).order_by(Drifter.id)
+    query = select(
+        Drifter.id, Drifter.name, Drifter.mission_id, Drifter.path_choice_id,
+        Drifter.created_at, Drifter.fixes_stored,
+    ).order_by(Drifter.id)  # fmt: skip
     if mission_id is not None:
         if session.get(Mission, mission_id) is None:
             raise NotFound(f"no mission with id {mission_id}")
         query = query.where(Drifter.mission_id == mission_id)
-    drifters = session.scalars(query).all()
+    drifters = session.execute(query).all()
     ids = [d.id for d in drifters]
     alerts: dict[int, dict[str, int]] = {}
     for drifter_id, kind, count in session.execute(
@@ -469,18 +512,32 @@ def fleet_summary(session: Session, mission_id: int | None, cache: LRU) -> list[
         ).all()
     )
     branches: dict[int, tuple[dict[str, Any], bytes]] = {}  # mission -> areas, their digest
+    for mission in {d.mission_id for d in drifters}:
+        areas = branch_regions(session.get(Mission, mission))[0]
+        branches[mission] = (areas, _digest({}, areas))
+    keys = {d.id: (d.id, d.created_at, branches[d.mission_id][1]) for d in drifters}
+    tracks = {d.id: cache.find(keys[d.id]) for d in drifters}
+    # The drifters that reported since: the summaries known are extended by the fixes after
+    # their last (all such tails read at once), the others read whole.
+    changed = [d for d in drifters if tracks[d.id] is None or tracks[d.id].count != d.fixes_stored]
+    cursors = {
+        d.id: (fix_key(tracks[d.id].time.last), tracks[d.id].count - 1)
+        for d in changed
+        if tracks[d.id] is not None
+    }
+    tails = tails_from(session, cursors)
+    for drifter in changed:
+        areas = branches[drifter.mission_id][0]
+        tail = tails.get(drifter.id)
+        if tail is not None:  # tail[0] is the last fix known
+            tracks[drifter.id] = tracks[drifter.id].extended(tail[1:], areas)
+        else:
+            tracks[drifter.id] = _whole_track(session, drifter.id, areas)
+        if tracks[drifter.id] is not None:
+            cache.put(keys[drifter.id], tracks[drifter.id])
     out = []
     for drifter in drifters:
-        if drifter.mission_id not in branches:
-            areas = branch_regions(session.get(Mission, drifter.mission_id))[0]
-            branches[drifter.mission_id] = (areas, _digest({}, areas))
-        areas, shape = branches[drifter.mission_id]
-        key = (drifter.id, drifter.created_at, shape)
-        known = cache.find(key)
-        if known is None or known.count != drifter.fixes_stored:
-            known = _track(session, drifter.id, areas, known)
-            if known is not None:
-                cache.put(key, known)
+        known = tracks[drifter.id]
         track = NO_TRACK if known is None else known.summary()
         out.append(
             {

@@ -14,6 +14,7 @@ import queue
 import threading
 from datetime import timedelta
 
+import pytest
 from test_telemetry_api import (
     API,
     as_json,
@@ -36,7 +37,7 @@ from app.core.track import fix_key
 from app.jobs.deriver import EventDeriver
 from app.services import telemetry as telemetry_service
 from app.services.policyfiles import LRU
-from app.services.telemetry import fixes_from, fleet_summary
+from app.services.telemetry import fixes_from, fleet_summary, tails_from
 
 
 def box(x0: float, y0: float, x1: float, y1: float) -> dict:
@@ -399,6 +400,31 @@ def test_fixes_from_reads_the_tail_only_while_no_fix_arrived_before_it(service):
     post_all(service, a, [dataclasses.replace(fixes[0], seq=50, t=fixes[0].t - timedelta(1))])
     assert tail(fixes[4], 5) is None
     assert tail(fixes[0], 0) is None and tail(fixes[0], 1) is not None
+
+
+@pytest.mark.parametrize("per_statement", [1, 100])
+def test_tails_of_many_drifters_are_read_together_each_judged_alone(
+    service, monkeypatch, per_statement
+):
+    monkeypatch.setattr(telemetry_service, "TAILS_PER_STATEMENT", per_statement)
+    mission = create_channel_mission(service.as_("planner"), name="tails")
+    a, b = register(service, mission["id"], "a"), register(service, mission["id"], "b")
+    fixes = track([0.0] * 6, "d" * 6, seconds_ago(300))
+    for drifter in (a, b):
+        post_all(service, drifter, fixes)
+    post_all(service, b, [dataclasses.replace(fixes[1], seq=7, t=fixes[1].t)])  # late for b
+    cursors = {
+        a["id"]: (fix_key(fixes[3]), 3),
+        b["id"]: (fix_key(fixes[3]), 3),
+        424242: (fix_key(fixes[0]), 0),
+    }
+    with service.client.app.state.sessions() as s:
+        tails = tails_from(s, cursors)
+    assert {k: v and [f.seq for f in v] for k, v in tails.items()} == {
+        a["id"]: [3, 4, 5],
+        b["id"]: None,
+        424242: None,
+    }
 
 
 def test_resumed_derivations_and_extended_summaries_equal_ones_from_scratch(service, monkeypatch):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Mapping
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
@@ -305,25 +306,35 @@ def list_events(
     limit: int = Query(1000, ge=1, le=10_000),
 ) -> list[dict[str, Any]]:
     """Fleet events, newest first; ``open=true``: not acknowledged yet."""
-    query = select(FleetEvent).order_by(FleetEvent.t.desc(), FleetEvent.id.desc()).limit(limit)
+    query = (
+        select(*EVENT_COLUMNS)  # plain rows: every open dashboard reloads up to 1,000
+        .order_by(FleetEvent.t.desc(), FleetEvent.id.desc())
+        .limit(limit)
+    )
     if drifter_id is not None:
         query = query.where(FleetEvent.drifter_id == drifter_id)
     if kind is not None:
         query = query.where(FleetEvent.kind == kind)
     if open_only:
         query = query.where(FleetEvent.acknowledged_at.is_(None))
-    return [_event_json(e) for e in session.scalars(query)]
+    return [_event_json(row._mapping) for row in session.execute(query)]
 
 
-def _event_json(event: FleetEvent) -> dict[str, Any]:
+EVENT_FIELDS = ("id", "drifter_id", "kind", "t", "detail", "acknowledged_at", "acknowledged_by")
+EVENT_COLUMNS = tuple(getattr(FleetEvent, name) for name in EVENT_FIELDS)
+
+
+def _event_json(event: Mapping[str, Any]) -> dict[str, Any]:
+    """An event's :data:`EVENT_FIELDS` as the API gives them."""
+    acknowledged = event["acknowledged_at"]
     return {
-        "id": event.id,
-        "drifter_id": event.drifter_id,
-        "kind": event.kind,
-        "t": event.t.isoformat(),
-        "detail": event.detail,
-        "acknowledged_at": event.acknowledged_at and event.acknowledged_at.isoformat(),
-        "acknowledged_by": event.acknowledged_by,
+        "id": event["id"],
+        "drifter_id": event["drifter_id"],
+        "kind": event["kind"],
+        "t": event["t"].isoformat(),
+        "detail": event["detail"],
+        "acknowledged_at": acknowledged and acknowledged.isoformat(),
+        "acknowledged_by": event["acknowledged_by"],
     }
 
 
@@ -336,7 +347,7 @@ def acknowledge_event(event_id: PathId, session: DB, token: Planner) -> dict[str
     if event.acknowledged_at is None:
         event.acknowledged_at, event.acknowledged_by = utcnow(), token.name
         session.commit()
-    return _event_json(event)
+    return _event_json({name: getattr(event, name) for name in EVENT_FIELDS})
 
 
 @router.get("/fleet")
