@@ -150,18 +150,16 @@ def store_fixes(
     return IngestResult(results, accepted)
 
 
-FIX_COLUMNS = (
-    TelemetryFix.t,
-    TelemetryFix.seq_key,
-    TelemetryFix.lat,
-    TelemetryFix.lon,
-    TelemetryFix.mode,
-    TelemetryFix.policy_sha,
-    TelemetryFix.battery_v,
-    TelemetryFix.hdop,
-    TelemetryFix.sats,
+_FIXES = TelemetryFix.__table__.c
+_DRIFTERS = Drifter.__table__.c
+"""Table columns: statements of them alone are Core, their rows plain (no ORM loading), for
+the reads every dashboard poll and derivation makes."""
+
+FIX_COLUMNS = tuple(
+    _FIXES[name]
+    for name in ("t", "seq_key", "lat", "lon", "mode", "policy_sha", "battery_v", "hdop", "sats")
 )
-"""What a :class:`Fix` is made of, read as plain rows (no ORM objects: tracks are read often)."""
+"""What a :class:`Fix` is made of."""
 
 
 def _as_fix(row) -> Fix:
@@ -185,8 +183,8 @@ def drifter_fixes(session: Session, drifter_id: int) -> list[Fix]:
     """All stored fixes of a drifter in fix-time order."""
     rows = session.execute(
         select(*FIX_COLUMNS)
-        .where(TelemetryFix.drifter_id == drifter_id)
-        .order_by(TelemetryFix.t, TelemetryFix.seq_key)
+        .where(_FIXES.drifter_id == drifter_id)
+        .order_by(_FIXES.t, _FIXES.seq_key)
     )
     return [_as_fix(row) for row in rows]
 
@@ -213,17 +211,17 @@ def tails_from(session: Session, cursors: dict[int, TrackCursor]) -> dict[int, l
     for start in range(0, len(items), TAILS_PER_STATEMENT):
         ranges = [
             and_(
-                TelemetryFix.drifter_id == drifter_id,
-                TelemetryFix.t >= t,  # a range of the (drifter, t, seq_key) index
-                or_(TelemetryFix.t > t, TelemetryFix.seq_key >= seq),
+                _FIXES.drifter_id == drifter_id,
+                _FIXES.t >= t,  # a range of the (drifter, t, seq_key) index
+                or_(_FIXES.t > t, _FIXES.seq_key >= seq),
             )
             for drifter_id, ((t, seq), _) in items[start : start + TAILS_PER_STATEMENT]
         ]
         rows = session.execute(
-            select(TelemetryFix.drifter_id, *FIX_COLUMNS, Drifter.fixes_stored)
-            .join(Drifter, Drifter.id == TelemetryFix.drifter_id)
+            select(_FIXES.drifter_id, *FIX_COLUMNS, _DRIFTERS.fixes_stored)
+            .join_from(TelemetryFix.__table__, Drifter.__table__)
             .where(or_(*ranges))
-            .order_by(TelemetryFix.drifter_id, TelemetryFix.t, TelemetryFix.seq_key)
+            .order_by(_FIXES.drifter_id, _FIXES.t, _FIXES.seq_key)
         )
         for row in rows:
             found[row.drifter_id].append(row)
@@ -488,13 +486,13 @@ def fleet_summary(session: Session, mission_id: int | None, cache: LRU) -> list[
     databases; ``created_at`` tells a drifter from a deleted one whose id SQLite reuses.
     """
     query = select(
-        Drifter.id, Drifter.name, Drifter.mission_id, Drifter.path_choice_id,
-        Drifter.created_at, Drifter.fixes_stored,
-    ).order_by(Drifter.id)  # fmt: skip
+        _DRIFTERS.id, _DRIFTERS.name, _DRIFTERS.mission_id, _DRIFTERS.path_choice_id,
+        _DRIFTERS.created_at, _DRIFTERS.fixes_stored,
+    ).order_by(_DRIFTERS.id)  # fmt: skip
     if mission_id is not None:
         if session.get(Mission, mission_id) is None:
             raise NotFound(f"no mission with id {mission_id}")
-        query = query.where(Drifter.mission_id == mission_id)
+        query = query.where(_DRIFTERS.mission_id == mission_id)
     drifters = session.execute(query).all()
     ids = [d.id for d in drifters]
     alerts: dict[int, dict[str, int]] = {}

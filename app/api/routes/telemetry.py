@@ -307,21 +307,22 @@ def list_events(
 ) -> list[dict[str, Any]]:
     """Fleet events, newest first; ``open=true``: not acknowledged yet."""
     query = (
-        select(*EVENT_COLUMNS)  # plain rows: every open dashboard reloads up to 1,000
-        .order_by(FleetEvent.t.desc(), FleetEvent.id.desc())
+        select(*EVENT_COLUMNS)  # Core, plain rows: every open dashboard reloads up to 1,000
+        .order_by(_EVENTS.t.desc(), _EVENTS.id.desc())
         .limit(limit)
     )
     if drifter_id is not None:
-        query = query.where(FleetEvent.drifter_id == drifter_id)
+        query = query.where(_EVENTS.drifter_id == drifter_id)
     if kind is not None:
-        query = query.where(FleetEvent.kind == kind)
+        query = query.where(_EVENTS.kind == kind)
     if open_only:
-        query = query.where(FleetEvent.acknowledged_at.is_(None))
+        query = query.where(_EVENTS.acknowledged_at.is_(None))
     return [_event_json(row._mapping) for row in session.execute(query)]
 
 
+_EVENTS = FleetEvent.__table__.c
 EVENT_FIELDS = ("id", "drifter_id", "kind", "t", "detail", "acknowledged_at", "acknowledged_by")
-EVENT_COLUMNS = tuple(getattr(FleetEvent, name) for name in EVENT_FIELDS)
+EVENT_COLUMNS = tuple(_EVENTS[name] for name in EVENT_FIELDS)
 
 
 def _event_json(event: Mapping[str, Any]) -> dict[str, Any]:
