@@ -3,7 +3,7 @@
 Ingest only stores fixes and marks the drifter; this thread recomputes the marked drifters'
 events from their fixes (so the answer depends on the set of fixes, not on when they
 arrived), at most once per ``interval_s`` per drifter, and re-checks every drifter for
-staleness every ``stale_check_s``. Each derivation resumes from the drifter's last replay
+staleness every ``max(stale_after_s / 10, interval_s)``. Each derivation resumes from the drifter's last replay
 checkpoint (kept per process, by the inputs it was made under), so its cost follows the fixes
 that arrived since, not the length of the track.
 """

@@ -6,8 +6,9 @@ fixes as duplicates. The request's transaction commits before anything is acknow
 acknowledged fix is never lost and a failed request stores nothing.
 
 Derived data (segments, velocities, events) are pure functions of a drifter's stored fixes
-(:mod:`app.core.track`), recomputed from all of them, so late or repeated batches give the same
-answer as timely ones.
+(:mod:`app.core.track`), so late or repeated batches give the same answer as timely ones.
+Events and the fleet summary resume from where they last stopped (:func:`tails_from`) and
+read the whole track again only when a fix arrived before that point.
 """
 
 from __future__ import annotations
@@ -405,8 +406,8 @@ def detail_json(detail: dict[str, Any]) -> dict[str, Any]:
 
 
 TRACK_CACHE_SIZE = 20_000
-"""Drifters' track summaries one process keeps for :func:`fleet_summary` (a few hundred bytes
-each)."""
+"""Drifters one process keeps a track summary for (:func:`fleet_summary`) and, in its event
+deriver, a replay checkpoint for (a few hundred bytes each)."""
 
 
 @dataclass(frozen=True)
