@@ -315,11 +315,14 @@ def test_dispatchers_in_several_processes_claim_each_job_once(tmp_path):
 
         record: list = []
         dispatchers = []
+        # Seven slots each: no three dispatchers can hold the 26 jobs, so claiming them all
+        # takes all four at once, however the threads are scheduled (with 26 slots each, a
+        # loaded CI machine once let the first thread claim every job before the others ran).
         for owner in range(4):
             engine = make_engine(url)
             engines.append(engine)
             dispatcher = Dispatcher(
-                make_sessionmaker(engine), PendingExecutor(record, owner, slots=26),
+                make_sessionmaker(engine), PendingExecutor(record, owner, slots=7),
                 BlobStore(tmp_path), lease_s=60, poll_s=0.01,
             )  # fmt: skip
             dispatchers.append(dispatcher)
@@ -327,7 +330,7 @@ def test_dispatchers_in_several_processes_claim_each_job_once(tmp_path):
 
         def claim(dispatcher: Dispatcher) -> None:
             barrier.wait()
-            for _ in range(5):
+            for _ in range(40):  # a claim that loses every race to the others takes nothing
                 dispatcher._claim()
 
         threads = [threading.Thread(target=claim, args=(d,)) for d in dispatchers]
