@@ -1,6 +1,7 @@
 """Missions shipped with driftnav, as plain data (GeoJSON in lon/lat plus parameters)."""
 
-from app.core.scenarios.demo import DEMO, Scenario
+from app.core.scenarios.base import Scenario
+from app.core.scenarios.demo import DEMO
 
 __all__ = ["DEMO", "Scenario", "get_scenario"]
 

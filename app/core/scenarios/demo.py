@@ -18,20 +18,17 @@ way an operator's drawing would arrive.
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass, field
-from functools import cache
 from typing import Any
 
 import numpy as np
 import shapely
-from pyproj import Transformer
-from shapely.geometry import LineString, Point, Polygon, box, mapping
+from shapely.geometry import LineString, Polygon, box
 
-__all__ = ["DEMO", "Scenario"]
+from app.core.scenarios.base import BANK_BAND, LocalFrame, Scenario, tidal_windows
 
-JUNCTION_LONLAT = (-121.52, 38.24)
-UTM_EPSG = 32610
+__all__ = ["DEMO"]
+
+FRAME = LocalFrame((-121.52, 38.24))  # the junction
 
 # Channel centrelines in local metres (x east, y north) from the junction, and widths.
 UPSTREAM = ((0.0, 1100.0), (0.0, 0.0))
@@ -40,34 +37,6 @@ SIDE = ((0.0, 0.0), (540.0, -900.0))
 CENTRELINES = {"upstream": UPSTREAM, "main": MAIN, "side": SIDE}
 WIDTH = {"upstream": 180.0, "main": 160.0, "side": 110.0}
 DOMAIN = (-600.0, -700.0, 600.0, 850.0)  # xmin, ymin, xmax, ymax of the modelled reach
-BANK_BAND = 8.0  # shallow water along the banks counted as shore, m
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A complete mission description: geometry (GeoJSON, lon/lat) and parameters (SI).
-
-    ``reach`` is the rectangle modelled: the water crosses its edges only at the channel's
-    open ends, where the current enters and leaves.
-    """
-
-    name: str
-    title: str
-    water: dict[str, Any]
-    reach: dict[str, Any]
-    regions: dict[str, Any]
-    path_choices: dict[str, dict[str, list[str]]]
-    branches: dict[str, dict[str, Any]]
-    launch: dict[str, Any]
-    flow: dict[str, Any]
-    tidal_windows: list[dict[str, Any]]
-    resolution: float
-    a_max: float
-    b_max: float
-    a_push: float
-    center_threshold: float = 8.0
-    shore_threshold: float = 300.0
-    assignments: dict[str, int] = field(default_factory=dict)
 
 
 def _along(line: tuple[tuple[float, float], ...], start: float, end: float) -> LineString:
@@ -120,32 +89,6 @@ def _build_local() -> tuple[Polygon, dict[str, Any], dict[str, Polygon], LineStr
     return water, regions, branches, launch
 
 
-@cache
-def _local_to_lonlat() -> tuple[tuple[float, float], Transformer]:
-    centre = Transformer.from_crs(4326, UTM_EPSG, always_xy=True).transform(*JUNCTION_LONLAT)
-    return centre, Transformer.from_crs(UTM_EPSG, 4326, always_xy=True)
-
-
-def _to_lonlat(geom):
-    centre, back = _local_to_lonlat()
-
-    def project(coords: np.ndarray) -> np.ndarray:
-        lon, lat = back.transform(coords[:, 0] + centre[0], coords[:, 1] + centre[1])
-        return np.round(np.column_stack([lon, lat]), 7)
-
-    return mapping(shapely.transform(geom, project))
-
-
-def _feature(geom, **properties) -> dict[str, Any]:
-    # A JSON round trip turns shapely's tuples into the lists a parsed document has.
-    geometry = json.loads(json.dumps(_to_lonlat(geom)))
-    return {"type": "Feature", "properties": properties, "geometry": geometry}
-
-
-def _lonlat_point(x: float, y: float) -> list[float]:
-    return _feature(Point(x, y))["geometry"]["coordinates"]
-
-
 def _demo() -> Scenario:
     water, regions, branches, launch = _build_local()
     roles = {
@@ -159,18 +102,15 @@ def _demo() -> Scenario:
     return Scenario(
         name="demo",
         title="Walnut Grove fork (schematic): Sacramento River and Georgiana Slough",
-        water=_feature(water, label="water"),
-        reach=_feature(box(*DOMAIN), label="modelled reach"),
-        regions={
-            "type": "FeatureCollection",
-            "features": [_feature(g, label=k, role=roles[k]) for k, g in regions.items()],
-        },
+        water=FRAME.feature(water, label="water"),
+        reach=FRAME.feature(box(*DOMAIN), label="modelled reach"),
+        regions=FRAME.regions(regions, roles),
         path_choices={
             "main": {"shore": ["R1", "R4", "R5"], "center": ["R6", "R3"]},
             "side": {"shore": ["R1", "R2", "R3"], "center": ["R6", "R5"]},
         },
-        branches={k: _feature(g, label=k) for k, g in branches.items()},
-        launch=_feature(launch, label="launch line"),
+        branches={k: FRAME.feature(g, label=k) for k, g in branches.items()},
+        launch=FRAME.feature(launch, label="launch line"),
         # River discharge (m³/s) over a uniform 4 m depth: about 0.5 m/s across the 180 m
         # approach at the mean; the main branch takes 70 %. Looking downstream the right
         # (west) bank has ψ fraction 0, the left (east) bank 1, the tongue the main share.
@@ -179,16 +119,12 @@ def _demo() -> Scenario:
             "tidal_amplitude": 120.0,
             "depth": 4.0,
             "banks": [
-                {"position": _lonlat_point(-450.0, 600.0), "fraction": 0.0},
-                {"position": _lonlat_point(450.0, 600.0), "fraction": 1.0},
-                {"position": _lonlat_point(0.0, -550.0), "fraction": 0.7},
+                {"position": FRAME.point(-450.0, 600.0), "fraction": 0.0},
+                {"position": FRAME.point(450.0, 600.0), "fraction": 1.0},
+                {"position": FRAME.point(0.0, -550.0), "fraction": 0.7},
             ],
         },
-        tidal_windows=[
-            {"name": "ebb", "start_s": 0.0, "end_s": 8 * 3600.0, "phase": 0.0},
-            {"name": "mid-ebb", "start_s": 8 * 3600.0, "end_s": 16 * 3600.0, "phase": 0.2},
-            {"name": "low", "start_s": 16 * 3600.0, "end_s": 0.0, "phase": 0.4},
-        ],
+        tidal_windows=tidal_windows(),
         resolution=4.0,
         a_max=0.45,
         b_max=0.1,

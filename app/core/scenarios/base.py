@@ -1,0 +1,98 @@
+"""What every shipped scenario is made of: the :class:`Scenario` record and how its geometry,
+drawn in local metres about a point of the river, is published in WGS84 lon/lat."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import shapely
+from pyproj import Transformer
+from shapely.geometry import Point, mapping
+
+from app.core.grid import utm_epsg_for
+
+__all__ = ["BANK_BAND", "LocalFrame", "Scenario", "tidal_windows"]
+
+BANK_BAND = 8.0
+"""Shallow water along the banks counted as shore, m."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete mission description: geometry (GeoJSON, lon/lat) and parameters (SI).
+
+    ``reach`` is the rectangle modelled: the water crosses its edges only at the channel's
+    open ends, where the current enters and leaves.
+    """
+
+    name: str
+    title: str
+    water: dict[str, Any]
+    reach: dict[str, Any]
+    regions: dict[str, Any]
+    path_choices: dict[str, dict[str, list[str]]]
+    branches: dict[str, dict[str, Any]]
+    launch: dict[str, Any]
+    flow: dict[str, Any]
+    tidal_windows: list[dict[str, Any]]
+    resolution: float
+    a_max: float
+    b_max: float
+    a_push: float
+    center_threshold: float = 8.0
+    shore_threshold: float = 300.0
+    assignments: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class LocalFrame:
+    """Local metres (x east, y north) about ``origin`` (lon, lat degrees), in its UTM zone.
+
+    A scenario is laid out here and published in lon/lat, the way an operator's drawing
+    would arrive.
+    """
+
+    origin: tuple[float, float]
+
+    @cached_property
+    def _centre_and_back(self) -> tuple[tuple[float, float], Transformer]:
+        epsg = utm_epsg_for(*self.origin)
+        centre = Transformer.from_crs(4326, epsg, always_xy=True).transform(*self.origin)
+        return centre, Transformer.from_crs(epsg, 4326, always_xy=True)
+
+    def feature(self, geom, **properties) -> dict[str, Any]:
+        """A GeoJSON Feature (lon/lat, 7 decimals) of a local geometry."""
+        (cx, cy), back = self._centre_and_back
+
+        def to_lonlat(coords: np.ndarray) -> np.ndarray:
+            lon, lat = back.transform(coords[:, 0] + cx, coords[:, 1] + cy)
+            return np.round(np.column_stack([lon, lat]), 7)
+
+        # A JSON round trip turns shapely's tuples into the lists a parsed document has.
+        geometry = json.loads(json.dumps(mapping(shapely.transform(geom, to_lonlat))))
+        return {"type": "Feature", "properties": properties, "geometry": geometry}
+
+    def point(self, x: float, y: float) -> list[float]:
+        """``[lon, lat]`` of a local point."""
+        return self.feature(Point(x, y))["geometry"]["coordinates"]
+
+    def regions(self, regions: dict[str, Any], roles: dict[str, str]) -> dict[str, Any]:
+        """The FeatureCollection of labelled local regions, each with its role."""
+        return {
+            "type": "FeatureCollection",
+            "features": [self.feature(g, label=k, role=roles[k]) for k, g in regions.items()],
+        }
+
+
+def tidal_windows() -> list[dict[str, Any]]:
+    """The three windows of a day the shipped scenarios are solved for: peak ebb, mid-ebb and
+    towards low water (phases of the M2 cycle, see :class:`~app.core.flow.TidalDischarge`)."""
+    return [
+        {"name": "ebb", "start_s": 0.0, "end_s": 8 * 3600.0, "phase": 0.0},
+        {"name": "mid-ebb", "start_s": 8 * 3600.0, "end_s": 16 * 3600.0, "phase": 0.2},
+        {"name": "low", "start_s": 16 * 3600.0, "end_s": 0.0, "phase": 0.4},
+    ]
