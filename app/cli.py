@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from app.core.errors import CoreError
+from app.core.reach import DEFAULT_METHOD
 
 METRIC_KEYS = ("drifters", "reached_assigned", "beached", "motors_off_fraction")
 
@@ -101,7 +102,7 @@ def _simulate(args: argparse.Namespace) -> int:
         args.seed,
     )
     result["details"] = {"controlled": runs[True], "passive": runs[False]}
-    result["feasibility"] = {name: p.feasibility.summary() for name, p in policies.items()}
+    result["feasibility"] = {name: p.report() for name, p in policies.items()}
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
@@ -326,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--scenario", default="demo", help="shipped scenario (default demo)")
         p.add_argument("--resolution", type=float, help="grid resolution, m (scenario default)")
         p.add_argument("--window", help="tidal window (default: the first; policy build: all)")
-        p.add_argument("--method", default="fast", choices=("fast", "levelset"))
+        p.add_argument("--method", default=DEFAULT_METHOD, choices=("levelset", "fast"))
 
     sim = commands.add_parser("simulate", help="roll a fleet out, controlled and passive")
     scenario_options(sim)

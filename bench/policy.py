@@ -49,7 +49,7 @@ def main() -> None:
     print(
         f"best warm build (solves + heading + regions + file + contours): {best:.2f} s; "
         f"file {len(data):,} B; {len(contours['features'])} contour features; "
-        f"feasibility {policy.feasibility.summary()}"
+        f"report {policy.report()}"
     )
 
 

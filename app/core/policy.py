@@ -2,17 +2,22 @@
 
 - ``V_shore``: minimum time for the current plus a worst-case push of speed ``ā_push`` to
   carry the drifter into ``T_shore`` (``b̄ = 0``). It measures danger, so it must never
-  over-estimate: the solver's error bound is taken off (see :data:`SHORE_MARGIN`).
+  over-estimate: the solver's measured error is taken off (see :data:`SHORE_MARGIN`), and the
+  safety certificate (:mod:`app.core.certificate`) integrates push strategies in the current
+  from every safe cell and lowers any value an achieved beaching time beats (repair). Policy
+  files carry only the certified values.
 - ``V_center``: minimum time to reach ``T_center`` at speed ``ā − b̄`` (the differential game
   against ``|b| ≤ b̄`` reduces to that), never entering ``T_shore``.
 - ``L*``: unit vector of ``−∇V_center`` (eq. 8). Where ``V_center`` is infinite the fallback
   is to steer away from the nearest bank (up the gradient of the distance to ``T_shore``).
 - ``L = {V_center ≤ center_s} ∩ C`` and ``D = {V_shore ≤ shore_s} \\ L``.
 - A feasibility report: cells of ``D`` from which ``L`` cannot be reached before ``V_shore``
-  runs out, where the guarantee (2) of the paper fails with these parameters. A drifting
-  drifter enters ``D`` across its edge and switches the motors on there, so the check is made
-  on the entry cells (danger cells beside drifting water); cells deeper in ``D`` are reached
-  only through a failing entry cell, or by a drifter launched there.
+  runs out, where the guarantee (2) of the paper fails with these parameters. A drifter with
+  its motors off enters ``D`` across its edge — from drifting water, or straight out of ``L``
+  — and switches the motors on there, so the check is made on those entry cells; cells deeper
+  in ``D`` are reached only through a failing entry cell, or by a drifter launched there.
+  Failures are located by place (lon/lat and the nearest region), and safe water that cannot
+  reach ``T_center`` at all (cut off by another path's lane) is counted and mapped.
 """
 
 from __future__ import annotations
@@ -22,29 +27,47 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import shapely
 from scipy import ndimage
 
+from app.core.certificate import STRATEGIES, Certificate, achieved_beaching_times, is_violation
 from app.core.geometry import PathChoice, PathTargets, contour_lines, mask_outline
 from app.core.grid import Grid
 from app.core.mission import Mission, TidalWindow
 from app.core.policyfile import GridRef, PolicyData, PolicyMeta, encode
-from app.core.reach import Progress, min_time_to_reach, optimal_heading
+from app.core.reach import DEFAULT_METHOD, Progress, min_time_to_reach, optimal_heading
 
-__all__ = ["HORIZON_FACTOR", "SHORE_MARGIN", "Feasibility", "Policy", "build_policy", "grid_ref"]
+__all__ = [
+    "HORIZON_FACTOR",
+    "SHORE_MARGIN",
+    "Feasibility",
+    "Policy",
+    "build_policy",
+    "grid_ref",
+]
 
-SHORE_MARGIN = (0.01, 1.0)
-"""``(relative, cells)`` taken off ``V_shore``: the fast solver over-estimates by at most about
-1 % plus the time to cross one cell at the push speed, so ``V_shore·(1 − 0.01) − dx/ā_push``
-stays a lower bound (checked against exact solutions in ``tests/core/test_policy.py``)."""
-
+SHORE_MARGIN = (0.01, 2.0)
+"""``(relative, cells)`` taken off ``V_shore``: ``V·(1 − relative) − cells·h/(max|w| + ā_push)``,
+``h`` the larger cell size: the level-set solver's measured error, not an assumption. On the
+demo at 4 m (six policies, horizon 600 s) its raw values exceed the certificate's achieved
+beaching times on ~330–450 cells per policy, by up to 7 s (1.5–2 cells crossed at the fastest
+speed; near the junction, where the current turns sharply); after ``(0.01, 0.5)`` 38 cells
+still violate, ``(0.01, 1)`` 7, ``(0.01, 2)`` none (``bench/policy.py`` prints the count). The
+certificate repairs whatever a strategy still beats."""
 
 _FOUR = ndimage.generate_binary_structure(2, 1)
+_EIGHT = ndimage.generate_binary_structure(2, 2)
 
+HORIZON_FACTOR = 2.0
+"""Both solves stop at ``HORIZON_FACTOR · shore_s`` seconds. No threshold or decision looks
+further: ``D`` needs ``V_shore`` up to ``shore_s``, feasibility ``V_center`` up to
+``shore_s + center_s``. ``V_shore`` is stored as that horizon beyond it (still a lower bound)
+and ``V_center`` as ``inf`` (still an upper bound; the heading falls back to steering away from
+the bank there)."""
 
-HORIZON_FACTOR = 4.0
-"""Both solves stop at ``HORIZON_FACTOR · shore_s`` seconds: beyond that no threshold or
-decision looks. ``V_shore`` is stored as that horizon there (still a lower bound) and
-``V_center`` as ``inf`` (still an upper bound)."""
+MAX_PLACES = 20
+"""Failing places (connected groups of failing entry cells) listed in the report, largest
+first; the counts cover all of them."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,21 +77,38 @@ class Feasibility:
     Attributes
     ----------
     failing : ndarray of bool, shape (ny, nx)
-        Entry cells of ``D`` (beside drifting water) whose time to reach ``L``
-        (``V_center − center_s``, ``inf`` if unreachable) is not shorter than ``V_shore``, the
-        time the current needs to beach the drifter.
+        Entry cells of ``D`` whose time to reach ``L`` (``V_center − center_s``, ``inf`` if
+        unreachable) is not shorter than ``V_shore``, the time the current needs to beach the
+        drifter.
+    cut_off : ndarray of bool, shape (ny, nx)
+        Safe water with no path through safe water to ``T_center`` (strips cut off by another
+        path's lane): a drifter there can never be steered to the centre.
     danger_cells, entry_cells, failing_cells : int
-        Danger cells in the safe set, those on its entry edge, and how many of those fail.
+        Danger cells in the safe set, those a drifter with its motors off enters first (beside
+        drifting water or beside ``L``), and how many of those fail.
+    unreachable_cells : int
+        Failing entry cells from which ``L`` cannot be reached at all (within the horizon).
     worst_deficit_s : float
-        Largest ``V_center − center_s − V_shore`` over failing cells, seconds (0 if none;
-        ``inf`` if some danger cell cannot reach ``L`` at all).
+        Largest finite ``V_center − center_s − V_shore`` over failing cells, seconds (0 if
+        none); the unreachable ones are counted in ``unreachable_cells`` instead.
+    center_unreachable_cells : int
+        Safe water in the reach where ``V_center`` is infinite (cut off, against the current,
+        or beyond the horizon).
+    places : list of dict
+        Up to :data:`MAX_PLACES` connected groups of failing cells, largest first: ``cells``,
+        ``unreachable_cells``, ``worst_deficit_s`` (finite or None), ``lon``, ``lat`` of the
+        group's worst cell and ``region``, the label of the mission region nearest to it.
     """
 
     failing: np.ndarray
+    cut_off: np.ndarray
     danger_cells: int
     entry_cells: int
     failing_cells: int
+    unreachable_cells: int
     worst_deficit_s: float
+    center_unreachable_cells: int
+    places: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -81,7 +121,11 @@ class Feasibility:
             "entry_cells": self.entry_cells,
             "failing_cells": self.failing_cells,
             "failing_fraction": self.failing_cells / max(self.entry_cells, 1),
+            "unreachable_cells": self.unreachable_cells,
             "worst_deficit_s": self.worst_deficit_s,
+            "cut_off_cells": int(self.cut_off.sum()),
+            "center_unreachable_cells": self.center_unreachable_cells,
+            "places": self.places,
         }
 
 
@@ -95,11 +139,17 @@ class Policy:
     target_region: np.ndarray
     danger_region: np.ndarray
     feasibility: Feasibility
+    certificate: Certificate
     timings: dict[str, float] = field(default_factory=dict)
 
     def encode(self) -> bytes:
         """The policy file (format v1)."""
         return encode(self.data)
+
+    def report(self) -> dict[str, Any]:
+        """The feasibility summary with the safety certificate under ``certificate``: what
+        the planner, the API and ``driftnav policy inspect`` show about the policy."""
+        return {**self.feasibility.summary(), "certificate": self.certificate.summary()}
 
     def contours(self) -> dict[str, Any]:
         """GeoJSON (lon/lat) of the danger line ``V_shore = shore_s`` (red in the paper's
@@ -114,7 +164,10 @@ class Policy:
         failing = mask_outline(
             self.feasibility.failing, self.grid, properties={"role": "infeasible"}
         )
-        features = danger["features"] + target["features"] + failing["features"]
+        cut_off = mask_outline(self.feasibility.cut_off, self.grid, properties={"role": "cut_off"})
+        features = (
+            danger["features"] + target["features"] + failing["features"] + cut_off["features"]
+        )
         return {"type": "FeatureCollection", "features": features}
 
 
@@ -129,7 +182,7 @@ def build_policy(
     choice: PathChoice,
     *,
     created: Any,
-    method: str = "fast",
+    method: str = DEFAULT_METHOD,
     progress: Progress | None = None,
 ) -> Policy:
     """Assemble the policy of ``choice`` in ``window``'s current.
@@ -144,8 +197,8 @@ def build_policy(
         Shore and center regions.
     created : datetime
         Timezone-aware creation time recorded in the file.
-    method : {"fast", "levelset"}
-        MTTR solver.
+    method : {"levelset", "fast"}
+        MTTR solver (see :data:`DEFAULT_METHOD`); the certificate checks either.
     progress : callable, optional
         Fraction done in ``[0, 1]``.
     """
@@ -173,37 +226,76 @@ def build_policy(
     clock = time.perf_counter()
     V_shore = min_time_to_reach(
         targets.shore_sdf, window.u, window.v, mission.a_push, grid.spacing,
-        horizon=horizon, method=method, progress=lambda f: report(0.45 * f),
+        horizon=horizon, method=method, progress=lambda f: report(0.4 * f),
     )  # fmt: skip
-    V_shore = np.minimum(_lower_bound(V_shore, grid, mission.a_push), horizon)
+    fastest = float(np.hypot(window.u, window.v).max()) + mission.a_push
+    V_shore = np.minimum(_lower_bound(V_shore, grid, fastest), horizon)
     timings["v_shore_s"] = time.perf_counter() - clock
 
     clock = time.perf_counter()
     V_center = min_time_to_reach(
         targets.center_sdf, window.u, window.v, mission.a_max - mission.b_max, grid.spacing,
         obstacle=targets.shore_sdf, horizon=horizon, method=method,
-        progress=lambda f: report(0.45 + 0.45 * f),
+        progress=lambda f: report(0.4 + 0.4 * f),
     )  # fmt: skip
     timings["v_center_s"] = time.perf_counter() - clock
 
+    safe = ~targets.shore_mask
+    in_reach = safe & ~mission.beyond_reach()
+    target_region = (V_center <= mission.center_s) & safe
+    achieved, seconds = achieved_beaching_times(
+        V_shore, targets.shore_sdf, window.u, window.v, mission.a_push, grid.spacing,
+        horizon=horizon, exited=mission.beyond_reach(),
+    )  # fmt: skip
+    certificate = _certificate(V_shore, achieved, in_reach, target_region, mission.shore_s, seconds)
+    V_shore = np.minimum(V_shore, achieved)  # the repair: every achieved time is an upper bound
+    timings["certificate_s"] = seconds
+    report(0.9)
+
     clock = time.perf_counter()
     hx, hy = _heading_with_fallback(V_center, targets.shore_sdf, grid)
-    safe = ~targets.shore_mask
-    target_region = (V_center <= mission.center_s) & safe
     danger_region = (V_shore <= mission.shore_s) & ~target_region
-    in_reach = safe & ~mission.beyond_reach()
     feasibility = _feasibility(
-        V_shore, V_center, danger_region, target_region, in_reach, mission.center_s
-    )
+        V_shore, V_center, danger_region, target_region, in_reach, targets.center_mask,
+        mission, center_s=mission.center_s,
+    )  # fmt: skip
     data = PolicyData(meta, V_shore, V_center, hx, hy, safe)
     timings["assembly_s"] = time.perf_counter() - clock
     report(1.0)
-    return Policy(data, grid, targets, target_region, danger_region, feasibility, timings)
+    return Policy(
+        data, grid, targets, target_region, danger_region, feasibility, certificate, timings
+    )
 
 
-def _lower_bound(V: np.ndarray, grid: Grid, speed: float) -> np.ndarray:
+def _certificate(
+    V_shore: np.ndarray,
+    achieved: np.ndarray,
+    in_reach: np.ndarray,
+    target: np.ndarray,
+    shore_s: float,
+    seconds: float,
+) -> Certificate:
+    """Count what the achieved beaching times say about the solver's ``V_shore``."""
+    beaten = np.isfinite(achieved)
+    with np.errstate(invalid="ignore"):
+        excess = np.where(beaten, V_shore - achieved, 0.0)
+    danger_before = (V_shore <= shore_s) & ~target
+    missed = in_reach & (achieved <= shore_s) & ~danger_before & ~target
+    return Certificate(
+        cells_checked=int(np.count_nonzero(in_reach & (V_shore > 0))),
+        violations=int(np.count_nonzero(beaten & is_violation(V_shore, achieved))),
+        repaired_cells=int(np.count_nonzero(beaten)),
+        worst_excess_s=float(excess.max()) if beaten.any() else 0.0,
+        beachable_outside_danger=int(np.count_nonzero(missed)),
+        strategies=STRATEGIES,
+        seconds=seconds,
+    )
+
+
+def _lower_bound(V: np.ndarray, grid: Grid, fastest: float) -> np.ndarray:
+    """``V`` less :data:`SHORE_MARGIN`; ``fastest`` is ``max|w| + ā_push`` (m/s)."""
     relative, cells = SHORE_MARGIN
-    margin = cells * max(grid.dx, grid.dy) / speed
+    margin = cells * max(grid.dx, grid.dy) / fastest
     return np.where(V > 0, np.maximum(V * (1 - relative) - margin, 0.0), 0.0)
 
 
@@ -227,14 +319,62 @@ def _feasibility(
     danger: np.ndarray,
     target: np.ndarray,
     safe: np.ndarray,
+    center_mask: np.ndarray,
+    mission: Mission,
+    *,
     center_s: float,
 ) -> Feasibility:
-    drifting = safe & ~danger & ~target
-    beside_drifting = ndimage.binary_dilation(drifting, structure=_FOUR) & danger
+    """``safe`` is the safe set within the reach; ``center_mask`` is ``T_center``."""
+    danger = danger & safe  # bank cells are never an entry: the drifter is already beached
+    motors_off = safe & ~danger  # drifting water and L, where the motors are off
+    entry = ndimage.binary_dilation(motors_off, structure=_FOUR) & danger
     with np.errstate(invalid="ignore"):
         deficit = V_center - center_s - V_shore
-    failing = beside_drifting & (deficit >= 0)  # inf - finite: L unreachable from there
-    worst = float(deficit[failing].max()) if failing.any() else 0.0
+    failing = entry & (deficit >= 0)  # inf - finite: L unreachable from there
+    unreachable = failing & ~np.isfinite(V_center)
+    finite = failing & ~unreachable
+    labels, _ = ndimage.label(safe | center_mask, structure=_FOUR)
+    joined = np.unique(labels[center_mask & (labels > 0)])
+    cut_off = safe & ~np.isin(labels, joined)
     return Feasibility(
-        failing, int((danger & safe).sum()), int(beside_drifting.sum()), int(failing.sum()), worst
+        failing=failing,
+        cut_off=cut_off,
+        danger_cells=int(danger.sum()),
+        entry_cells=int(entry.sum()),
+        failing_cells=int(failing.sum()),
+        unreachable_cells=int(unreachable.sum()),
+        worst_deficit_s=float(deficit[finite].max()) if finite.any() else 0.0,
+        center_unreachable_cells=int((safe & ~np.isfinite(V_center)).sum()),
+        places=_places(failing, np.where(failing, deficit, np.nan), mission),
     )
+
+
+def _places(failing: np.ndarray, deficit: np.ndarray, mission: Mission) -> list[dict[str, Any]]:
+    """Connected groups of failing cells, largest first, each at its worst cell."""
+    labels, count = ndimage.label(failing, structure=_EIGHT)
+    if not count:
+        return []
+    sizes = np.bincount(labels.ravel())[1:]
+    grid = mission.grid
+    regions = {label: geom for label, geom in mission.geometry.regions.items()}
+    places = []
+    for k in np.argsort(-sizes, kind="stable")[:MAX_PLACES]:
+        cells = labels == k + 1
+        worst = np.where(cells, np.nan_to_num(deficit, nan=-np.inf, posinf=np.inf), -np.inf)
+        j, i = np.unravel_index(int(np.argmax(worst)), worst.shape)
+        x, y = grid.x0 + i * grid.dx, grid.y0 + j * grid.dy
+        lon, lat = grid.to_lonlat(np.array(x), np.array(y))
+        point = shapely.Point(x, y)
+        nearest = min(regions, key=lambda r: regions[r].distance(point)) if regions else None
+        finite = deficit[cells & np.isfinite(deficit)]
+        places.append(
+            {
+                "cells": int(sizes[k]),
+                "unreachable_cells": int((cells & np.isinf(deficit)).sum()),
+                "worst_deficit_s": float(finite.max()) if finite.size else None,
+                "lon": round(float(lon), 7),
+                "lat": round(float(lat), 7),
+                "region": nearest,
+            }
+        )
+    return places

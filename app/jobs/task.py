@@ -39,7 +39,7 @@ def run_solve(
 
     Returns a plain dict (picklable for any executor): ``policy`` (v1 file bytes),
     ``contours`` (GeoJSON), ``previews`` (layer → PNG bytes), ``preview`` (bounds, corners,
-    colour scale), ``feasibility`` and ``timings``.
+    colour scale), ``feasibility`` (the report, with the safety certificate) and ``timings``.
     """
     mission = build_mission(
         spec["mission"],
@@ -78,6 +78,6 @@ def run_solve(
                 "flow": [0.0, flow_max, "m/s"],
             },
         },
-        "feasibility": policy.feasibility.summary(),
+        "feasibility": policy.report(),
         "timings": policy.timings,
     }

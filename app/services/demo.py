@@ -5,6 +5,7 @@ from __future__ import annotations
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from app.core.reach import DEFAULT_METHOD
 from app.core.scenarios import DEMO
 from app.core.spec import scenario_spec
 from app.db.models import Mission, PathChoice, TidalWindow
@@ -40,7 +41,7 @@ def seed_demo(session: Session, *, max_cells: int, max_attempts: int, store: Blo
     session.add(mission)
     session.flush()
     enqueue_solves(
-        session, mission, mission.windows, mission.path_choices, method="fast",
+        session, mission, mission.windows, mission.path_choices, method=DEFAULT_METHOD,
         max_attempts=max_attempts, max_cells=max_cells, store=store,
     )  # fmt: skip
     return True

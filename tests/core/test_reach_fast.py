@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from app.core.reach import ReachProblem, fast, min_time_to_reach
+from app.core.reach import ReachProblem, fast
+from app.core.reach import min_time_to_reach as _min_time_to_reach
 from app.core.reach.analytic import DiskCase, disk_case, disk_time_uniform_current
+
+
+def min_time_to_reach(*args, **kw) -> np.ndarray:
+    """The fast solver (the default method is the level-set one)."""
+    return _min_time_to_reach(*args, method="fast", **kw)
 
 
 def _fast(case: DiskCase, **kw) -> np.ndarray:

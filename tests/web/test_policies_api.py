@@ -127,7 +127,7 @@ def test_contours_and_previews(service):
     contours = r.json()
     assert contours["type"] == "FeatureCollection"
     roles = [f["properties"]["role"] for f in contours["features"]]
-    assert {"danger", "target"} <= set(roles) <= {"danger", "target", "infeasible"}
+    assert {"danger", "target"} <= set(roles) <= {"danger", "target", "infeasible", "cut_off"}
     (south, west), (north, east) = policy["preview"]["bounds"]
     for feature in contours["features"]:
         assert feature["type"] == "Feature"

@@ -15,6 +15,7 @@ from app.core.reach.heading import optimal_heading
 from app.core.reach.problem import Progress, ReachProblem, mask_to_signed_distance
 
 __all__ = [
+    "DEFAULT_METHOD",
     "METHODS",
     "Progress",
     "ReachProblem",
@@ -24,6 +25,11 @@ __all__ = [
 ]
 
 METHODS = ("fast", "levelset")
+
+DEFAULT_METHOD = "levelset"
+"""The solver of every policy unless asked otherwise: the level-set solver passes the analytic
+checks and the safety certificate before any repair (``tests/core/test_certificate.py``);
+``"fast"`` over-estimates ``V_shore`` by hundreds of seconds on the demo and is for previews."""
 
 
 def min_time_to_reach(
@@ -35,7 +41,7 @@ def min_time_to_reach(
     *,
     obstacle: np.ndarray | None = None,
     horizon: float | None = None,
-    method: str = "fast",
+    method: str = DEFAULT_METHOD,
     scheme: str | None = None,
     progress: Progress | None = None,
 ) -> np.ndarray:
@@ -57,10 +63,12 @@ def min_time_to_reach(
         Mask or signed distance of cells no trajectory may enter.
     horizon : float, optional
         Times beyond this many seconds are reported as ``inf`` (and the levelset solver stops).
-    method : {"fast", "levelset"}
-        ``"fast"``: compiled static solver, first order; an upper bound (within ~1 % mean
-        error) except near ridges and the edge of the reachable set (see ``fast``).
-        ``"levelset"``: the paper's time-dependent HJ PDE (first zero crossing).
+    method : {"levelset", "fast"}
+        ``"levelset"`` (:data:`DEFAULT_METHOD`): the paper's time-dependent HJ PDE (first
+        zero crossing). ``"fast"``: compiled static solver, first order, for previews; an
+        upper bound (within ~1 % mean error) except near ridges and the edge of the reachable
+        set, and it misclassifies cells where the current is comparable to the speed (see
+        ``fast``).
     scheme : {"weno5", "first"}, optional
         Spatial scheme of ``method="levelset"`` (default ``"weno5"``).
     progress : callable, optional
