@@ -6,10 +6,13 @@ from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from fastapi import Path, Query
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints
+
+from app.core.reach import DEFAULT_METHOD
 
 __all__ = [
     "BankPoint",
+    "CheckedEntryOut",
     "ConfigOut",
     "DeviceToken",
     "DrifterCreated",
@@ -26,13 +29,18 @@ __all__ = [
     "MissionIn",
     "MissionOut",
     "MissionPatch",
+    "OverrideIn",
+    "OverrideOut",
     "PathChoiceIn",
     "PathChoiceOut",
     "PathId",
     "PolicyOut",
     "PolicySample",
     "Problem",
+    "PublicationCheckOut",
     "PublicationOut",
+    "PublishIn",
+    "PublishProblemOut",
     "QueryId",
     "RowId",
     "SimulationIn",
@@ -196,7 +204,10 @@ class FlowFileOut(_Out):
 class SolveRequest(_In):
     windows: list[Name] | None = Field(None, description="Tidal windows; default all.")
     path_choices: list[Name] | None = Field(None, description="Path choices; default all.")
-    method: Literal["fast", "levelset"] = "fast"
+    method: Literal["levelset", "fast"] = Field(
+        DEFAULT_METHOD,
+        description="MTTR solver: levelset (default, certified before repair) or fast (previews).",
+    )
 
 
 class JobOut(_Out):
@@ -275,6 +286,16 @@ class ManifestEntry(BaseModel):
     size: int
     url: str
     created_at: datetime
+    current: bool = Field(
+        description="Built from the mission's current inputs; false: the window, path choice "
+        "or mission changed since this policy was solved."
+    )
+    certified: bool = Field(description="Its feasibility report has a certificate that passed.")
+    feasible: bool = Field(description="Its feasibility report passed.")
+    overridden: bool = Field(
+        description="Served from a publication a planner made despite refused problems (see "
+        "the publication's override)."
+    )
 
 
 class Manifest(BaseModel):
@@ -490,6 +511,28 @@ class PublicationEntryOut(BaseModel):
     current: bool = Field(description="Built from the mission's inputs when it was published.")
 
 
+ProblemKind = Literal["missing", "outdated", "uncertified", "failing", "uncovered"]
+
+
+class PublishProblemOut(BaseModel):
+    """One reason a publication is refused: a (window, path choice) without a policy
+    (``missing``: no override publishes it), whose policy is ``outdated``, ``uncertified`` or
+    ``failing``, or a part of the validity cycle no window covers (``uncovered``)."""
+
+    kind: ProblemKind
+    message: str = Field(description="What is wrong, in words.")
+    window: str | None = None
+    path_choice: str | None = None
+    policy_id: int | None = None
+
+
+class OverrideOut(BaseModel):
+    reason: str
+    by: str = Field(description="Name of the token that published despite the problems.")
+    at: datetime
+    problems: list[PublishProblemOut] = Field(description="What was refused and overridden.")
+
+
 class PublicationOut(BaseModel):
     """A frozen policy set: what drifter manifests serve from its creation until the next."""
 
@@ -498,6 +541,57 @@ class PublicationOut(BaseModel):
     created_at: datetime
     created_by: str = Field(description="Name of the token that published it.")
     entries: list[PublicationEntryOut]
+    override: OverrideOut | None = Field(
+        description="Published despite refused problems, and why; null: nothing was refused."
+    )
+
+
+Reason = Annotated[
+    str,
+    StringConstraints(strip_whitespace=True, min_length=1, max_length=500, pattern=NO_CONTROL),
+]
+
+
+class OverrideIn(_In):
+    reason: Reason = Field(description="Why the set goes out despite the problems (recorded).")
+
+
+class PublishIn(_In):
+    override: OverrideIn | None = Field(
+        None,
+        description="Publish even with outdated, uncertified or failing policies or uncovered "
+        "parts of the cycle; recorded on the publication. Without it such a set is refused.",
+    )
+
+
+class CheckedEntryOut(BaseModel):
+    window: str
+    path_choice: str
+    current_inputs: list[str] = Field(
+        description="The inputs hash a solve of this pair would have now, one per method: a "
+        "job or policy of the pair with another hash is outdated."
+    )
+    policy_id: int | None = Field(description="The policy a publication would freeze now.")
+    sha256: str | None
+    current: bool | None = Field(description="That policy is built from the current inputs.")
+    certified: bool | None = Field(
+        description="Its feasibility report has a certificate that passed."
+    )
+    feasible: bool | None = Field(description="Its feasibility report passed.")
+
+
+class PublicationCheckOut(BaseModel):
+    """What ``POST …/publish`` would freeze now, and every reason it would refuse to."""
+
+    mission_id: int
+    ready: bool = Field(description="Nothing is refused: publishing needs no override.")
+    blocked: bool = Field(
+        description="No window or path choice, or a pair without a policy: no override helps."
+    )
+    refusal: str | None = Field(description="The 409 a publish without an override answers.")
+    entries: list[CheckedEntryOut]
+    uncovered: list[Validity] = Field(description="Parts of the cycle no window covers.")
+    problems: list[PublishProblemOut]
 
 
 class Problem(BaseModel):

@@ -286,7 +286,11 @@ class FleetEvent(Base):
 class Publication(Base):
     """A policy set frozen for the field: once a mission has one, drifter manifests serve its
     newest publication's policies (``app/services/manifest.py``), so a re-solve while drifters
-    are out does not change what they download until a planner publishes again."""
+    are out does not change what they download until a planner publishes again.
+
+    ``override_reason`` and ``override_problems``: a planner published it despite those
+    problems (outdated, uncertified or failing policies, uncovered parts of the cycle), for
+    that reason; both None for a publication nothing was refused for."""
 
     __tablename__ = "publications"
     id: Mapped[int] = mapped_column(primary_key=True)
@@ -295,6 +299,8 @@ class Publication(Base):
     )
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     created_by: Mapped[str] = mapped_column(String(64))
+    override_reason: Mapped[str | None] = mapped_column(String(500))
+    override_problems: Mapped[list[Any] | None]
     entries: Mapped[list[PublicationEntry]] = relationship(
         cascade="all, delete-orphan", order_by="PublicationEntry.id"
     )

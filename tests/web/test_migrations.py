@@ -14,7 +14,7 @@ from test_telemetry_api import as_json, post_json, register, seconds_ago, track
 from webtools import create_channel_mission
 
 from app.db import upgrade
-from app.db.models import Base
+from app.db.models import Base, Publication, utcnow
 from app.settings import MIGRATIONS_DIR
 
 
@@ -64,3 +64,38 @@ def test_the_fix_count_is_backfilled_from_the_stored_fixes(service):
         counts = dict(connection.execute(text("SELECT name, fixes_stored FROM drifters")).all())
     engine.dispose()
     assert counts == {"a": 5, "b": 0}
+
+
+def test_publication_overrides_migrate_down_and_up(service):
+    """0005 adds ``publications.override_reason`` and ``override_problems``: a downgrade drops
+    them and keeps the publications; upgrading again gives the earlier ones no override."""
+    mission = create_channel_mission(service.as_("planner"))
+    with service.client.app.state.sessions.begin() as session:
+        problems = [
+            {"kind": "uncovered", "message": "the cycle is not covered from 06:00 to 08:00 UTC"}
+        ]
+        session.add_all([
+            Publication(mission_id=mission["id"], created_at=utcnow(), created_by="planner"),
+            Publication(mission_id=mission["id"], created_at=utcnow(), created_by="planner",
+                        override_reason="night runs", override_problems=problems),
+        ])  # fmt: skip
+    service.stop()
+    url = service.settings.url
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
+    command.downgrade(config, "0004")
+    engine = create_engine(url)
+    columns = {c["name"] for c in inspect(engine).get_columns("publications")}
+    assert columns == {"id", "mission_id", "created_at", "created_by"}
+    with engine.connect() as connection:
+        assert connection.execute(text("SELECT count(*) FROM publications")).scalar() == 2
+    engine.dispose()
+    upgrade(url, MIGRATIONS_DIR)
+    engine = create_engine(url)
+    with engine.connect() as connection:
+        rows = connection.execute(
+            text("SELECT override_reason, override_problems FROM publications ORDER BY id")
+        ).all()
+    engine.dispose()
+    assert [tuple(row) for row in rows] == [(None, None), (None, None)]

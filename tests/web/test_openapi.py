@@ -45,6 +45,7 @@ OPERATIONS = {
     ("GET", "/policies/{policy_id}/sample"): "sample_policy",
     ("GET", "/policies/{policy_id}/feasibility"): "get_policy_feasibility",
     ("POST", "/missions/{mission_id}/simulations"): "run_fleet_simulation",
+    ("GET", "/missions/{mission_id}/publication-check"): "get_publication_check",
     ("POST", "/missions/{mission_id}/publish"): "publish_mission",
     ("GET", "/missions/{mission_id}/publications"): "list_publications",
     ("GET", "/drifters"): "list_drifters",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
+
 from fastapi import APIRouter, Request, Response, status
 from sqlalchemy import select
 
@@ -19,7 +21,7 @@ from app.api.schemas import (
 )
 from app.db.models import Drifter, Mission, PathChoice
 from app.services.errors import Conflict, Forbidden, NotFound
-from app.services.manifest import latest_publication, manifest_policies
+from app.services.manifest import latest_publication, manifest_policies, policy_state
 from app.services.missions import get_mission
 from app.services.tokens import issue_device_token
 
@@ -121,13 +123,17 @@ def get_drifter_manifest(
     Once the mission has been published, that is the latest publication's policy. Before,
     it is the newest policy built from the current inputs; a solve of older inputs that
     finished later does not displace it, and until a window is re-solved after an edit its
-    newest older policy is listed."""
+    newest older policy is listed. Each entry says whether its policy is built from the
+    mission's current inputs, certified and feasible, and whether the publication serving it
+    was made under an override."""
     if not who.may_read_drifter(drifter_id):
         raise Forbidden("a drifter may read only its own manifest")
     drifter = _drifter(session, drifter_id)
     mission = get_mission(session, drifter.mission_id)
     choice = session.get(PathChoice, drifter.path_choice_id)
     served = manifest_policies(session, mission, choice)
+    publication = latest_publication(session, mission)
+    overridden = publication is not None and publication.override_reason is not None
     entries = [
         ManifestEntry(
             window=window.name,
@@ -137,11 +143,12 @@ def get_drifter_manifest(
             size=policy.size,
             url=policy_url(request, policy),
             created_at=policy.created_at,
+            **asdict(policy_state(session, policy, window, choice)),
+            overridden=overridden,
         )
         for window, policy in served.values()
     ]
     missing = [w.name for w in mission.windows if w.name not in served]
-    publication = latest_publication(session, mission)
     return Manifest(
         drifter=drifter.name,
         mission=mission.name,

@@ -4,6 +4,7 @@ policy set drifters download (app/services/manifest.py)."""
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request
@@ -12,19 +13,23 @@ from sqlalchemy import select
 
 from app.api.deps import DB, Planner, Viewer
 from app.api.schemas import (
+    CheckedEntryOut,
     FeasibilityOut,
     FlowArrows,
+    OverrideOut,
     PathId,
     PolicySample,
+    PublicationCheckOut,
     PublicationEntryOut,
     PublicationOut,
+    PublishIn,
     SimulationIn,
     SimulationOut,
 )
 from app.core.errors import InvalidInput
 from app.db.models import PathChoice, Policy, Publication, TidalWindow
 from app.services import planner
-from app.services.manifest import publish
+from app.services.manifest import CheckedEntry, check_publication, publish
 from app.services.missions import get_mission
 
 router = APIRouter(tags=["planner"])
@@ -121,12 +126,56 @@ def publication_out(session, publication) -> PublicationOut:
                 current=entry.current,
             )
         )
+    override = None
+    if publication.override_reason is not None:
+        override = OverrideOut(
+            reason=publication.override_reason,
+            by=publication.created_by,
+            at=publication.created_at,
+            problems=publication.override_problems,
+        )
     return PublicationOut(
         id=publication.id,
         mission_id=publication.mission_id,
         created_at=publication.created_at,
         created_by=publication.created_by,
         entries=entries,
+        override=override,
+    )
+
+
+def checked_entry_out(entry: CheckedEntry) -> CheckedEntryOut:
+    policy, state = entry.policy, entry.state
+    return CheckedEntryOut(
+        window=entry.window,
+        path_choice=entry.path_choice,
+        current_inputs=entry.current_inputs,
+        policy_id=None if policy is None else policy.id,
+        sha256=None if policy is None else policy.sha256,
+        current=None if state is None else state.current,
+        certified=None if state is None else state.certified,
+        feasible=None if state is None else state.feasible,
+    )
+
+
+@router.get(
+    "/missions/{mission_id}/publication-check", response_model=PublicationCheckOut,
+    tags=["publications"],
+)  # fmt: skip
+def get_publication_check(mission_id: PathId, session: DB, _: Viewer) -> PublicationCheckOut:
+    """What publishing now would freeze per (window, path choice), with each policy's state
+    (current, certified, feasible), the parts of the cycle no window covers, and every
+    problem a publish without an override is refused for (``refusal``: its 409 sentence).
+    Changes nothing."""
+    check = check_publication(session, get_mission(session, mission_id))
+    return PublicationCheckOut(
+        mission_id=mission_id,
+        ready=check.refusal is None,
+        blocked=check.blocked,
+        refusal=check.refusal,
+        entries=[checked_entry_out(e) for e in check.entries],
+        uncovered=[{"kind": k, "start": start, "end": end} for k, start, end in check.uncovered],
+        problems=[asdict(p) for p in check.problems],
     )
 
 
@@ -134,13 +183,21 @@ def publication_out(session, publication) -> PublicationOut:
     "/missions/{mission_id}/publish", response_model=PublicationOut, status_code=201,
     tags=["publications"],
 )  # fmt: skip
-def publish_mission(mission_id: PathId, session: DB, token: Planner) -> PublicationOut:
+def publish_mission(
+    mission_id: PathId, session: DB, token: Planner, body: PublishIn | None = None
+) -> PublicationOut:
     """Freeze the policy set drifters download: per (window, path choice), the newest policy
     built from the current inputs. From now on every drifter manifest of the mission serves
-    this publication until the next one. 409 naming every (window, path choice) without a
-    policy yet."""
+    this publication until the next one.
+
+    409 naming every (window, path choice) without a policy yet; 409 naming every outdated,
+    uncertified or failing policy and every part of the cycle no window covers (see
+    ``GET …/publication-check``), unless the body gives an ``override`` with a reason: then
+    the set is published and the override (who, when, why, what it overrode) is recorded on
+    the publication and marked in the manifests. No body: publish only what nothing refuses."""
     mission = get_mission(session, mission_id)
-    publication = publish(session, mission, token.name)
+    reason = body.override.reason if body and body.override else None
+    publication = publish(session, mission, token.name, override_reason=reason)
     session.commit()
     return publication_out(session, publication)
 
