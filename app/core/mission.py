@@ -221,9 +221,20 @@ class Mission:
 def _outflow_cells(
     beyond: np.ndarray, safe: np.ndarray, u: np.ndarray, v: np.ndarray
 ) -> np.ndarray:
-    """Cells past the reach's edge that safe water next to them flows into."""
-    exits = np.zeros_like(beyond)
+    """Cells past the reach's edge that safe water next to them flows into.
+
+    Where the snapped grid ends at the reach's edge (no cell centre lies past it there), the
+    safe cells on the grid's edge whose current leaves the grid stand in for them: otherwise
+    whether an outflow end completes the passage would depend on how the reach falls on the
+    cells.
+    """
     inside = safe & ~beyond
+    leaving = np.zeros_like(beyond)
+    leaving[0] |= v[0] < 0
+    leaving[-1] |= v[-1] > 0
+    leaving[:, 0] |= u[:, 0] < 0
+    leaving[:, -1] |= u[:, -1] > 0
+    exits = inside & leaving
     # (neighbour offset, velocity component pointing from the water cell towards it)
     for shift, axis, component, sign in (
         (1, 0, v, 1), (-1, 0, v, -1), (1, 1, u, 1), (-1, 1, u, -1),

@@ -1,11 +1,12 @@
 """Missions shipped with driftnav, as plain data (GeoJSON in lon/lat plus parameters)."""
 
 from app.core.scenarios.base import Scenario
+from app.core.scenarios.bend import OXBOW
 from app.core.scenarios.demo import DEMO
 
-__all__ = ["DEMO", "Scenario", "get_scenario"]
+__all__ = ["DEMO", "OXBOW", "SCENARIOS", "Scenario", "get_scenario"]
 
-SCENARIOS = {DEMO.name: DEMO}
+SCENARIOS = {s.name: s for s in (DEMO, OXBOW)}
 
 
 def get_scenario(name: str) -> Scenario:
