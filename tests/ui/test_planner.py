@@ -12,7 +12,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from uitools import ROOT, TABLET, open_app, poll, screenshot
+from uitools import ROOT, TABLET, open_app, open_step, poll, screenshot
 
 DOCS = ROOT / "docs" / "screenshots"
 WEST = {"name": "west", "shore": ["R1", "R4", "R5"], "center": ["R3", "R6"]}
@@ -81,13 +81,6 @@ def upstream_row(page) -> tuple[float, list[tuple[float, float]]]:
     ys = sorted({y for _, y in points})
     y = ys[len(ys) // 8]
     return y, sorted(p for p in points if p[1] == y)
-
-
-def open_step(page, ui_server, demo_id: int, step: str) -> None:
-    open_app(page, ui_server, f"/missions/{demo_id}/plan/{step}")
-    page.get_by_role("tab", name=step.capitalize()).wait_for()
-    page.locator(".leaflet-water-pane path").first.wait_for()
-    page.wait_for_timeout(300)  # the map's first fit
 
 
 def field_error(page, label: str, scope: str = "tabpanel") -> str:
@@ -617,7 +610,19 @@ def test_publish_the_policy_set_and_assign_a_drifter(ui_server, page, demo_id):
     ui_server.wait_solved()
     open_step(page, ui_server, demo_id, "publish")
     panel = page.get_by_role("tabpanel")
-    panel.get_by_text("All 6 policies are ready.").wait_for()
+    # What the page says is the server's check: ready once the solves are certified, else
+    # the problems, and publishing needs an override (tests/ui/test_publish_checks.py).
+    check = ui_server.client.get(f"/missions/{demo_id}/publication-check").raise_for_status()
+    check = check.json()
+    assert not check["blocked"], check["refusal"]
+    if check["ready"]:
+        panel.get_by_text("All 6 policies are ready").wait_for()
+    else:
+        problems = panel.get_by_role("list", name="Publication problems").get_by_role("listitem")
+        problems.first.wait_for()
+        assert problems.all_inner_texts() == [p["message"] for p in check["problems"]]
+        panel.get_by_label("Publish despite these problems").check()
+        panel.get_by_label("Reason for the override").fill("demo set, certification pending")
     panel.get_by_role("button", name="Publish policy set").click()
     panel.get_by_text("Published #").wait_for()
     pubs = ui_server.client.get(f"/missions/{demo_id}/publications").raise_for_status().json()

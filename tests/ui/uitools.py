@@ -117,6 +117,14 @@ def open_app(page, ui_server: UiServer, route: str = "") -> None:
     page.goto(ui_server.app_url(route))
 
 
+def open_step(page, ui_server: UiServer, mission_id: int, step: str) -> None:
+    """Open the planner of a mission at ``step`` (e.g. ``"publish"``), its map drawn."""
+    open_app(page, ui_server, f"/missions/{mission_id}/plan/{step}")
+    page.get_by_role("tab", name=step.capitalize()).wait_for()
+    page.locator(".leaflet-water-pane path").first.wait_for()
+    page.wait_for_timeout(300)  # the map's first fit
+
+
 def screenshot(page, artifacts_dir: Path, name: str, **options) -> Path:
     path = artifacts_dir / f"{name}.png"
     page.screenshot(path=str(path), **options)

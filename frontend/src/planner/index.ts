@@ -1,6 +1,7 @@
 /** The mission planner: the shared map on the left, the steps of planning on the right. */
 import "@geoman-io/leaflet-geoman-free";
 import "@geoman-io/leaflet-geoman-free/dist/leaflet-geoman.css";
+import { problemOf } from "../api/client";
 import type { Unmount, ViewContext } from "../context";
 import { PLAN_SECTIONS, formatRoute, type PlanSection } from "../shell/router";
 import { clear, h } from "../ui/dom";
@@ -16,6 +17,7 @@ import { simulateSection } from "./sections/simulate";
 import { publishSection } from "./sections/publish";
 import { regionsLayer } from "./regionsLayer";
 import { jobPoller } from "./poller";
+import { keepReadiness } from "./policySet";
 
 export { mountNewMission } from "./newMission";
 
@@ -65,6 +67,9 @@ export function mountPlanner(el: HTMLElement, ctx: ViewContext, section: PlanSec
   const regions = regionsLayer({ map, data, ctx });
   let current: PlanSection | null = null;
   const poller = jobPoller(data, () => current === "solve" || current === "results", ctx.signal);
+  const offReadiness = keepReadiness(data, (err) => {
+    if (!ctx.signal.aborted) ctx.notify(problemOf(err).message, "error");
+  });
   const env: SectionEnv = { ctx, data, map, overlay, go, hooks, regions, kickJobs: () => poller.kick() };
   const built = new Map<PlanSection, Section>();
 
@@ -139,6 +144,7 @@ export function mountPlanner(el: HTMLElement, ctx: ViewContext, section: PlanSec
     unmount() {
       resize.disconnect();
       poller.stop();
+      offReadiness();
       offDirty();
       window.removeEventListener("beforeunload", beforeUnload);
       for (const s of built.values()) s.destroy?.();

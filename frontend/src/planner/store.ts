@@ -1,6 +1,6 @@
 /** The planner's copy of one mission's server state, loaded per resource; sections subscribe
  * to the resources they show and reload them after a change. */
-import { unwrap, type Drifter, type FlowFile, type Job, type Mission, type PathChoice, type Policy, type Window } from "../api/client";
+import { unwrap, type Drifter, type FlowFile, type Job, type Mission, type PathChoice, type Policy, type Schemas, type Window } from "../api/client";
 import type { ViewContext } from "../context";
 
 export interface RegionFeature {
@@ -22,6 +22,8 @@ export interface Resources {
   policies: Policy[];
   jobs: Job[];
   drifters: Drifter[];
+  /** what publishing now would freeze and refuse (GET …/publication-check) */
+  readiness: Schemas["PublicationCheckOut"];
 }
 export type ResourceName = keyof Resources;
 
@@ -103,6 +105,9 @@ export class PlannerData {
         break;
       case "drifters":
         v = await unwrap(api.GET("/api/v1/drifters", { signal }));
+        break;
+      case "readiness":
+        v = await unwrap(api.GET("/api/v1/missions/{mission_id}/publication-check", { ...path, signal }));
         break;
     }
     return v as Resources[K];

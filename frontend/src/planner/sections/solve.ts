@@ -4,6 +4,7 @@ import { problemOf, unwrap, type Job } from "../../api/client";
 import { formatDuration } from "../../map/colors";
 import { clear, h, statusLine } from "../../ui/dom";
 import { ACTIVE, clampPercent, jobSeconds, latestJobs, summarize } from "../jobs";
+import { checkedEntry, entryFlags, flagBadge, isOutdated, type Flag } from "../policySet";
 import type { Section, SectionEnv } from "../section";
 
 export function solveSection(env: SectionEnv): Section {
@@ -36,7 +37,16 @@ export function solveSection(env: SectionEnv): Section {
     known = { windows: new Set(ws), choices: new Set(cs) };
   };
 
-  const jobRow = (j: Job) => {
+  /** Outdated: solved (or solving) from inputs the mission no longer has; a finished job's
+   * policy, when it is the one a publication would freeze, also as the check finds it. */
+  const jobFlags = (j: Job): Flag[] => {
+    const check = data.get("readiness");
+    const entry = checkedEntry(check, j.window, j.path_choice);
+    const own = j.policy_id !== null && entry?.policy_id === j.policy_id ? entryFlags(entry).filter((f) => f !== "outdated") : [];
+    return [...(isOutdated(check, j.window, j.path_choice, j.inputs_hash) ? ["outdated" as const] : []), ...own];
+  };
+
+  const jobRow = (j: Job, flags: Flag[]) => {
     const pct = j.status === "successful" ? 100 : clampPercent(j.progress);
     const title = `${j.window} × ${j.path_choice}`;
     const secs = jobSeconds(j);
@@ -50,6 +60,7 @@ export function solveSection(env: SectionEnv): Section {
       h("div", { class: "dn-job-head" },
         h("span", { class: "dn-job-title" }, title),
         h("span", { class: `dn-badge dn-badge--${j.status}` }, j.status),
+        flags.map(flagBadge),
         h("span", { class: "dn-job-pct", "aria-hidden": "true" }, `${pct} %`)),
       h("progress", { max: 100, value: pct, "aria-label": `Progress of ${title}`, "aria-valuetext": `${pct} %` }),
       meta ? h("div", { class: "dn-job-meta" }, meta) : null,
@@ -71,9 +82,10 @@ export function solveSection(env: SectionEnv): Section {
     const next = new Map<number, { sig: string; el: HTMLElement }>();
     const rows = jobs.map((j) => {
       const secs = ACTIVE.has(j.status) ? null : jobSeconds(j);
-      const sig = JSON.stringify([j.status, j.progress, j.error, j.attempts, j.policy_id, j.reused, secs, ACTIVE.has(j.status) ? Math.floor((jobSeconds(j) ?? 0) / 5) : 0]);
+      const flags = jobFlags(j);
+      const sig = JSON.stringify([j.status, j.progress, j.error, j.attempts, j.policy_id, j.reused, secs, ACTIVE.has(j.status) ? Math.floor((jobSeconds(j) ?? 0) / 5) : 0, flags]);
       const old = rowCache.get(j.id);
-      const el = old && old.sig === sig ? old.el : jobRow(j);
+      const el = old && old.sig === sig ? old.el : jobRow(j, flags);
       next.set(j.id, { sig, el });
       return el;
     });
@@ -129,7 +141,7 @@ export function solveSection(env: SectionEnv): Section {
     h("div", { class: "dn-actions" }, run, status.el),
     h("div", { class: "dn-overall-wrap" }, overall, overallText),
     list);
-  const offs = [data.watch("windows", () => { renderChoices(); renderJobs(); }), data.watch("choices", () => { renderChoices(); renderJobs(); }), data.watch("jobs", renderJobs)];
+  const offs = [data.watch("windows", () => { renderChoices(); renderJobs(); }), data.watch("choices", () => { renderChoices(); renderJobs(); }), data.watch("jobs", renderJobs), data.watch("readiness", renderJobs)];
   return {
     title: "Solve",
     el,
