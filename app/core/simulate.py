@@ -189,10 +189,11 @@ def simulate_fleet(
     missing = sorted(set(config.assignments) - set(policies))
     if missing:
         raise InvalidInput(f"no policy file for path choice(s) {missing}")
-    controllers = {name: Controller(OnboardPolicy.decode(data)) for name, data in policies.items()}
+    onboard = {name: OnboardPolicy.decode(data) for name, data in policies.items()}
     shore = {name: ~decode(data).safe for name, data in policies.items()}
     paths = _interleave(config.assignments)
     n = len(paths)
+    controllers = [Controller(onboard[path]) for path in paths]  # each holds its own bearing
     members = {name: np.array([p == name for p in paths]) for name in shore}
     rng = np.random.default_rng(config.seed)
     along = np.sort(rng.uniform(0.0, 1.0, n))
@@ -223,9 +224,7 @@ def simulate_fleet(
         last_fix = fix
         for d in np.flatnonzero(active):
             if controlled:
-                modes[d], new = controllers[paths[d]].step(
-                    (smoothed[d, 0], smoothed[d, 1]), modes[d]
-                )
+                modes[d], new = controllers[d].step((smoothed[d, 0], smoothed[d, 1]), modes[d], t=t)
                 if new is not None:
                     heading[d] = new
         on = np.array([m is Mode.ACTUATE for m in modes]) & active

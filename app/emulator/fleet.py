@@ -255,6 +255,7 @@ class Fleet:
         self.noise = np.random.default_rng(config.seed + 1)
         self.steps = max(1, round(config.fix_interval / config.dt))
         self.modes = [Mode.DRIFT] * n
+        self._controllers: list[Controller | None] = [None] * n  # from the first fix on
         self.heading = np.zeros((n, 2))
         self.exited = np.zeros(n, bool)
         self.beached = np.zeros(n, bool)
@@ -305,8 +306,11 @@ class Fleet:
                 xp, yp = utm_forward(*self._previous[d], epsg)
                 x, y = 0.5 * (xp + x), 0.5 * (yp + y)
             self._previous[d] = here
-            self.modes[d], heading = Controller(policy).step((x, y), self.modes[d])
-            if heading is not None:  # None while actuating: keep the previous bearing
+            controller = self._controllers[d] or Controller(policy)
+            controller.policy = policy  # the window in force; the held bearing carries over
+            self._controllers[d] = controller
+            self.modes[d], heading = controller.step((x, y), self.modes[d], t=unix_time)
+            if heading is not None:  # given exactly while actuating
                 self.heading[d] = heading
             fixes.append(
                 Fix(

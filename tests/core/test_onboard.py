@@ -22,6 +22,8 @@ import pytest
 
 from app.core.errors import InvalidInput, PolicyFormatError
 from app.core.onboard import (
+    DEFAULT_HOLD_S,
+    MAX_HOLD_S,
     Controller,
     GridRef,
     Mode,
@@ -121,14 +123,14 @@ core.__path__ = [{str(ONBOARD.parent)!r}]
 sys.modules["app.core"] = core
 from app.core.onboard import Controller, OnboardPolicy
 policy = OnboardPolicy.decode(open({str(path)!r}, "rb").read())
-mode, heading = Controller(policy).step(({x!r}, {y!r}), "actuate")
+mode, heading = Controller(policy).step(({x!r}, {y!r}), "actuate", t=0.0)
 print(policy.v_shore_at({x!r}, {y!r}), mode, heading)
 assert not any(m == "numpy" or m.startswith("numpy.") for m in sys.modules if sys.modules[m])
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     in_process = OnboardPolicy.decode(data)
-    mode, heading = Controller(in_process).step((x, y), "actuate")
+    mode, heading = Controller(in_process).step((x, y), "actuate", t=0.0)
     assert out.stdout.strip() == f"{in_process.v_shore_at(x, y)!r} {mode} {heading}"
 
 
@@ -315,28 +317,23 @@ TRANSITIONS = [
     (DRIFT, "target", DRIFT, False),
     (DRIFT, "both", DRIFT, False),
     (DRIFT, "both_unsafe", ACTUATE, True),
-    (DRIFT, "danger_no_heading", ACTUATE, False),
+    (DRIFT, "danger_no_heading", DRIFT, False),  # nothing to steer, no bearing held
     (DRIFT, "at_thresholds", DRIFT, False),
-    (DRIFT, "outside", ACTUATE, False),
     (ACTUATE, "neutral", ACTUATE, True),
     (ACTUATE, "danger", ACTUATE, True),
     (ACTUATE, "target", DRIFT, False),
     (ACTUATE, "both", DRIFT, False),
     (ACTUATE, "both_unsafe", ACTUATE, True),
-    (ACTUATE, "danger_no_heading", ACTUATE, False),
+    (ACTUATE, "danger_no_heading", DRIFT, False),
     (ACTUATE, "at_thresholds", DRIFT, False),
-    (ACTUATE, "outside", ACTUATE, False),
 ]
 
 
 @pytest.mark.parametrize(("mode", "where", "expected", "steers"), TRANSITIONS)
 def test_controller_implements_every_transition_of_fig_5(blocks, mode, where, expected, steers):
     controller = Controller(OnboardPolicy.decode(encode(blocks)))
-    if where == "outside":
-        position = (blocks.meta.grid.x0 - 50.0, blocks.meta.grid.y0)
-    else:
-        position = block_position(where, blocks.meta)
-    new_mode, heading = controller.step(position, mode.value)  # plain strings are accepted
+    position = block_position(where, blocks.meta)
+    new_mode, heading = controller.step(position, mode.value, t=0.0)  # strings are accepted
     assert new_mode is expected
     if steers:
         angle = math.radians(BLOCKS[where][3])
@@ -351,28 +348,43 @@ def test_thresholds_come_from_the_policy(blocks):
         blocks.V_shore, blocks.V_center, blocks.hx, blocks.hy, blocks.safe,
     )  # fmt: skip
     controller = Controller(OnboardPolicy.decode(encode(strict)))
-    assert controller.step(block_position("danger", strict.meta), DRIFT)[0] is DRIFT
-    assert controller.step(block_position("target", strict.meta), ACTUATE)[0] is ACTUATE
+    assert controller.step(block_position("danger", strict.meta), DRIFT, t=0.0)[0] is DRIFT
+    assert controller.step(block_position("target", strict.meta), ACTUATE, t=2.0)[0] is ACTUATE
 
 
-def test_controller_rejects_unknown_modes_and_non_policies(blocks):
+def test_controller_rejects_what_is_not_a_fix_a_time_a_mode_or_a_policy(blocks):
     controller = Controller(OnboardPolicy.decode(encode(blocks)))
+    neutral = block_position("neutral", blocks.meta)
     with pytest.raises(InvalidInput, match="mode"):
-        controller.step(block_position("neutral", blocks.meta), "motoring")
+        controller.step(neutral, "motoring", t=0.0)
+    for t in (math.nan, math.inf, None, True, "0"):
+        with pytest.raises(InvalidInput, match="t must be a finite number"):
+            controller.step(neutral, DRIFT, t=t)
+    for position in ((1.0, 2.0, 3.0), 5.0, "fix"):
+        with pytest.raises(InvalidInput, match="position must be"):
+            controller.step(position, DRIFT, t=0.0)
+    with pytest.raises(InvalidInput, match="x must be a number"):
+        controller.step(("1", 2.0), DRIFT, t=0.0)
+    with pytest.raises(InvalidInput, match="lat must be a number"):
+        controller.step_lonlat(-121.5, "38.0", DRIFT, t=0.0)
     with pytest.raises(InvalidInput, match="OnboardPolicy"):
         Controller(blocks)
+    for hold_s in (-1.0, MAX_HOLD_S + 1, math.nan, math.inf, True, "30"):
+        with pytest.raises(InvalidInput, match=r"hold_s must be a number of seconds in \[0, "):
+            Controller(controller.policy, hold_s=hold_s)
+    assert Controller(controller.policy, hold_s=MAX_HOLD_S).hold_s == MAX_HOLD_S
 
 
 def test_step_lonlat_projects_the_fix_into_the_policy_zone(sample):
     _, ref, onboard = sample
-    controller = Controller(onboard)
     to_lonlat = pyproj.Transformer.from_crs(EPSG, 4326, always_xy=True)
     for x, y in zip(*probe_points(ref, np.random.default_rng(5), 200), strict=True):
         lon, lat = to_lonlat.transform(x, y)
         projected = utm_forward(lon, lat, EPSG)
         assert math.dist(projected, (x, y)) < 1e-3
         for mode in Mode:
-            assert controller.step_lonlat(lon, lat, mode) == controller.step(projected, mode)
+            expected = Controller(onboard).step(projected, mode, t=0.0)
+            assert Controller(onboard).step_lonlat(lon, lat, mode, t=0.0) == expected
 
 
 def test_closed_loop_drifter_stays_off_the_bank_and_cycles_between_modes():
@@ -391,8 +403,8 @@ def test_closed_loop_drifter_stays_off_the_bank_and_cycles_between_modes():
     policy = PolicyData(meta, V_shore, V_center, hx, np.zeros((ny, nx)), np.tile(bank > 0, (ny, 1)))
     controller = Controller(OnboardPolicy.decode(encode(policy)))
     px, mode, dt, onsets, offsets, track = 100.0, DRIFT, 0.5, [], [], []
-    for _ in range(2000):
-        new_mode, heading = controller.step((px, 4.0), mode)
+    for k in range(2000):
+        new_mode, heading = controller.step((px, 4.0), mode, t=k * dt)
         if new_mode is not mode:
             (onsets if new_mode is ACTUATE else offsets).append(px)
         mode = new_mode
@@ -405,6 +417,143 @@ def test_closed_loop_drifter_stays_off_the_bank_and_cycles_between_modes():
     assert all(115.6 - 0.1 * 0.7 - 0.7 * dt - 1e-9 <= p <= 115.6 + 1e-9 for p in offsets)
     cycling = track[len(track) // 2 :]
     assert 115.0 < min(cycling) and max(track) < 130.2  # far from both banks (20 m, 180 m)
+
+
+# Controller: lost or invalid fixes -------------------------------------------------------
+#
+# A valid fix is finite and on the grid. Without one, or where L* is undefined, the controller
+# steers the heading of the last valid fix for at most hold_s after it, and only if it was
+# actuating since; otherwise, and afterwards, the motors are off (drift, no heading).
+
+
+def block_controller(blocks, **options):
+    return Controller(OnboardPolicy.decode(encode(blocks)), **options)
+
+
+def heading_of(name):
+    angle = math.radians(BLOCKS[name][3])
+    return math.cos(angle), math.sin(angle)
+
+
+def lost_fixes(meta):
+    """No fix, NaN, ∞ and positions off the grid (beyond its edges, and in the half-cell rim
+    between the outermost cell centres and the cell edges)."""
+    g = meta.grid
+    return [
+        None,
+        (math.nan, math.nan),
+        (math.nan, g.y0 + g.dy),
+        (g.x0 + g.dx, math.inf),
+        (-math.inf, g.y0),
+        (g.x0 - 50.0, g.y0 + g.dy),
+        (g.x0 + g.dx, g.y0 + (g.ny - 1) * g.dy + 0.4 * g.dy),
+        (np.nextafter(g.x0, -math.inf), g.y0),
+    ]
+
+
+@pytest.mark.parametrize("mode", [DRIFT, ACTUATE])
+def test_a_lost_fix_with_no_bearing_held_turns_the_motors_off(blocks, mode):
+    """A fresh controller (or one that last drifted) has nothing to steer: it drifts, whatever
+    mode it is told; before, NaN compared false everywhere and gave actuate without a heading."""
+    for k, position in enumerate(lost_fixes(blocks.meta)):
+        controller = block_controller(blocks)
+        assert controller.step(position, mode, t=2.0 * k) == (DRIFT, None), position
+        assert controller.held is None
+
+
+def test_a_lost_fix_after_drifting_outside_d_keeps_drifting(blocks):
+    controller = block_controller(blocks)
+    assert controller.step(block_position("neutral", blocks.meta), DRIFT, t=0.0) == (DRIFT, None)
+    for k, position in enumerate(lost_fixes(blocks.meta), start=1):
+        assert controller.step(position, DRIFT, t=2.0 * k) == (DRIFT, None)
+
+
+def test_a_lost_fix_after_reaching_l_keeps_drifting(blocks):
+    controller = block_controller(blocks)
+    mode, heading = controller.step(block_position("danger", blocks.meta), DRIFT, t=0.0)
+    assert mode is ACTUATE and controller.held.heading == heading
+    assert controller.step(block_position("target", blocks.meta), mode, t=2.0) == (DRIFT, None)
+    assert controller.held is None  # the recovery is over: nothing left to hold
+    assert controller.step((math.nan, math.nan), DRIFT, t=4.0) == (DRIFT, None)
+
+
+def test_a_fix_lost_while_actuating_in_d_holds_the_heading_for_hold_s_then_drifts(blocks):
+    controller = block_controller(blocks)
+    assert controller.hold_s == DEFAULT_HOLD_S == 30.0
+    mode, heading = controller.step(block_position("danger", blocks.meta), DRIFT, t=100.0)
+    assert mode is ACTUATE and heading == pytest.approx(heading_of("danger"), abs=0.006)
+    lost = lost_fixes(blocks.meta)
+    for k, position in enumerate(lost, start=1):
+        t = 100.0 + 30.0 * k / len(lost)  # the last one exactly 30 s after the valid fix
+        mode, held = controller.step(position, mode, t=t)
+        assert (mode, held) == (ACTUATE, heading), (t, position)  # that fix's heading, as is
+    assert t == 130.0
+    assert controller.step(None, ACTUATE, t=130.001) == (DRIFT, None)
+    # Over for good: a later loss does not bring the stale bearing back.
+    assert controller.step((math.nan, math.nan), DRIFT, t=130.002) == (DRIFT, None)
+
+
+def test_the_bound_runs_from_the_last_valid_fix_and_a_valid_fix_resumes_fig_5(blocks):
+    controller = block_controller(blocks)
+    mode, first = controller.step(block_position("danger", blocks.meta), DRIFT, t=0.0)
+    assert controller.step(None, mode, t=20.0) == (ACTUATE, first)
+    # A valid fix again: the automaton as usual (actuating in neutral water steers L* there),
+    # and the hold now runs from this fix.
+    mode, second = controller.step(block_position("neutral", blocks.meta), mode, t=25.0)
+    assert mode is ACTUATE and second == pytest.approx(heading_of("neutral"), abs=0.006)
+    assert controller.step(None, mode, t=55.0) == (ACTUATE, second)
+    assert controller.step(None, mode, t=55.5) == (DRIFT, None)
+    # Valid again after the hold expired: drifting into D actuates on L* there.
+    mode, third = controller.step(block_position("danger", blocks.meta), DRIFT, t=60.0)
+    assert mode is ACTUATE and third == first
+
+
+def test_actuating_where_no_heading_is_defined_holds_the_last_one_for_hold_s(blocks):
+    """Before, the heading was None there ("keep the previous bearing"), for ever."""
+    controller = block_controller(blocks)
+    mode, heading = controller.step(block_position("danger", blocks.meta), DRIFT, t=0.0)
+    nowhere = block_position("danger_no_heading", blocks.meta)
+    assert controller.step(nowhere, mode, t=10.0) == (ACTUATE, heading)
+    assert controller.step(nowhere, ACTUATE, t=30.0) == (ACTUATE, heading)
+    assert controller.step(nowhere, ACTUATE, t=32.0) == (DRIFT, None)
+    assert controller.step(nowhere, DRIFT, t=34.0) == (DRIFT, None)  # in D, still nothing
+
+
+def test_hold_s_sets_the_bound_and_zero_never_holds(blocks):
+    danger = block_position("danger", blocks.meta)
+    controller = block_controller(blocks, hold_s=5.0)
+    mode, heading = controller.step(danger, DRIFT, t=0.0)
+    assert controller.step(None, mode, t=5.0) == (ACTUATE, heading)
+    assert controller.step(None, mode, t=5.5) == (DRIFT, None)
+    controller = block_controller(blocks, hold_s=0.0)
+    mode, heading = controller.step(danger, DRIFT, t=0.0)
+    assert mode is ACTUATE and controller.step(None, mode, t=0.5) == (DRIFT, None)
+
+
+def test_the_held_bearing_carries_over_a_policy_swap_and_fix_times_must_not_decrease(blocks):
+    controller = block_controller(blocks)
+    mode, heading = controller.step(block_position("danger", blocks.meta), DRIFT, t=10.0)
+    controller.policy = OnboardPolicy.decode(encode(blocks))  # the next tidal window
+    assert controller.step(None, mode, t=12.0) == (ACTUATE, heading)
+    with pytest.raises(InvalidInput, match=r"t = 9\.0 s is before the fix at 10\.0 s"):
+        controller.step(None, mode, t=9.0)
+
+
+def test_step_lonlat_takes_a_missing_or_garbled_fix_as_lost(blocks):
+    controller = block_controller(blocks)
+    x, y = block_position("danger", blocks.meta)
+    lon, lat = pyproj.Transformer.from_crs(EPSG, 4326, always_xy=True).transform(x, y)
+    garbled = [
+        (math.nan, lat), (lon, math.nan), (None, lat), (lon, None), (math.inf, lat),
+        (lon, -math.inf), (lon, 90.0), (lon, -95.0), (lon + 10.0, lat),  # the last off the grid
+    ]  # fmt: skip
+    for lon_, lat_ in garbled:
+        assert Controller(controller.policy).step_lonlat(lon_, lat_, DRIFT, t=0.0) == (DRIFT, None)
+    mode, heading = controller.step_lonlat(lon, lat, DRIFT, t=0.0)
+    assert mode is ACTUATE and heading == pytest.approx(heading_of("danger"), abs=0.006)
+    for k, (lon_, lat_) in enumerate(garbled, start=1):
+        assert controller.step_lonlat(lon_, lat_, mode, t=float(k)) == (ACTUATE, heading)
+    assert controller.step_lonlat(math.nan, math.nan, mode, t=31.0) == (DRIFT, None)
 
 
 # Policy selection by time of day ---------------------------------------------------------

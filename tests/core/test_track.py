@@ -510,10 +510,27 @@ def test_a_consistent_track_raises_no_mode_disagreement(policy):
 
 
 def test_leaving_the_grid_is_danger_not_beaching(policy):
-    fixes = track([0, 0, 400, 400], modes_of("ddaa"))
+    # Off the grid the fix is lost: the drifter, drifting at its last valid fix, drifts on.
+    fixes = track([0, 0, 400, 400], modes_of("dddd"))
     events = detect_events(fixes, policies=[policy], now=LATER)
     assert summary(events) == [("danger", 2)]
     assert events[0].detail["outside_grid"] is True
+
+
+def test_the_reference_holds_the_bearing_for_30_s_after_the_last_valid_fix(policy):
+    """Actuating at fix 3 (t = 6 s, smoothed 33 m is in D), then off the grid: the firmware
+    holds its heading through t = 36 s and drifts from fix 19 (t = 38 s) on, also when the
+    replay resumes part-way through the hold."""
+    xs = [0, 0, 30, 36] + [400] * 18
+    holding = track(xs, modes_of("ddda" + "a" * 15 + "ddd"))
+    assert summary(detect_events(holding, policies=[policy], now=LATER)) == [("danger", 2)]
+    forever = track(xs, modes_of("ddda" + "a" * 18))
+    events = detect_events(forever, policies=[policy], now=LATER)
+    assert summary(events) == [("danger", 2), ("mode_disagreement", 19)]
+    assert events[1].detail["expected"] == "drift"
+    whole = replay_events(holding, policies=[policy], now=at(3600)).events
+    for cut in range(2, len(holding)):
+        assert _stored_after([holding[:cut], holding[cut:]], policy) == (whole, 1)
 
 
 def test_wrong_branch_once_per_entry(policy):

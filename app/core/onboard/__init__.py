@@ -6,13 +6,16 @@ the drift/actuate hybrid automaton (paper Fig. 5) and policy selection by time o
 conformance tests in ``tests/core/test_onboard.py`` pin its behaviour to the numpy codec.
 """
 
-from app.core.onboard.controller import Controller, Mode
+from app.core.onboard.controller import DEFAULT_HOLD_S, MAX_HOLD_S, Bearing, Controller, Mode
 from app.core.onboard.format import GridRef, PolicyMeta, Validity, policy_id
 from app.core.onboard.policy import OnboardPolicy
 from app.core.onboard.selection import seconds_of_day, select_policy
 from app.core.onboard.utm import grid_to_true_bearing, meridian_convergence, utm_forward
 
 __all__ = [
+    "DEFAULT_HOLD_S",
+    "MAX_HOLD_S",
+    "Bearing",
     "Controller",
     "GridRef",
     "Mode",

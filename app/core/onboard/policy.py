@@ -84,6 +84,11 @@ class OnboardPolicy:
 
     # Positions ---------------------------------------------------------------------------
 
+    def covers(self, x: float, y: float) -> bool:
+        """Whether ``(x, y)`` is on the grid: inside the hull of the cell centres, where the
+        lookups interpolate (False for NaN). The controller takes a fix elsewhere as lost."""
+        return self._stencil(x, y) is not None
+
     def v_shore_at(self, x: float, y: float) -> float:
         """Conservative ``V_shore`` at metric ``(x, y)``, seconds; 0 outside the grid."""
         stencil = self._stencil(x, y)
@@ -113,7 +118,7 @@ class OnboardPolicy:
         """Heading L*(x) at ``(x, y)``: bilinear over the corners that have one, normalized.
 
         Returns None outside the grid, where no corner has a heading, or where the weighted
-        corner headings cancel; the firmware then keeps its previous bearing.
+        corner headings cancel; the controller then holds its last bearing for a bounded time.
         """
         stencil = self._stencil(x, y)
         if stencil is None:

@@ -22,8 +22,9 @@ positions, projected as the firmware does (:func:`~app.core.onboard.utm.utm_forw
   served for the window in force. Once per run of mismatching fixes with the same hashes
   (fixes without a hash neither start nor end a run).
 - ``mode_disagreement``: the reference :class:`~app.core.onboard.controller.Controller`, run
-  through the fixes from ``drift`` (its mode carried across policy changes), ends a step in
-  another mode than the drifter reported at that fix. Once per run, with the expected mode.
+  through the fixes from ``drift`` at their times (its mode and held bearing carried across
+  policy changes), ends a step in another mode than the drifter reported at that fix. Once
+  per run, with the expected mode.
 - ``stale``: the newest fix is more than ``stale_after_s`` older than ``now``.
 
 Every event is keyed by ``(kind, t, seq)`` of its fix, which no later fix changes, so a store
@@ -48,7 +49,14 @@ import shapely
 
 from app.core.errors import InvalidInput
 from app.core.fixes import Fix
-from app.core.onboard import Controller, Mode, OnboardPolicy, seconds_of_day, select_policy
+from app.core.onboard import (
+    Bearing,
+    Controller,
+    Mode,
+    OnboardPolicy,
+    seconds_of_day,
+    select_policy,
+)
 from app.core.onboard.utm import utm_forward
 from app.core.track.order import canonical_fixes, epoch_us, fix_key
 
@@ -142,6 +150,8 @@ class ReplayCheckpoint:
     reference: Mode
     disagreeing: Mode | None
     mismatch: tuple[str, str] | None
+    held: Bearing | None
+    """The reference controller's held bearing (:attr:`Controller.held`)."""
 
 
 @dataclass(frozen=True)
@@ -264,12 +274,13 @@ def replay_events(
     first = 0 if since is None else 1
     offset = 0 if since is None else since.count - 1  # ordered[k] is fix k + offset
 
-    in_force = [select_policy(policies, seconds_of_day(t * 1e-6)) for t in epoch_us(ordered)]
+    seconds = (epoch_us(ordered) * 1e-6).tolist()
+    in_force = [select_policy(policies, seconds_of_day(t)) for t in seconds]
     positions = {
         epsg: [utm_forward(f.lon, f.lat, epsg) for f in ordered]
         for epsg in {p.meta.grid.epsg for p in in_force}
     }
-    controllers = {id(p): Controller(p) for p in policies}
+    controller = Controller(in_force[0])
     if wrong_branch is None:
         inside_branch = [False] * len(ordered)
     else:
@@ -295,6 +306,7 @@ def replay_events(
     else:
         was_danger, was_wrong, armed = since.was_danger, since.was_wrong, since.armed
         reference, disagreeing, mismatch = since.reference, since.disagreeing, since.mismatch
+        controller.held = since.held
     newest = ordered[-1].t
     checkpoint = since
     for k in range(first, len(ordered)):
@@ -304,6 +316,7 @@ def replay_events(
                 key=fix_key(fix), count=k + offset, previous=ordered[k - 1],
                 was_danger=was_danger, was_wrong=was_wrong, armed=armed,
                 reference=reference, disagreeing=disagreeing, mismatch=mismatch,
+                held=controller.held,
             )  # fmt: skip
         policy = in_force[k]
         window = policy.meta.window
@@ -338,7 +351,8 @@ def replay_events(
         if smooth and k > 0:
             (xp, yp) = xy[k - 1]
             x, y = 0.5 * (xp + x), 0.5 * (yp + y)
-        reference, _ = controllers[id(policy)].step((x, y), reference)
+        controller.policy = policy
+        reference, _ = controller.step((x, y), reference, t=seconds[k])
         if reference != fix.mode:
             if disagreeing != reference:
                 modes = {"expected": str(reference), "reported": fix.mode}
