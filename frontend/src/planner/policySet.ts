@@ -10,15 +10,17 @@ export type Check = Schemas["PublicationCheckOut"];
 export type CheckedEntry = Schemas["CheckedEntryOut"];
 export type Flag = "outdated" | "uncertified" | "failing";
 
-export const FLAG_LABELS: Record<Flag, string> = {
-  outdated: "outdated — inputs changed since this solve",
-  uncertified: "uncertified — no safety certificate that passed",
-  failing: "failing — its feasibility check did not pass",
+export const FLAG_REASONS: Record<Flag, string> = {
+  outdated: "inputs changed since this solve",
+  uncertified: "no safety certificate that passed",
+  failing: "its feasibility check did not pass",
 };
 
-/** A flag as a badge: amber for outdated, red for a safety check that did not pass. */
-export function flagBadge(flag: Flag): HTMLElement {
-  return h("span", { class: `dn-badge dn-badge--${flag === "outdated" ? "changed" : "failed"}`, "data-flag": flag }, FLAG_LABELS[flag]);
+/** A flag as a line: its badge (amber for outdated, red for a safety check that did not
+ * pass) and why, e.g. "outdated — inputs changed since this solve". */
+export function flagLine(flag: Flag): HTMLElement {
+  return h("div", { class: "dn-job-meta", "data-flag": flag },
+    h("span", { class: `dn-badge dn-badge--${flag === "outdated" ? "changed" : "failed"}` }, flag), ` — ${FLAG_REASONS[flag]}`);
 }
 
 export interface SetEntry {

@@ -2,7 +2,7 @@
  * assign drifters to path choices. */
 import { problemOf, unwrap, type Drifter, type Schemas } from "../../api/client";
 import { clear, h, statusLine } from "../../ui/dom";
-import { flagBadge, policySet } from "../policySet";
+import { flagLine, policySet } from "../policySet";
 import type { Section, SectionEnv } from "../section";
 
 export function publishSection(env: SectionEnv): Section {
@@ -68,14 +68,15 @@ export function publishSection(env: SectionEnv): Section {
     const set = policySet(ws, cs, data.get("policies") ?? [], data.get("jobs") ?? [], check);
     const latest = pubs[0] ?? null;
     clear(setTable,
-      h("thead", null, h("tr", null, h("th", { scope: "col" }, "Window"), h("th", { scope: "col" }, "Path"), h("th", { scope: "col" }, "Policy"), h("th", { scope: "col" }, "State"), h("th", { scope: "col" }, "Checks"), h("th", { scope: "col" }, "Published"))),
+      h("thead", null, h("tr", null, h("th", { scope: "col" }, "Window"), h("th", { scope: "col" }, "Path"), h("th", { scope: "col" }, "Policy"), h("th", { scope: "col" }, "State"), h("th", { scope: "col" }, "Published"))),
       h("tbody", null, ...set.map((e) => {
         const pub = latest?.entries.find((x) => x.window === e.window && x.path_choice === e.path_choice) ?? null;
         return h("tr", { "data-pair": `${e.window}/${e.path_choice}` },
           h("th", { scope: "row" }, e.window), h("td", null, e.path_choice),
           h("td", { class: "num" }, e.policy ? `#${e.policy.id} · ${e.policy.sha256.slice(0, 8)}` : "—"),
-          h("td", null, h("span", { class: `dn-badge dn-badge--${e.state === "ready" ? "saved" : e.state === "failed" || e.state === "uncertified" || e.state === "failing" ? "failed" : e.state === "solving" ? "running" : "changed"}` }, e.state)),
-          h("td", null, e.flags.length ? e.flags.map(flagBadge) : e.state === "ready" ? "current, certified, feasible" : "—"),
+          h("td", null,
+            (e.flags as string[]).includes(e.state) ? null : h("span", { class: `dn-badge dn-badge--${e.state === "ready" ? "saved" : e.state === "failed" ? "failed" : e.state === "solving" ? "running" : "changed"}` }, e.state),
+            e.flags.map(flagLine)),
           h("td", { class: "num" }, pub ? (pub.policy_id === e.policy?.id ? `#${pub.policy_id} ✓` : `#${pub.policy_id} (older)`) : "—"));
       })));
     renderPublications();

@@ -12,7 +12,7 @@ import { inGeometry } from "../../map/geo";
 import { clear, download, h, statusLine } from "../../ui/dom";
 import { throttleLatest } from "../../ui/throttle";
 import type { Section, SectionEnv } from "../section";
-import { flagBadge, isOutdated, latestPolicies } from "../policySet";
+import { flagLine, isOutdated, latestPolicies } from "../policySet";
 
 type Layer = "v_shore" | "v_center" | "heading" | "flow" | "none";
 const LAYER_NAMES: Record<Layer, string> = { v_shore: "V_shore", v_center: "V_center", heading: "Heading", flow: "Current speed", none: "None" };
@@ -107,7 +107,7 @@ export function resultsSection(env: SectionEnv): Section {
     clear(info,
       h("dl", { class: "dn-summary" },
         h("dt", null, "Policy"), h("dd", null, `#${p.id} · ${(p.size / 1024).toFixed(1)} kB · ${p.sha256.slice(0, 12)}…`,
-          isOutdated(data.get("readiness"), p.window, p.path_choice, p.inputs_hash) ? [" ", flagBadge("outdated")] : null),
+          isOutdated(data.get("readiness"), p.window, p.path_choice, p.inputs_hash) ? flagLine("outdated") : null),
         h("dt", null, "Solved"), h("dd", null, `${new Date(p.created_at).toLocaleString("en-GB", { timeZone: "UTC" })} UTC in ${formatDuration(solve)} (${p.method})`),
         h("dt", null, "Feasibility"), h("dd", { "data-testid": "feasibility" }, f.ok ? "every entry cell can reach the centre in time" : `${f.failing_cells} of ${f.entry_cells} entry cells fail (${(100 * Number(f.failing_fraction)).toFixed(1)} %)`),
         f.worst_deficit_s !== null && f.worst_deficit_s !== undefined ? [h("dt", null, "Worst deficit"), h("dd", null, formatDuration(Number(f.worst_deficit_s)))] : null),

@@ -4,7 +4,7 @@ import { problemOf, unwrap, type Job } from "../../api/client";
 import { formatDuration } from "../../map/colors";
 import { clear, h, statusLine } from "../../ui/dom";
 import { ACTIVE, clampPercent, jobSeconds, latestJobs, summarize } from "../jobs";
-import { checkedEntry, entryFlags, flagBadge, isOutdated, type Flag } from "../policySet";
+import { checkedEntry, entryFlags, flagLine, isOutdated, type Flag } from "../policySet";
 import type { Section, SectionEnv } from "../section";
 
 export function solveSection(env: SectionEnv): Section {
@@ -60,8 +60,8 @@ export function solveSection(env: SectionEnv): Section {
       h("div", { class: "dn-job-head" },
         h("span", { class: "dn-job-title" }, title),
         h("span", { class: `dn-badge dn-badge--${j.status}` }, j.status),
-        flags.map(flagBadge),
         h("span", { class: "dn-job-pct", "aria-hidden": "true" }, `${pct} %`)),
+      flags.map(flagLine),
       h("progress", { max: 100, value: pct, "aria-label": `Progress of ${title}`, "aria-valuetext": `${pct} %` }),
       meta ? h("div", { class: "dn-job-meta" }, meta) : null,
       j.error ? h("p", { class: "dn-job-error", role: j.status === "failed" ? "alert" : undefined }, j.error) : null,
