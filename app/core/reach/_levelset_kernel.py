@@ -1,12 +1,17 @@
 """Compiled narrow-band kernel of the level-set MTTR solver (see :mod:`.levelset`).
 
 Level-set values live in arrays padded with ``GHOST`` cells on every side, indexed
-``[row, col] = [y, x]`` like the rest of ``app.core``. The grid is cut into tiles of
-``TILE_ROWS × TILE_COLS`` cells; a tile is *flat* when all its values equal the lower clip
-level or all equal the upper one. A cell whose whole stencil is flat has ``∇φ = 0`` and no
-update, so each Runge–Kutta stage computes rates only on the tiles near a non-flat one (the
-band), recomputed every stage; what the band skips is exactly what a full-grid pass would
-leave unchanged.
+``[row, col] = [y, x]`` like the rest of ``app.core``. The ghost cells hold the upper clip
+level, the never-reached level, for all time: the caller fills them once and nothing here
+writes them (a path that leaves the grid has left the problem, see :mod:`.levelset`). The
+grid is cut into tiles of ``TILE_ROWS × TILE_COLS`` cells; a tile is *flat* when all its
+values equal the lower clip level or all equal the upper one. A cell whose whole stencil is
+flat has ``∇φ = 0`` and no update, so each Runge–Kutta stage computes rates only on the
+tiles near a non-flat one (the band), recomputed every stage; what the band skips is exactly
+what a full-grid pass would leave unchanged. That holds on the grid's edge too: an upper
+tile's stencil meets ghosts at its own level, so it is flat; a lower tile's stencil meets
+the jump to the ghosts, but its rate ``−max(0, Ĥ)`` is never positive, so its cells stay
+clipped at the lower level.
 
 The column loops are branch-free so LLVM vectorizes them: ``error_model="numpy"`` drops the
 zero-division branch, indices are unsigned (no wraparound select), float extrema, which
@@ -125,28 +130,103 @@ def snap_levels(low, high):
     return low + SNAP * (high - low), high - SNAP * (high - low)
 
 
-@njit(cache=True)
-def _fill_ghosts(P, ny, nx, low, high):
-    """Extrapolate linearly into the ghost cells, within ``[low, high]``.
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _slopes(P, i, j, weno, inv_hx, inv_hy):
+    """``(pxm, pxp, pym, pyp)``: one-sided derivatives at the padded (unsigned) index."""
+    f0 = P[i, j]
+    if weno:
+        pxm, pxp = _weno_pair(
+            P[i, j - _3], P[i, j - _2], P[i, j - _1], f0,
+            P[i, j + _1], P[i, j + _2], P[i, j + _3], inv_hx,
+        )  # fmt: skip
+        pym, pyp = _weno_pair(
+            P[i - _3, j], P[i - _2, j], P[i - _1, j], f0,
+            P[i + _1, j], P[i + _2, j], P[i + _3, j], inv_hy,
+        )  # fmt: skip
+    else:
+        pxm, pxp = (f0 - P[i, j - _1]) * inv_hx, (P[i, j + _1] - f0) * inv_hx
+        pym, pyp = (f0 - P[i - _1, j]) * inv_hy, (P[i + _1, j] - f0) * inv_hy
+    return pxm, pxp, pym, pyp
 
-    Exact for a planar front crossing the edge; a current's characteristics that leave the
-    grid see the edge slope continued, so the edge neither blocks nor feeds the front.
+
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _edge_slope(pt, b, wn, speed, out):
+    """``(q, leaves)``: the slope across a grid edge that minimizes ``H`` at a cell on it.
+
+    The ghost beyond the edge holds the never-reached level, so the one-sided slope toward
+    it is unbounded and, by Godunov's rule, the slope ``q`` across the edge ranges over the
+    half-line from the inward one-sided slope ``b`` away from the ghost: ``q ≤ b`` on a low
+    edge (``out = −1``: column or row 0), ``q ≥ b`` on a high one (``out = 1``). The flux
+    takes the minimum over it of ``H(pt, q) = s|(pt, q)| − wt·pt − wn·q``, which drops
+    exactly the controls that would leave the grid: it is the state-constrained
+    Hamiltonian, the push then spent on holding against ``wn`` and moving along the edge.
+    ``leaves`` when every control leaves the grid (``out·wn ≥ s``): the minimum is −∞ and
+    the cell never moves.
     """
-    g = GHOST
-    for i in range(g, g + ny):
-        e0, step = P[i, g], P[i, g] - P[i, g + 1]
-        for k in range(1, g + 1):
-            P[i, g - k] = min(max(e0 + k * step, low), high)
-        e0, step = P[i, g + nx - 1], P[i, g + nx - 1] - P[i, g + nx - 2]
-        for k in range(1, g + 1):
-            P[i, g + nx - 1 + k] = min(max(e0 + k * step, low), high)
-    for j in range(g, g + nx):
-        e0, step = P[g, j], P[g, j] - P[g + 1, j]
-        for k in range(1, g + 1):
-            P[g - k, j] = min(max(e0 + k * step, low), high)
-        e0, step = P[g + ny - 1, j], P[g + ny - 1, j] - P[g + ny - 2, j]
-        for k in range(1, g + 1):
-            P[g + ny - 1 + k, j] = min(max(e0 + k * step, low), high)
+    if out * wn >= speed:
+        return b, True
+    if out * wn <= -speed:  # H is monotone in q: the minimum is at the half-line's end
+        return b, False
+    free = wn * abs(pt) / math.sqrt(speed * speed - wn * wn)  # minimizer over all q
+    return (min(free, b) if out < 0 else max(free, b)), False
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _corner_rate(bx, out_x, by, out_y, speed, wx, wy, inv_hx, inv_hy):
+    """:func:`_edge_rates` at a grid corner: ``H`` minimized over both edges' half-lines."""
+    lx, ly = max(out_x * wx, 0.0), max(out_y * wy, 0.0)  # the current's outward part
+    if lx * lx + ly * ly >= speed * speed:
+        return 0.0, 0.0  # every control leaves the grid
+    if wx * wx + wy * wy < speed * speed and out_x * bx <= 0.0 and out_y * by <= 0.0:
+        # The slope 0 is admitted, where H ≥ 0 takes its minimum 0: no motion.
+        return 0.0, (speed + abs(wx)) * inv_hx + (speed + abs(wy)) * inv_hy
+    # Otherwise H, convex without a stationary point in the quadrant, is least on one of
+    # its two sides.
+    qy, _ = _edge_slope(bx, by, wy, speed, out_y)
+    qx, _ = _edge_slope(by, bx, wx, speed, out_x)
+    side_x = speed * math.sqrt(bx * bx + qy * qy) - wx * bx - wy * qy
+    side_y = speed * math.sqrt(qx * qx + by * by) - wx * qx - wy * by
+    if side_x <= side_y:
+        qx = bx
+    else:
+        qy = by
+    return _llf_rate(qx, qx, qy, qy, speed, wx, wy, inv_hx, inv_hy)
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _edge_rates(P, R, Q, U, V, r0, r1, c0, c1, ny, nx, speed, weno, inv_hx, inv_hy):
+    """Rates and CFL sums of the tile's cells on the grid edge, the ghost slope left out.
+
+    Along an edge the normal slope is :func:`_edge_slope`'s and the tangential pair goes
+    through the Lax–Friedrichs flux as inside; with the ghost's jump in the flux instead,
+    ``|p̄|`` would be all normal slope and a front could not run along the edge (measured:
+    the edge row arrived up to eight cell crossings late in a current along it). The flux
+    stays monotone: it does not increase with the inward slope and takes the tangential
+    dissipation, which bounds ``|∂Ĥ/∂pt|`` at the minimizing ``q`` as inside.
+    """
+    for r in range(r0, r1):
+        out_y = -1 if r == 0 else (1 if r == ny - 1 else 0)
+        for c in range(c0, c1):
+            out_x = -1 if c == 0 else (1 if c == nx - 1 else 0)
+            if out_x == 0 and out_y == 0:
+                continue
+            i, j = np.uint64(r + GHOST), np.uint64(c + GHOST)
+            pxm, pxp, pym, pyp = _slopes(P, i, j, weno, inv_hx, inv_hy)
+            wx, wy = U[r, c], V[r, c]
+            bx = pxp if out_x < 0 else pxm  # the inward one-sided slopes
+            by = pyp if out_y < 0 else pym
+            if out_x != 0 and out_y != 0:
+                rate, asum = _corner_rate(bx, out_x, by, out_y, speed, wx, wy, inv_hx, inv_hy)
+            elif out_y != 0:
+                q, leaves = _edge_slope(0.5 * (pxm + pxp), by, wy, speed, out_y)
+                rate, asum = _llf_rate(pxm, pxp, q, q, speed, wx, wy, inv_hx, inv_hy)
+                rate, asum = (0.0, 0.0) if leaves else (rate, asum)
+            else:
+                q, leaves = _edge_slope(0.5 * (pym + pyp), bx, wx, speed, out_x)
+                rate, asum = _llf_rate(q, q, pym, pyp, speed, wx, wy, inv_hx, inv_hy)
+                rate, asum = (0.0, 0.0) if leaves else (rate, asum)
+            R[i, j] = rate
+            Q[i, j] = asum
 
 
 @njit(cache=False, parallel=True, fastmath=True, error_model="numpy")
@@ -154,6 +234,7 @@ def _rate_pass(P, R, Q, Qbits, U, V, tiles, n_tiles, ntx, ny, nx, hx, hy, speed,
     """``R = −max(0, Ĥ)`` on the listed tiles; ``alpha_bits`` gets each tile's CFL sum.
 
     The column loop is branch-free so that it vectorizes; flat cells cost as much as others.
+    Tiles on the grid edge then redo their edge cells (:func:`_edge_rates`).
     The CFL sums go to the scratch ``Q`` and are reduced through ``Qbits``, its int64 view:
     the bit patterns of non-negative doubles sort like the numbers, and integer maxima
     vectorize (float ones do not, in numba). ``alpha_bits`` is likewise the int64 view of
@@ -167,31 +248,23 @@ def _rate_pass(P, R, Q, Qbits, U, V, tiles, n_tiles, ntx, ny, nx, hx, hy, speed,
         c0 = (tile % ntx) * TILE_COLS
         r1 = min(r0 + TILE_ROWS, ny)
         c1 = min(c0 + TILE_COLS, nx)
-        bits = 0
         for r in range(r0, r1):
             # Unsigned indices: numba adds a wraparound select to every signed index, which
             # keeps LLVM from vectorizing the column loop. All offsets stay non-negative.
             i, ri = np.uint64(r + GHOST), np.uint64(r)
             for c in range(c0, c1):
                 j, cj = np.uint64(c + GHOST), np.uint64(c)
-                f0 = P[i, j]
-                if weno:
-                    pxm, pxp = _weno_pair(
-                        P[i, j - _3], P[i, j - _2], P[i, j - _1], f0,
-                        P[i, j + _1], P[i, j + _2], P[i, j + _3], inv_hx,
-                    )  # fmt: skip
-                    pym, pyp = _weno_pair(
-                        P[i - _3, j], P[i - _2, j], P[i - _1, j], f0,
-                        P[i + _1, j], P[i + _2, j], P[i + _3, j], inv_hy,
-                    )  # fmt: skip
-                else:
-                    pxm, pxp = (f0 - P[i, j - _1]) * inv_hx, (P[i, j + _1] - f0) * inv_hx
-                    pym, pyp = (f0 - P[i - _1, j]) * inv_hy, (P[i + _1, j] - f0) * inv_hy
+                pxm, pxp, pym, pyp = _slopes(P, i, j, weno, inv_hx, inv_hy)
                 rate, asum = _llf_rate(
                     pxm, pxp, pym, pyp, speed, U[ri, cj], V[ri, cj], inv_hx, inv_hy
                 )
                 R[i, j] = rate
                 Q[i, j] = asum
+        if r0 == 0 or c0 == 0 or r1 == ny or c1 == nx:
+            _edge_rates(P, R, Q, U, V, r0, r1, c0, c1, ny, nx, speed, weno, inv_hx, inv_hy)
+        bits = 0
+        for r in range(r0, r1):
+            i = np.uint64(r + GHOST)
             for c in range(c0, c1):
                 bits = max(bits, Qbits[i, np.uint64(c + GHOST)])
         alpha_bits[k] = bits
@@ -351,8 +424,8 @@ def advance(
     """Advance the level set from time ``t`` by up to ``max_steps`` CFL-limited steps.
 
     ``fields = (A, B, C, R, Q)``, padded: ``A`` holds φ; ``B`` and ``C`` are stage buffers
-    equal to ``A`` between steps (``A`` itself for forward Euler); ``R`` and ``Q`` are
-    scratch (rates, CFL sums). ``state`` is the tiles' flatness and
+    equal to ``A`` between steps (``A`` itself for forward Euler), their ghost cells all at
+    ``high``; ``R`` and ``Q`` are scratch (rates, CFL sums). ``state`` is the tiles' flatness and
     ``params = (hx, hy, speed, low, high, cfl, stall_rate)``. WENO5 uses the three stages of
     the TVD Runge–Kutta scheme of Shu & Osher (1988), first order one forward Euler stage.
     Each stage computes rates on the tiles whose stencils may be non-flat and updates every
@@ -402,7 +475,6 @@ def advance(
                     in_step[tile] = True
                     step_tiles[n_step] = tile
                     n_step += 1
-            _fill_ghosts(src, ny, nx, low, high)
             _rate_pass(
                 src,
                 R,

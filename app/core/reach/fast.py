@@ -74,8 +74,7 @@ vehicle's speed:
   cells (99th percentile +11 %; +6 % at 321² on the same cells), 0.6 % on average;
 - on the demo mission's bank push (0.1 m/s in a 0.67 m/s channel) about 1500 cells that
   the level-set solver reaches stay ``inf``, three quarters of them within 40 rows of the
-  grid's outflow edge, where the level-set boundary treatment may let paths leave the
-  grid (not settled); finite values agree within 1 % at 13 m from the bank, and run up
+  grid's outflow edge; finite values agree within 1 % at 13 m from the bank, and run up
   to 13 % above level-set further out;
 - near ``|w| = s`` finite values can also undershoot by several percent (``|w| = 1.01 s``:
   −8 % at five cells from the cone's edge, measured before the sweeps were added).

@@ -23,8 +23,32 @@ dissipation bounded over the local box of one-sided derivatives, Jiang–Peng WE
 with three-stage TVD Runge–Kutta (``scheme="weno5"``) or first-order one-sided differences
 with forward Euler (``scheme="first"``, monotone and cheaper), CFL-limited steps from the
 largest ``αx/dx + αy/dy`` found. Obstacles are a state constraint ``φ ← max(φ, −obstacle_sdf)``
-after every stage. Beyond the grid edge ``φ`` is extrapolated linearly (the flow goes on as
-at the edge), which is exact for a front leaving the grid.
+after every stage.
+
+Grid edge: a path that leaves the grid has left the problem and never reaches the target, so
+the ghost cells beyond the edge hold the never-reached level ``+β`` for all time (``φ`` of a
+path that starts outside), and at a cell on the edge the slope toward them is unbounded. By
+Godunov's rule the flux there minimizes ``H`` over the half-line of slopes across the edge,
+the state-constrained Hamiltonian: only pushes that keep the path in the grid count, and a
+cell whose current carries every push out (its outward part ``≥ s``) never moves. Inside,
+first-order stencils do not reach the ghosts and WENO5 ones that cross the jump to ``+β``
+get weights of order ``(IS_smooth / IS_jump)²``, so nothing enters from beyond. Measured at
+121² (8.3 m cells, ``s = 1`` m/s): a 1.5 m/s current out through the east edge and a disk
+cut by it — every one of the 1,726 cells that reach the disk only beyond the edge stays
+unreached by both schemes (linear extrapolation, the earlier treatment, reached 1,904 cells
+too many); disks centred on an edge or a corner, still water or 0.5 m/s along the edge,
+mean errors 0.009–0.012 s and at most 0.024 s on the edge cells (with the ghosts' jump left
+in the edge flux, ``|p̄|`` is all normal slope and a front cannot run along the edge: the
+edge row came up to 1.4 cell crossings late in still water, 8 in the current along it).
+Where the edge cuts a target, the cut's corners behave like convex obstacle corners:
+arrivals through them were 0.6–3 s late on that disk, under one cell crossed at ``|w| + s``.
+
+Thin targets: ``φ`` stops falling at the least ``φ0`` a path can meet, so behind the front
+of a target only a fraction of a cell deep, or one the grid edge cuts thin, a kink follows
+at that depth and the front lags (a disk of 5 m radius, 1.5 m/s current, 8.3 m cells:
+WENO5 1.4 % late, first order 21 % late with 1,142 cells of its cone lost; the same disk of
+50 m: 0.01 % and 3.5 %). Likewise where the exact ``φ`` settles a fraction of a cell above
+zero, numerical dissipation can take it below zero over a long run.
 
 Narrow band: a nondecreasing ``g`` commutes with the min over trajectories and times and with
 the obstacle max, so clipping ``φ`` to ``[−β, β]`` leaves its zero sublevel set, hence the
@@ -78,9 +102,6 @@ days of simulated time."""
 STALL_STEPS = 3
 """…for this many consecutive steps."""
 
-NO_CLIP = 1e300
-"""Clip level standing for ``band=inf``."""
-
 STEPS_PER_REPORT = 16
 """Steps between progress reports (and returns from the compiled loop)."""
 
@@ -129,8 +150,7 @@ def solve(
         raise InvalidInput(f"band must be a number of cells, got {band!r}") from None
     if not band >= 3.0:
         raise InvalidInput(f"band must be ≥ 3 cells (the WENO5 stencil) or inf, got {band}")
-    # The compiled kernel assumes finite numbers: "no clip" is a clip far beyond any value.
-    beta = min(band * max(problem.dx, problem.dy), NO_CLIP)
+    beta = band * max(problem.dx, problem.dy) if math.isfinite(band) else _unclipped(problem)
 
     ny, nx = problem.shape
     g = kernel.GHOST
@@ -147,7 +167,8 @@ def solve(
         phi0 = np.maximum(phi0, floor)  # φ ← max(φ, −obstacle_sdf): the state constraint
     else:
         floor = np.zeros((1, 1))
-    A = np.zeros((ny + 2 * g, nx + 2 * g))
+    # The ghost cells hold the never-reached level +β for good (see the module docstring).
+    A = np.full((ny + 2 * g, nx + 2 * g), beta)
     A[g:-g, g:-g] = phi0
     weno = scheme == "weno5"
     B, C = (A.copy(), A.copy()) if weno else (A, A)
@@ -205,6 +226,23 @@ def solve(
     if progress is not None:
         progress(1.0)
     return T
+
+
+def _unclipped(problem: ReachProblem) -> float:
+    """The clip level of ``band=inf``: one that no value of ``φ`` reaches.
+
+    ``φ`` only falls, or rises to the obstacle floor, so it stays within the largest finite
+    ``|target_sdf|`` and ``|obstacle_sdf|``; the grid's diagonal on top keeps the clip clear
+    of the scheme's overshoots. It is finite, unlike ``inf``, because the kernel assumes
+    finite numbers and the ghost cells hold it: their jump enters the WENO5 smoothness
+    indicators squared twice, which overflows for levels near the largest double.
+    """
+    extent = math.hypot(problem.shape[1] * problem.dx, problem.shape[0] * problem.dy)
+    data = max(
+        float(np.abs(a[np.isfinite(a)]).max(initial=0.0))
+        for a in (problem.target_sdf, problem.obstacle_sdf)
+    )
+    return data + extent
 
 
 class _Threads:
