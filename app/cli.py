@@ -69,18 +69,61 @@ def _build(mission, window, method: str):
     }
 
 
+def _parse_assign(items: list[str]) -> dict[str, int]:
+    """``--assign NAME=COUNT`` options as drifters per path choice; ``ValueError`` names a bad
+    one."""
+    assignments = {}
+    for item in items:
+        name, _, count = item.partition("=")
+        if not name or not count.isdigit():
+            raise ValueError(f"--assign takes NAME=COUNT, got {item!r}")
+        assignments[name] = int(count)
+    return assignments
+
+
+def _fleet(args: argparse.Namespace) -> dict[str, int]:
+    """Drifters per path choice of ``driftnav simulate``: ``--assign``, else ``--drifters``
+    split by ``--side-branch`` (the demo's choices), else the scenario's own assignments."""
+    from app.core.scenarios import get_scenario
+
+    scenario = get_scenario(args.scenario)
+    if args.assign:
+        try:
+            assignments = _parse_assign(args.assign)
+        except ValueError as error:
+            raise SystemExit(str(error)) from None
+    elif args.side_branch is not None:
+        drifters = 30 if args.drifters is None else args.drifters
+        if not 0 <= args.side_branch <= drifters:
+            raise SystemExit("--side-branch must be between 0 and --drifters")
+        assignments = {"main": drifters - args.side_branch, "side": args.side_branch}
+    elif args.drifters is not None:
+        raise SystemExit(
+            "--drifters goes with --side-branch; give --assign NAME=COUNT per path choice, or "
+            f"neither for the scenario's own fleet {scenario.assignments}"
+        )
+    else:
+        assignments = dict(scenario.assignments)
+    unknown = sorted(set(assignments) - set(scenario.path_choices))
+    if unknown:
+        raise SystemExit(
+            f"scenario {scenario.name!r} has no path choice {unknown}; it has "
+            f"{sorted(scenario.path_choices)}"
+        )
+    return assignments
+
+
 def _simulate(args: argparse.Namespace) -> int:
     """Build the policies of one window, roll the fleet out controlled and passive."""
     from app.core.planner import simulate_mission
     from app.core.simulate import FleetConfig
 
-    if not 0 <= args.side_branch <= args.drifters:
-        raise SystemExit("--side-branch must be between 0 and --drifters")
+    assignments = _fleet(args)
     mission = _mission(args)
     window = mission.window(args.window) if args.window else mission.windows[0]
     policies = _build(mission, window, args.method)
     config = FleetConfig(
-        assignments={"main": args.drifters - args.side_branch, "side": args.side_branch},
+        assignments=assignments,
         launch=mission.launch,
         a_max=mission.a_max,
         b_max=mission.b_max,
@@ -181,12 +224,7 @@ def _emulate(args: argparse.Namespace) -> int:
 
     try:
         if args.assign:
-            assignments = {}
-            for item in args.assign:
-                name, _, count = item.partition("=")
-                if not name or not count.isdigit():
-                    raise EmulatorError(f"--assign takes NAME=COUNT, got {item!r}")
-                assignments[name] = int(count)
+            assignments = _parse_assign(args.assign)
         elif 0 <= args.side_branch <= args.drifters:
             assignments = {"main": args.drifters - args.side_branch, "side": args.side_branch}
         else:
@@ -324,17 +362,23 @@ def main(argv: list[str] | None = None) -> int:
     demo.set_defaults(run=_demo)
 
     def scenario_options(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--scenario", default="demo", help="shipped scenario (default demo)")
+        p.add_argument(
+            "--scenario", default="demo", help="shipped scenario: demo or oxbow (default demo)"
+        )
         p.add_argument("--resolution", type=float, help="grid resolution, m (scenario default)")
         p.add_argument("--window", help="tidal window (default: the first; policy build: all)")
         p.add_argument("--method", default=DEFAULT_METHOD, choices=("levelset", "fast"))
 
     sim = commands.add_parser("simulate", help="roll a fleet out, controlled and passive")
     scenario_options(sim)
-    sim.add_argument("--drifters", type=int, default=30)
+    sim.add_argument("--drifters", type=int, help="fleet size with --side-branch (default 30)")
     sim.add_argument(
-        "--side-branch", type=int, default=10, help="drifters assigned to the side branch"
+        "--side-branch", type=int, help="drifters on path choice 'side', the rest on 'main'"
     )
+    sim.add_argument(
+        "--assign", action="append", metavar="NAME=COUNT",
+        help="drifters per path choice, repeatable (default: the scenario's own fleet)",
+    )  # fmt: skip
     sim.add_argument("--disturbance", default="constant", choices=("constant", "gusty", "worst"))
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
