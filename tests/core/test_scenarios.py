@@ -1,10 +1,13 @@
-"""The shipped demo scenario is well formed and laid out as Fig. 4 of the paper."""
+"""The shipped scenarios are well formed; the demo is laid out as Fig. 4 of the paper."""
 
+import numpy as np
 import pytest
 import shapely
 from shapely.geometry import shape
 
-from app.core.scenarios import DEMO, get_scenario
+from app.core.mission import Mission
+from app.core.planner import check_launch
+from app.core.scenarios import DEMO, SCENARIOS, get_scenario
 
 
 def regions():
@@ -51,3 +54,18 @@ def test_speeds_allow_a_center_solve():
 def test_unknown_scenario_lists_known_ones():
     with pytest.raises(KeyError, match="demo"):
         get_scenario("nowhere")
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_every_shipped_scenario_builds_and_launches_in_open_water(name):
+    scenario = SCENARIOS[name]
+    mission = Mission.from_scenario(scenario, resolution=10.0)
+    assert [w.name for w in mission.windows] == [w["name"] for w in scenario.tidal_windows]
+    assert list(mission.path_choices) == list(scenario.path_choices) == list(scenario.branches)
+    assert set(scenario.assignments) <= set(scenario.path_choices)
+    assert sum(scenario.assignments.values()) == 30
+    for window in mission.windows:
+        assert np.isfinite(window.u).all() and np.hypot(window.u, window.v).max() > scenario.a_max
+    check_launch(mission, scenario.launch["geometry"]["coordinates"])  # raises if not
+    for branch in mission.branch_masks().values():
+        assert branch.any() and not (branch & mission.hazard()).all()
