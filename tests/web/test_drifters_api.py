@@ -159,11 +159,11 @@ def test_manifest_follows_the_solves(service):
     ]  # fmt: skip
     first = manifest["policies"][0]
 
-    # After a change, the window's older policy is listed until it is re-solved; the
-    # re-solve moves the drifter to the new policy.
+    # After a change, the window's older policy is listed, marked not current, until it is
+    # re-solved; the re-solve moves the drifter to the new policy.
     client.patch(f"{API}/missions/{mid}", json={"a_max": 0.5})
     manifest = viewer.get(f"{API}/drifters/{ids['d-only']}/manifest").json()
-    assert manifest["policies"][0] == first
+    assert first["current"] is True and manifest["policies"][0] == {**first, "current": False}
     r = client.post(
         f"{API}/missions/{mid}/solves", json={"windows": ["all-day"], "path_choices": ["only"]}
     )
