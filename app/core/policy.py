@@ -44,6 +44,7 @@ __all__ = [
     "Policy",
     "build_policy",
     "grid_ref",
+    "shore_lower_bound",
 ]
 
 SHORE_MARGIN = (0.01, 2.0)
@@ -61,9 +62,9 @@ _EIGHT = ndimage.generate_binary_structure(2, 2)
 HORIZON_FACTOR = 2.0
 """Both solves stop at ``HORIZON_FACTOR · shore_s`` seconds. No threshold or decision looks
 further: ``D`` needs ``V_shore`` up to ``shore_s``, feasibility ``V_center`` up to
-``shore_s + center_s``. ``V_shore`` is stored as that horizon beyond it (still a lower bound)
-and ``V_center`` as ``inf`` (still an upper bound; the heading falls back to steering away from
-the bank there)."""
+``shore_s + center_s``. ``V_shore`` is stored as that horizon less the margin beyond it (still
+a lower bound) and ``V_center`` as ``inf`` (still an upper bound; the heading falls back to
+steering away from the bank there)."""
 
 MAX_PLACES = 20
 """Failing places (connected groups of failing entry cells) listed in the report, largest
@@ -229,7 +230,8 @@ def build_policy(
         horizon=horizon, method=method, progress=lambda f: report(0.4 * f),
     )  # fmt: skip
     fastest = float(np.hypot(window.u, window.v).max()) + mission.a_push
-    V_shore = np.minimum(_lower_bound(V_shore, grid, fastest), horizon)
+    # "Not within the horizon" is a solver claim too: the margin applies to it as well.
+    V_shore = shore_lower_bound(np.minimum(V_shore, horizon), max(grid.dx, grid.dy), fastest)
     timings["v_shore_s"] = time.perf_counter() - clock
 
     clock = time.perf_counter()
@@ -292,10 +294,13 @@ def _certificate(
     )
 
 
-def _lower_bound(V: np.ndarray, grid: Grid, fastest: float) -> np.ndarray:
-    """``V`` less :data:`SHORE_MARGIN`; ``fastest`` is ``max|w| + ā_push`` (m/s)."""
+def shore_lower_bound(V: np.ndarray, cell_size: float, fastest: float) -> np.ndarray:
+    """The solver's ``V_shore`` less :data:`SHORE_MARGIN`, seconds.
+
+    ``cell_size`` is the larger grid spacing (m), ``fastest`` is ``max|w| + ā_push`` (m/s).
+    """
     relative, cells = SHORE_MARGIN
-    margin = cells * max(grid.dx, grid.dy) / fastest
+    margin = cells * cell_size / fastest
     return np.where(V > 0, np.maximum(V * (1 - relative) - margin, 0.0), 0.0)
 
 

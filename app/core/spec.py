@@ -53,9 +53,10 @@ __all__ = [
     "scenario_spec",
 ]
 
-SPEC_VERSION = 1
+SPEC_VERSION = 2
 """Bumped whenever the meaning of a spec or the solver's output for it changes, so stored
-policies built by older code are not reused."""
+policies built by older code are not reused. 2: certified ``V_shore`` (margin from measured
+error, repair), horizon ``2·shore_s``, the feasibility report's entry cells and places."""
 
 FLOW_FORMATS = ("csv", "netcdf")
 

@@ -1,0 +1,297 @@
+"""The safety certificate of ``V_shore`` and the default solver it certifies.
+
+Three independent references: analytic beaching times (a straight channel, a circular basin in
+solid-body rotation), a second trajectory integrator written here (numpy, scipy's
+``RegularGridInterpolator``, fixed-step RK4: no code shared with ``app.core.certificate``), and
+random rivers (hypothesis) with forks, islands, currents weaker and stronger than the push,
+and rotation.
+"""
+
+import datetime as dt
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, given, note, settings
+from hypothesis import strategies as st
+from scipy.interpolate import RegularGridInterpolator
+from shapely.geometry import LineString, Point
+
+from app.core.certificate import SLACK, achieved_beaching_times, is_violation
+from app.core.mission import Mission
+from app.core.policy import HORIZON_FACTOR, build_policy, shore_lower_bound
+from app.core.reach import min_time_to_reach
+from app.core.scenarios import DEMO
+
+NOW = dt.datetime(2026, 12, 20, tzinfo=dt.UTC)
+A_PUSH = 0.1
+
+
+def _grid_xy(shape, h):
+    ny, nx = shape
+    return np.meshgrid(np.arange(nx) * h, np.arange(ny) * h)
+
+
+def independent_beaching_times(starts, shore_sdf, u, v, h, a_push, horizon, strategies):
+    """Beaching times of push strategies from ``starts`` (rows, cols), fixed-step RK4.
+
+    ``strategies`` are callables ``(x, y) -> (px, py)`` giving unit push directions at points in
+    metres. Returns, per start, the smallest time at which the interpolated SDF reaches 0 (inf
+    if the trajectory leaves the grid or passes ``horizon`` first).
+    """
+    ny, nx = shore_sdf.shape
+    axes = (np.arange(ny) * h, np.arange(nx) * h)
+    fields = [RegularGridInterpolator(axes, f, bounds_error=False) for f in (u, v, shore_sdf)]
+    wu, wv, sdf = fields
+    rows, cols = starts
+    best = np.full(rows.size, np.inf)
+    dt_ = 0.25 * h / (float(np.hypot(u, v).max()) + a_push)
+    for push in strategies:
+
+        def rate(x, y, push=push):
+            pts = np.column_stack([y, x])
+            px, py = push(x, y)
+            return wu(pts) + a_push * px, wv(pts) + a_push * py
+
+        x, y = cols * h, rows * h
+        alive = np.ones(rows.size, bool)
+        d = sdf(np.column_stack([y, x]))
+        t = 0.0
+        while alive.any() and t < horizon:
+            k1 = rate(x, y)
+            k2 = rate(x + 0.5 * dt_ * k1[0], y + 0.5 * dt_ * k1[1])
+            k3 = rate(x + 0.5 * dt_ * k2[0], y + 0.5 * dt_ * k2[1])
+            k4 = rate(x + dt_ * k3[0], y + dt_ * k3[1])
+            x = x + dt_ * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]) / 6
+            y = y + dt_ * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]) / 6
+            d_new = sdf(np.column_stack([y, x]))
+            alive &= np.isfinite(d_new)  # NaN: left the grid
+            hit = alive & (d_new <= 0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                when = t + dt_ * d / (d - d_new)
+            best = np.where(hit, np.minimum(best, when), best)
+            alive &= ~hit
+            d = d_new
+            t += dt_
+    return best
+
+
+def _towards_bank(shore_sdf, h):
+    """The push down the SDF's gradient, as a strategy for the independent integrator."""
+    gy, gx = np.gradient(shore_sdf, h)
+    ny, nx = shore_sdf.shape
+    axes = (np.arange(ny) * h, np.arange(nx) * h)
+    fx = RegularGridInterpolator(axes, -gx, bounds_error=False, fill_value=0.0)
+    fy = RegularGridInterpolator(axes, -gy, bounds_error=False, fill_value=0.0)
+
+    def push(x, y):
+        pts = np.column_stack([y, x])
+        px, py = fx(pts), fy(pts)
+        n = np.hypot(px, py)
+        n[n == 0] = 1.0
+        return px / n, py / n
+
+    return push
+
+
+def _bearing(angle):
+    return lambda x, y: (np.full(x.shape, np.cos(angle)), np.full(x.shape, np.sin(angle)))
+
+
+# -- the certificate's integrator against analytic beaching times ---------------------------
+
+
+def test_achieved_times_are_the_exact_times_in_a_rotating_basin():
+    """A circular basin (radius R) in solid-body rotation, |w| up to twice the push: rotation
+    is tangential, so pushing straight outward beaches in exactly (R − r)/ā, and nothing does
+    it sooner. The certificate must find that time (the toward-bank strategy) and never less."""
+    h, R = 4.0, 200.0
+    shape = (121, 121)
+    X, Y = _grid_xy(shape, h)
+    cx = cy = 240.0
+    r = np.hypot(X - cx, Y - cy)
+    omega = 2 * A_PUSH / R  # |w| = 0.2 m/s at the bank
+    u, v = -omega * (Y - cy), omega * (X - cx)
+    sdf = R - r  # ≤ 0 outside the basin: T_shore
+    exact = np.maximum(R - r, 0.0) / A_PUSH
+    over = exact + 60.0  # a solver 60 s too optimistic everywhere
+    achieved, _ = achieved_beaching_times(
+        over, sdf, u, v, A_PUSH, (h, h), horizon=5000.0, exited=np.zeros(shape, bool)
+    )
+    inside = (r < R - 2 * h) & (r > 2 * h)
+    assert np.isfinite(achieved[inside]).all(), "every over-estimate is beaten"
+    np.testing.assert_allclose(achieved[inside], exact[inside], rtol=0.002, atol=0.2)
+    assert is_violation(over, achieved)[inside].all()
+
+
+def test_achieved_times_in_a_straight_channel_never_beat_the_exact_time(channel):
+    """Current along the banks: the push straight across is optimal, time (54 − |x|)/ā."""
+    from missions import local_xy
+
+    window = channel.windows[0]
+    targets = channel.targets(channel.path_choices["only"], window)
+    x, y = local_xy(channel)
+    exact = (54.0 - np.abs(x)) / channel.a_push
+    lands_inside = (y - 0.6 * exact > 40.0) & (np.abs(x) < 52.0) & (y < 960.0)
+    achieved, _ = achieved_beaching_times(
+        np.where(lands_inside, exact + 30.0, 0.0), targets.shore_sdf, window.u, window.v,
+        channel.a_push, channel.grid.spacing, horizon=2000.0, exited=channel.beyond_reach(),
+    )  # fmt: skip
+    assert np.isfinite(achieved[lands_inside]).all()
+    assert np.all(achieved[lands_inside] >= exact[lands_inside] * (1 - SLACK[0]) - SLACK[1])
+    np.testing.assert_allclose(achieved[lands_inside], exact[lands_inside], rtol=0.01, atol=1.0)
+
+
+def test_a_correct_value_is_left_alone():
+    """No strategy beats the exact time, so an exact ``V_shore`` is not touched."""
+    h, R = 4.0, 200.0
+    shape = (121, 121)
+    X, Y = _grid_xy(shape, h)
+    r = np.hypot(X - 240.0, Y - 240.0)
+    zero = np.zeros(shape)
+    exact = np.maximum(R - r, 0.0) / A_PUSH
+    achieved, _ = achieved_beaching_times(
+        exact, R - r, zero, zero, A_PUSH, (h, h), horizon=5000.0, exited=np.zeros(shape, bool)
+    )
+    assert not is_violation(exact, achieved).any()
+
+
+# -- the default method passes before repair, on the demo and on random rivers ---------------
+
+
+@pytest.fixture(scope="module")
+def demo():
+    return Mission.from_scenario(DEMO, resolution=4.0)
+
+
+@pytest.mark.parametrize("window", ["ebb", "mid-ebb", "low"])
+@pytest.mark.parametrize("choice", ["main", "side"])
+def test_every_demo_policy_is_certified_before_repair(demo, window, choice):
+    policy = build_policy(demo, demo.window(window), demo.path_choices[choice], created=NOW)
+    cert = policy.certificate
+    assert cert.cells_checked > 10_000
+    assert cert.violations == 0, f"V_shore over-estimates on {cert.violations} cells"
+    assert cert.beachable_outside_danger == 0
+    _check_independently(demo, demo.window(window), demo.path_choices[choice], policy)
+
+
+def test_the_demo_at_2_m_is_certified_before_repair():
+    fine = Mission.from_scenario(DEMO, resolution=2.0)
+    policy = build_policy(fine, fine.window("ebb"), fine.path_choices["side"], created=NOW)
+    assert policy.certificate.violations == 0
+    assert policy.certificate.beachable_outside_danger == 0
+    _check_independently(fine, fine.window("ebb"), fine.path_choices["side"], policy)
+
+
+def test_the_fast_solver_is_caught_and_repaired(demo):
+    """The fast solver over-estimates V_shore on the demo by hundreds of seconds (its heap
+    budget freezes nodes): the certificate must say so, and repair every such cell."""
+    window, choice = demo.window("ebb"), demo.path_choices["side"]
+    policy = build_policy(demo, window, choice, created=NOW, method="fast")
+    cert = policy.certificate
+    assert cert.violations > 1000 and cert.worst_excess_s > 100.0
+    assert not cert.ok
+    _check_independently(demo, window, choice, policy)
+
+
+def _check_independently(mission, window, choice, policy, samples=400):
+    """Certified V_shore ≤ the independent integrator's push times on sampled safe cells, and
+    every sampled cell it beaches within shore_s lies in D or L."""
+    targets = mission.targets(choice, window)
+    V = policy.data.V_shore
+    safe = policy.data.safe & ~mission.beyond_reach() & (V > 0)
+    rng = np.random.default_rng(0)
+    cells = np.argwhere(safe)
+    pick = cells[rng.choice(len(cells), size=min(samples, len(cells)), replace=False)]
+    rows, cols = pick[:, 0], pick[:, 1]
+    h = mission.grid.dx
+    strategies = [_towards_bank(targets.shore_sdf, h)] + [
+        _bearing(a) for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    ]
+    sdf = np.where(mission.beyond_reach(), np.nan, targets.shore_sdf)  # leaving the reach
+    T = independent_beaching_times(
+        (rows, cols), sdf, window.u, window.v, h, mission.a_push,
+        HORIZON_FACTOR * mission.shore_s, strategies,
+    )  # fmt: skip
+    stored = V[rows, cols]
+    tol = SLACK[0] * T + SLACK[1]
+    bad = np.isfinite(T) & (stored > T + tol)
+    assert not bad.any(), f"{bad.sum()} sampled cells: V_shore {stored[bad][:5]} > T {T[bad][:5]}"
+    soon = np.isfinite(T) & (T <= mission.shore_s - tol)
+    covered = policy.danger_region | policy.target_region
+    assert covered[rows[soon], cols[soon]].all(), "a cell beachable within shore_s is not in D"
+
+
+@st.composite
+def rivers(draw):
+    """A random river on a 5 m grid: a meandering channel (40–90 m wide) from the north edge
+    to the south edge, maybe a fork to the east or west edge, maybe an island; banks as exact
+    signed distances (as missions have them); a current of a uniform drift (0–3× the push, any
+    direction) plus solid-body rotation (0–2× the push at 100 m from a random centre), made
+    tangential within 20 m of the banks (no flow through a bank)."""
+    n, h = 96, 5.0
+    size = n * h
+    xs = [draw(st.floats(0.25, 0.75)) * size for _ in range(4)]
+    main = LineString([(xs[0], size + 20), (xs[1], 0.66 * size), (xs[2], 0.33 * size),
+                       (xs[3], -20.0)])  # fmt: skip
+    width = draw(st.floats(40.0, 90.0))
+    water = main.buffer(width / 2)
+    if draw(st.booleans()):
+        side = 1.0 if draw(st.booleans()) else -1.0
+        start = main.interpolate(draw(st.floats(0.3, 0.6)), normalized=True)
+        end = (size / 2 + side * (size / 2 + 20), draw(st.floats(0.1, 0.5)) * size)
+        water = water.union(LineString([start, end]).buffer(draw(st.floats(30.0, 60.0)) / 2))
+    if draw(st.booleans()):
+        centre = main.interpolate(draw(st.floats(0.3, 0.7)), normalized=True)
+        water = water.difference(Point(centre).buffer(draw(st.floats(6.0, 0.3 * width))))
+    X, Y = _grid_xy((n, n), h)
+    distance = shapely.distance(water.boundary, shapely.points(X, Y))
+    sdf = np.where(shapely.contains_xy(water, X, Y), distance, -distance)
+    speed = draw(st.floats(0.0, 3.0)) * A_PUSH
+    angle = draw(st.floats(0.0, 2 * np.pi))
+    omega = draw(st.floats(-2.0, 2.0)) * A_PUSH / 100.0
+    cx, cy = draw(st.floats(0, size)), draw(st.floats(0, size))
+    note(f"water {shapely.to_wkt(water, rounding_precision=1)}; drift {speed:.3f} m/s at "
+         f"{angle:.3f} rad, rotation {omega:.2e} 1/s about ({cx:.0f}, {cy:.0f})")  # fmt: skip
+    u = speed * np.cos(angle) - omega * (Y - cy)
+    v = speed * np.sin(angle) + omega * (X - cx)
+    gy, gx = np.gradient(sdf, h)
+    norm = np.hypot(gx, gy)
+    norm[norm == 0] = 1.0
+    normal = (u * gx + v * gy) / norm
+    taper = np.clip(1.0 - sdf / 20.0, 0.0, 1.0)
+    return sdf, u - taper * normal * gx / norm, v - taper * normal * gy / norm, h
+
+
+@settings(
+    max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
+@given(rivers())
+def test_certified_values_stand_on_random_rivers(river):
+    """The default solver, its margin and the repair give values that no trajectory of the
+    independent integrator beats. Before repair the solver alone does not always pass here
+    (sub-cell land features in a fast current; README, Known limits): the repair is what makes
+    these values safe, and without it this test fails."""
+    sdf, u, v, h = river
+    land = sdf <= 0
+    if land.all() or not land.any():
+        return
+    horizon = 600.0
+    raw = min_time_to_reach(sdf, u, v, A_PUSH, h, horizon=horizon)
+    fastest = float(np.hypot(u, v).max()) + A_PUSH
+    V = shore_lower_bound(np.minimum(raw, horizon), h, fastest)
+    achieved, _ = achieved_beaching_times(
+        V, sdf, u, v, A_PUSH, (h, h), horizon=horizon, exited=np.zeros(land.shape, bool)
+    )
+    certified = np.minimum(V, achieved)
+    water = np.argwhere(~land & (certified > 0))
+    rng = np.random.default_rng(1)
+    pick = water[rng.choice(len(water), size=min(150, len(water)), replace=False)]
+    strategies = [_towards_bank(sdf, h)] + [
+        _bearing(a) for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    ]
+    T = independent_beaching_times((pick[:, 0], pick[:, 1]), sdf, u, v, h, A_PUSH, horizon,
+                                   strategies)  # fmt: skip
+    stored = certified[pick[:, 0], pick[:, 1]]
+    bad = np.isfinite(T) & (stored > T + SLACK[0] * T + SLACK[1])
+    assert not bad.any(), f"certified {stored[bad][:5]} above achieved {T[bad][:5]}"
