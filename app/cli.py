@@ -161,7 +161,8 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _policy_build(args: argparse.Namespace) -> int:
-    """Write one policy file per (window, path choice) and its contours."""
+    """Write one policy file per (window, path choice), its contours and its report
+    (feasibility and safety certificate, ``<stem>.report.json``, read by ``policy inspect``)."""
     from app.core.policyfile import policy_id
 
     mission = _mission(args)
@@ -175,9 +176,13 @@ def _policy_build(args: argparse.Namespace) -> int:
             stem = f"{mission.name}-{window.name}-{name}"
             (out / f"{stem}.dnp").write_bytes(data)
             (out / f"{stem}.geojson").write_text(json.dumps(policy.contours()))
-            report = policy.feasibility.summary()
+            report = {"id": policy_id(data), **policy.report()}
+            (out / f"{stem}.report.json").write_text(json.dumps(report, indent=2))
+            cert = report["certificate"]
             print(
-                f"{stem}.dnp  {len(data):>8} B  sha256 {policy_id(data)[:16]}…  feasible={report['ok']}"
+                f"{stem}.dnp  {len(data):>8} B  sha256 {policy_id(data)[:16]}…  "
+                f"feasible={report['ok']}  certified={cert['ok']} "
+                f"({cert['violations_before_repair']} violations before repair)"
             )
         print(f"  window {window.name}: {time.perf_counter() - start:.2f} s")
     return 0
@@ -213,9 +218,29 @@ def _policy_inspect(args: argparse.Namespace) -> int:
         "speeds_m_s": {"a_max": meta.a_max, "b_max": meta.b_max, "a_push": meta.a_push},
         "thresholds_s": {"center": meta.center_s, "shore": meta.shore_s},
         "created": meta.created.isoformat(),
+        "report": _policy_report(path, policy.id),
     }
     print(json.dumps(header, indent=2))
     return 0
+
+
+def _policy_report(path: Path, file_id: str) -> dict | str:
+    """The feasibility and certificate report ``policy build`` wrote beside ``path``, or why
+    there is none: the file itself carries only the certified values, not the counts."""
+    sidecar = path.with_name(path.name.removesuffix(".dnp") + ".report.json")
+    if not sidecar.is_file():
+        return f"no {sidecar.name} beside the file: its certificate is unknown here"
+    if sidecar.stat().st_size > 1 << 20:
+        return f"{sidecar.name} is over 1 MiB: not a report of driftnav policy build"
+    try:
+        report = json.loads(sidecar.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        return f"{sidecar.name} is not valid JSON ({e})"
+    if not isinstance(report, dict) or not isinstance(report.get("certificate"), dict):
+        return f"{sidecar.name} has no certificate"
+    if report.get("id") != file_id:
+        return f"{sidecar.name} is the report of another file (id {str(report.get('id'))[:16]}…)"
+    return report
 
 
 def _emulate(args: argparse.Namespace) -> int:

@@ -70,6 +70,20 @@ def test_policy_build_and_inspect(tmp_path, capsys):
     header = json.loads(capsys.readouterr().out)
     assert header["path_choice"] == "side" and header["window"] == "ebb"
     assert header["grid"]["epsg"] == 32610
+    certificate = header["report"]["certificate"]
+    assert certificate["cells_checked"] > 1000 and certificate["violations_before_repair"] == 0
+    assert header["report"]["id"] == header["id"]
+    # A report that is not this file's, or none, is said so rather than shown.
+    main_report = tmp_path / "demo-ebb-main.report.json"
+    main_report.replace(tmp_path / "demo-ebb-side.report.json")
+    assert main(["policy", "inspect", str(tmp_path / "demo-ebb-side.dnp")]) == 0
+    assert "report of another file" in json.loads(capsys.readouterr().out)["report"]
+    (tmp_path / "demo-ebb-side.report.json").write_text("{not json")
+    assert main(["policy", "inspect", str(tmp_path / "demo-ebb-side.dnp")]) == 0
+    assert "not valid JSON" in json.loads(capsys.readouterr().out)["report"]
+    (tmp_path / "demo-ebb-side.report.json").unlink()
+    assert main(["policy", "inspect", str(tmp_path / "demo-ebb-side.dnp")]) == 0
+    assert "certificate is unknown" in json.loads(capsys.readouterr().out)["report"]
     assert (
         json.loads((tmp_path / "demo-ebb-side.geojson").read_text())["type"] == "FeatureCollection"
     )
