@@ -11,7 +11,7 @@ export function solveSection(env: SectionEnv): Section {
   const { ctx, data } = env;
   const winBox = h("div", { class: "dn-checks", role: "group", "aria-label": "Windows to solve" });
   const choiceBox = h("div", { class: "dn-checks", role: "group", "aria-label": "Path choices to solve" });
-  const method = h("select", { id: "dn-method" }, h("option", { value: "fast" }, "fast (ordered upwind)"), h("option", { value: "levelset" }, "level set (HJ PDE, slower)"));
+  const method = h("select", { id: "dn-method" }, h("option", { value: "levelset" }, "level set (HJ PDE, certified default)"), h("option", { value: "fast" }, "fast (preview only: over-estimates V_shore)"));
   const status = statusLine();
   const run = h("button", { type: "button", class: "dn-button dn-button--primary", onclick: () => void enqueue() }, "Run solves");
   const overall = h("progress", { max: 100, value: 0, "aria-label": "Overall solve progress", class: "dn-overall" });
@@ -54,7 +54,7 @@ export function solveSection(env: SectionEnv): Section {
       j.reused ? "reused a stored policy" : null,
       secs !== null ? (ACTIVE.has(j.status) ? `running ${formatDuration(secs)}` : `took ${formatDuration(secs)}`) : null,
       j.attempts > 1 ? `attempt ${j.attempts} of ${j.max_attempts}` : null,
-      j.method !== "fast" ? j.method : null,
+      j.method !== "levelset" ? j.method : null,
     ].filter(Boolean).join(" · ");
     return h("li", { class: `dn-job dn-job--${j.status}`, "data-job": String(j.id) },
       h("div", { class: "dn-job-head" },
