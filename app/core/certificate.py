@@ -16,11 +16,12 @@ Strategies (time-invariant state feedback, each ``|push| = ā_push``):
 - toward the nearest bank point, ``−∇d`` of the shore signed distance ``d``;
 - along ``−∇V_shore``, the optimal push if ``V_shore`` were right (a wrong ``V_shore`` still
   gives an admissible push);
-- a fan of ``BEARINGS`` fixed compass bearings (a steady wind from one side).
+- a fan of ``BEARINGS`` fixed compass bearings (a steady wind from one side), those within 120°
+  of the direction to the nearest bank.
 
 Integration: classical RK4 of ``ẋ = w(x) + ā_push·σ(x)`` with ``w`` and ``σ`` interpolated
 bilinearly between cell centres (the continuous current the solvers discretize), steps of
-``STEP_CELLS`` cells at the fastest speed on the grid. A trajectory stops when ``d ≤ 0``
+``STEP_CELLS`` cells at the trajectory's speed. A trajectory stops when ``d ≤ 0``
 (beached; the crossing time is interpolated within the step), when it leaves the grid or enters
 a cell past the reach's open ends (it has left the reach and cannot beach), or when it can no
 longer beat the stored value: ``t + d(x)/(max|w| + ā_push) ≥ min(V_shore(x₀), best so far)``
@@ -39,6 +40,7 @@ from numba import njit, prange
 
 __all__ = [
     "BEARINGS",
+    "FAN_COSINE",
     "SLACK",
     "STEP_CELLS",
     "STRATEGIES",
@@ -53,9 +55,16 @@ BEARINGS = 8
 STRATEGIES = 2 + BEARINGS
 """Strategies integrated from every cell: toward the bank, down ``V_shore``, the bearings."""
 
+FAN_COSINE = -0.5
+"""A bearing is tried from a cell when its cosine with the direction to the nearest bank point
+is at least this (within 120° of it). On the demo and the oxbow (ebb, both path choices, both
+solvers' ``V_shore``) the bearings further round found no violation the others missed: the
+counts and worst excesses were the same with the whole fan and with only the half-plane."""
+
 STEP_CELLS = 0.5
-"""RK4 step, in cells covered at the fastest speed on the grid (current plus push). Halving it
-moved achieved times on the demo by under 0.05 s."""
+"""RK4 step, in cells covered at the trajectory's own speed. Against steps of 0.25 cells the
+demo's achieved times moved by at most 0.41 s (1.56 s with steps of one cell), inside
+:data:`SLACK`."""
 
 SLACK = (0.005, 1.0)
 """``(relative, seconds)``: a stored value counts as a violation when it exceeds an achieved
@@ -227,6 +236,8 @@ def _integrate(V, sdf, ui, vi, fields, bearings, exited, dx, dy, a_push, horizon
                 bx = by = 0.0
                 if s >= 2:
                     bx, by = bearings[s - 2, 0], bearings[s - 2, 1]
+                    if bx * fields[0, 0, j, i] + by * fields[0, 1, j, i] < FAN_COSINE:
+                        continue  # points away from the nearest bank
                 fx, fy, t, d = float(i), float(j), 0.0, sdf[j, i]
                 while t + d * inv_fast < best:
                     k1x, k1y = _rate(fx, fy, ui, vi, fields, s, bx, by, apx, apy, ny, nx)
