@@ -178,7 +178,8 @@ def _corner_rate(bx, out_x, by, out_y, speed, wx, wy, inv_hx, inv_hy):
     if lx * lx + ly * ly >= speed * speed:
         return 0.0, 0.0  # every control leaves the grid
     if wx * wx + wy * wy < speed * speed and out_x * bx <= 0.0 and out_y * by <= 0.0:
-        # The slope 0 is admitted, where H ≥ 0 takes its minimum 0: no motion.
+        # The slope 0 is admitted, where H ≥ 0 takes its minimum 0: no motion. The CFL sum
+        # stays the bound of |∂Ĥ/∂b|, which a small change of the slopes can bring in.
         return 0.0, (speed + abs(wx)) * inv_hx + (speed + abs(wy)) * inv_hy
     # Otherwise H, convex without a stationary point in the quadrant, is least on one of
     # its two sides.
@@ -201,8 +202,9 @@ def _edge_rates(P, R, Q, U, V, r0, r1, c0, c1, ny, nx, speed, weno, inv_hx, inv_
     through the Lax–Friedrichs flux as inside; with the ghost's jump in the flux instead,
     ``|p̄|`` would be all normal slope and a front could not run along the edge (measured:
     the edge row arrived up to eight cell crossings late in a current along it). The flux
-    stays monotone: it does not increase with the inward slope and takes the tangential
-    dissipation, which bounds ``|∂Ĥ/∂pt|`` at the minimizing ``q`` as inside.
+    stays monotone: it does not increase with a forward inward slope nor decrease with a
+    backward one (the half-line grows or shrinks with it), and the tangential dissipation
+    bounds ``|∂Ĥ/∂pt|`` at the minimizing ``q`` as inside.
     """
     for r in range(r0, r1):
         out_y = -1 if r == 0 else (1 if r == ny - 1 else 0)
@@ -215,16 +217,17 @@ def _edge_rates(P, R, Q, U, V, r0, r1, c0, c1, ny, nx, speed, weno, inv_hx, inv_
             wx, wy = U[r, c], V[r, c]
             bx = pxp if out_x < 0 else pxm  # the inward one-sided slopes
             by = pyp if out_y < 0 else pym
+            leaves = False
             if out_x != 0 and out_y != 0:
                 rate, asum = _corner_rate(bx, out_x, by, out_y, speed, wx, wy, inv_hx, inv_hy)
             elif out_y != 0:
                 q, leaves = _edge_slope(0.5 * (pxm + pxp), by, wy, speed, out_y)
                 rate, asum = _llf_rate(pxm, pxp, q, q, speed, wx, wy, inv_hx, inv_hy)
-                rate, asum = (0.0, 0.0) if leaves else (rate, asum)
             else:
                 q, leaves = _edge_slope(0.5 * (pym + pyp), bx, wx, speed, out_x)
                 rate, asum = _llf_rate(q, q, pym, pyp, speed, wx, wy, inv_hx, inv_hy)
-                rate, asum = (0.0, 0.0) if leaves else (rate, asum)
+            if leaves:  # every push leaves the grid: no motion, whatever φ
+                rate, asum = 0.0, 0.0
             R[i, j] = rate
             Q[i, j] = asum
 
