@@ -35,7 +35,8 @@ def still(n=21):
         (dict(target=np.full((21, 21), np.nan)), errors.InvalidArray, "NaN"),
         (dict(horizon=-5), errors.InvalidInput, "horizon"),
         (dict(method="magic"), errors.InvalidInput, "method"),
-        (dict(scheme="weno5"), errors.InvalidInput, "scheme"),
+        (dict(method="fast", scheme="weno5"), errors.InvalidInput, "scheme"),
+        (dict(scheme="weno3"), errors.InvalidInput, "scheme"),
     ],
 )
 def test_bad_argument_is_named(change, error, words):

@@ -72,10 +72,13 @@ vehicle's speed:
   swirl-and-shear flow of ``tests/core/test_reach_methods.py`` (161², ``s = 0.4``, max
   ``|w|`` 0.54) they are 5–19 % above the level-set solver's on 2 % of the reachable
   cells (99th percentile +11 %; +6 % at 321² on the same cells), 0.6 % on average;
-- on the demo mission's bank push (0.1 m/s in a 0.67 m/s channel) about 1500 cells that
-  the level-set solver reaches stay ``inf``, three quarters of them within 40 rows of the
-  grid's outflow edge; finite values agree within 1 % at 13 m from the bank, and run up
-  to 13 % above level-set further out;
+- on the demo mission's bank push (0.1 m/s in a 0.67 m/s channel) the heap budget
+  (:data:`_BUDGET`) freezes nodes before they settle, and values run far above the truth:
+  the safety certificate (:mod:`app.core.certificate`) finds 2,700–3,200 cells per policy
+  where push trajectories beach the drifter sooner, by up to ~650 s. That is why the policies
+  use the level-set solver and this one is for previews. About 400 cells in the zero-current
+  row past the outflow end stay ``inf`` that the level-set solver reaches (a drifter slows
+  into that row and can push along it to a bank; triangles average the current away);
 - near ``|w| = s`` finite values can also undershoot by several percent (``|w| = 1.01 s``:
   −8 % at five cells from the cone's edge, measured before the sweeps were added).
 
@@ -107,7 +110,8 @@ the cost); from 0.75 on single-pass errors grow (0.17 % against 0.11 % at 0.8)."
 _BUDGET = 4
 """Heap pops per node after which nodes that left the heap are frozen. Label correction
 converges in about 1.5 pops per node up to ``|w| = 0.95 s`` but needs more near ``|w| = s``;
-freezing keeps the cost bounded and only raises values."""
+freezing keeps the cost bounded but only raises values — the unsafe direction for
+``V_shore`` (see the demo figures above)."""
 
 _SWEEPS = 8
 """At most, rounds of four sweeps that settle the critical speed after its heap pass."""
