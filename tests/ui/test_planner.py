@@ -12,6 +12,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+from playwright.sync_api import expect
 from uitools import ROOT, TABLET, open_app, open_step, poll, screenshot
 
 DOCS = ROOT / "docs" / "screenshots"
@@ -519,7 +520,7 @@ def test_solve_shows_progress_then_heatmap_and_contours(
     if report["ok"]:
         assert feasibility == "every entry cell can reach the centre in time"
     else:
-        assert feasibility.startswith(f"{report['failing_cells']} of {report['entry_cells']}")
+        assert feasibility.startswith(f"{report['failing_cells']:,} of {report['entry_cells']:,}")
         panel.get_by_role("table", name="Worst failing cells").wait_for()
         assert page.locator("path.leaflet-interactive[stroke='#ff2fb3']").count() > 0
     legend = page.get_by_test_id("results-legend")
@@ -554,6 +555,86 @@ def test_solve_shows_progress_then_heatmap_and_contours(
       return n;
     }"""
     poll(lambda: page.evaluate(inked) > 2000, 20, "no heading arrows were drawn")
+
+
+NEAREST_FAILING_CELL = """() => {
+  const box = document.querySelector('.leaflet-container').getBoundingClientRect();
+  const cx = box.left + box.width / 2, cy = box.top + box.height / 2;
+  let best = Infinity;
+  for (const p of document.querySelectorAll("path.leaflet-interactive[stroke='#ff2fb3']")) {
+    const r = p.getBoundingClientRect();
+    best = Math.min(best, Math.hypot(r.left + r.width / 2 - cx, r.top + r.height / 2 - cy));
+  }
+  return best;
+}"""
+"""Pixels from the map's centre to the nearest failing cell's marker."""
+
+
+def test_results_show_the_certificate_failing_places_and_cut_off_water(ui_server, page, demo_id):
+    """The demo's ebb x main policy (from the session's own solves): the certificate card says
+    what the API's certificate says, its failing places are listed by region and each one's
+    button centres the map on it, and its cut-off water is a layer of its own."""
+    ui_server.wait_solved()
+    policies = ui_server.client.get(f"/missions/{demo_id}/policies").raise_for_status().json()
+    policy = max(
+        (p for p in policies if (p["window"], p["path_choice"]) == ("ebb", "main")),
+        key=lambda p: p["id"],
+    )
+    report = policy["feasibility"]
+    cert = report["certificate"]
+    assert report["places"] and report["cut_off_cells"] > 0  # what this test is about
+    open_step(page, ui_server, demo_id, "results")
+    panel = page.get_by_role("tabpanel")
+    panel.get_by_label("Window", exact=True).select_option("ebb")
+    panel.get_by_label("Path choice", exact=True).select_option("main")
+    expect(page.get_by_text(f"ebb × main: policy #{policy['id']}.")).to_be_visible()
+
+    card = panel.get_by_test_id("certificate")
+    expect(card.get_by_test_id("certificate-state")).to_have_text(
+        "passed" if cert["ok"] else "failed"
+    )
+    for key, field in (
+        ("cells-checked", "cells_checked"),
+        ("violations", "violations_before_repair"),
+        ("repaired", "repaired_cells"),
+        ("beachable", "beachable_outside_danger"),
+    ):
+        expect(card.get_by_test_id(f"certificate-{key}")).to_have_text(f"{cert[field]:,}")
+    expect(card.get_by_test_id("certificate-worst-excess")).to_have_text(
+        f"{cert['worst_excess_s']:.1f} s"
+    )
+    expect(card.get_by_test_id("certificate-text")).to_contain_text(
+        f"checked against {cert['strategies']} push strategies integrated in the current "
+        f"from {cert['cells_checked']:,} cells"
+    )
+    expect(panel.get_by_test_id("feasibility-unreachable")).to_have_text(
+        re.compile(f"^{report['unreachable_cells']:,} failing cells?$")
+    )
+    expect(panel.get_by_test_id("feasibility-cut-off")).to_contain_text(
+        f"{report['cut_off_cells']:,} cells of safe water"
+    )
+
+    cut_off = page.locator("path.dn-cut-off")
+    cut_off.first.wait_for()
+    expect(page.locator("path.dn-contour--cut_off")).to_have_count(0)  # not a contour line
+    toggle = panel.get_by_label("Cut-off water")
+    toggle.uncheck()
+    expect(cut_off).to_have_count(0)
+    toggle.check()
+    cut_off.first.wait_for()
+
+    places = panel.get_by_role("table", name="Failing places").locator("tbody tr")
+    expect(places).to_have_count(len(report["places"]))
+    expect(places.locator("th")).to_have_text([p["region"] for p in report["places"]])
+    page.locator("path.leaflet-interactive[stroke='#ff2fb3']").first.wait_for()
+    for n in sorted({1, len(report["places"])}):  # two places apart: the map follows
+        region = report["places"][n - 1]["region"]
+        panel.get_by_role("button", name=f"Show failing place {n} near {region} on the map").click()
+        poll(
+            lambda: page.evaluate(NEAREST_FAILING_CELL) < 4,
+            10,
+            f"the map did not centre on failing place {n}",
+        )
 
 
 def test_simulate_a_fleet_from_a_launch_line(ui_server, page, demo_id, artifacts_dir):

@@ -81,7 +81,7 @@ describe("feasibilityView", () => {
     expect(v.text).toBe("20 of 809 entry cells fail (2.5 %)");
     expect(facts(v)).toEqual({
       "worst-deficit": "2 min 23 s",
-      unreachable: "0 failing cells cannot reach L at all",
+      unreachable: "0 failing cells",
       "cut-off": "14 cells of safe water with no path to the centre target",
     });
   });
@@ -110,7 +110,7 @@ describe("feasibilityView", () => {
       places: [null, { cells: 2, lon: "x", lat: 38.2 }, { cells: 2, unreachable_cells: 2, worst_deficit_s: null, lon: -121.52, lat: 38.24, region: 5 }],
     });
     expect(v.text).toBe("7 of 1,200 entry cells fail");
-    expect(facts(v)).toEqual({ unreachable: "3 failing cells cannot reach L at all" });
+    expect(facts(v)).toEqual({ unreachable: "3 failing cells" });
     expect(v.places).toEqual([{ cells: 2, unreachable_cells: 2, worst_deficit_s: null, lon: -121.52, lat: 38.24, region: null }]);
     expect(placeShortfall(v.places[0]!)).toBe("2 cannot reach L");
     expect(placeShortfall({ ...v.places[0]!, worst_deficit_s: 65 })).toBe("1 min 5 s; 2 cannot reach L");

@@ -135,7 +135,7 @@ export function feasibilityView(report: unknown): FeasibilityView {
   const deficit = finite(f.worst_deficit_s);
   if (f.ok !== true && deficit !== null) facts.push({ key: "worst-deficit", label: "Worst deficit", value: formatDuration(deficit) });
   const unreachable = countOf(f.unreachable_cells);
-  if (f.ok !== true && unreachable !== null) facts.push({ key: "unreachable", label: "Cannot reach L", value: `${plural(unreachable, "failing cell", "failing cells")} cannot reach L at all` });
+  if (f.ok !== true && unreachable !== null) facts.push({ key: "unreachable", label: "Cannot reach L at all", value: plural(unreachable, "failing cell", "failing cells") });
   const cutOff = countOf(f.cut_off_cells);
   if (cutOff !== null) facts.push({ key: "cut-off", label: "Cut off", value: cutOff ? `${plural(cutOff, "cell", "cells")} of safe water with no path to the centre target` : "none: all safe water has a path to the centre target" });
   const places = Array.isArray(f.places) ? f.places.map(placeOf).filter((p): p is Place => p !== null) : [];

@@ -1,8 +1,9 @@
 /** Step 6: results per (window, path choice): V_shore / V_center heatmaps with a legend in
  * seconds, the danger (red) and target (green) lines as in the paper's Figs. 6–7, heading
- * arrows, a hover readout, and the feasibility report's failing cells. */
+ * arrows, a hover readout, the feasibility report (its failing cells and places, the water cut
+ * off from the centre) and the safety certificate of V_shore. */
 import { problemOf, unwrap, type Policy } from "../../api/client";
-import { COLORS, L, OVERLAY } from "../../map";
+import { COLORS, L, OVERLAY, formatLatLon } from "../../map";
 import { arrowsLayer, colorLegend } from "../../map/layers";
 import { compass } from "../../map/arrows";
 import { formatDuration } from "../../map/colors";
@@ -13,9 +14,12 @@ import { clear, download, h, statusLine } from "../../ui/dom";
 import { throttleLatest } from "../../ui/throttle";
 import type { Section, SectionEnv } from "../section";
 import { flagLine, isOutdated, latestPolicies } from "../policySet";
+import { certificateView, feasibilityView, placeShortfall, slackOf, type Fact, type Place } from "../policyReport";
 
 type Layer = "v_shore" | "v_center" | "heading" | "flow" | "none";
 const LAYER_NAMES: Record<Layer, string> = { v_shore: "V_shore", v_center: "V_center", heading: "Heading", flow: "Current speed", none: "None" };
+/** Outline of the safe water with no path to the centre target (contour role `cut_off`). */
+const CUT_OFF = { color: "#37474f", weight: 2, dashArray: "6 3", fillColor: "#ffffff", fillOpacity: 0.5 };
 
 interface Preview {
   bounds: [[number, number], [number, number]];
@@ -30,7 +34,7 @@ export function resultsSection(env: SectionEnv): Section {
   const choiceSel = h("select", { id: "dn-res-choice" });
   const layerRadios = h("div", { class: "dn-checks", role: "radiogroup", "aria-label": "Heatmap" });
   let layer: Layer = "v_center";
-  const show = { contours: true, arrows: false, failing: true };
+  const show = { contours: true, arrows: false, failing: true, cutOff: true };
   const opacity = h("input", { type: "range", min: 0.2, max: 1, step: 0.05, value: "0.85", id: "dn-res-opacity" });
   const info = h("div", { class: "dn-policy-info" });
   const status = statusLine();
@@ -39,7 +43,7 @@ export function resultsSection(env: SectionEnv): Section {
   let active = false;
   let policy: Policy | null = null;
   const blobs = new Map<string, { blob: Blob; url: string }>();
-  const layers: { raster?: CornerOverlay; contours?: L.GeoJSON; arrows?: L.LayerGroup; failing?: L.LayerGroup } = {};
+  const layers: { raster?: CornerOverlay; contours?: L.GeoJSON; arrows?: L.LayerGroup; failing?: L.LayerGroup; cutOff?: L.GeoJSON } = {};
   let token = 0; // drops responses for a policy no longer shown
   let chosen = false; // the operator (or a link) picked the pair: do not move it
 
@@ -64,7 +68,7 @@ export function resultsSection(env: SectionEnv): Section {
   const attach = () => {
     if (!active) return;
     for (const [k, l] of Object.entries(layers) as [keyof typeof layers, L.Layer | undefined][]) {
-      const on = k === "raster" ? layer !== "none" : k === "contours" ? show.contours : k === "arrows" ? show.arrows : show.failing;
+      const on = k === "raster" ? layer !== "none" : show[k];
       if (l && on && !lmap.hasLayer(l)) l.addTo(lmap);
       if (l && !on && lmap.hasLayer(l)) l.remove();
     }
@@ -92,7 +96,8 @@ export function resultsSection(env: SectionEnv): Section {
     legendCard.append(h("div", { class: "dn-legend-lines" },
       h("div", { class: "dn-legend-line" }, h("i", { style: { borderColor: COLORS.danger } }), `danger: V_shore = ${m.shore_s} s`),
       h("div", { class: "dn-legend-line" }, h("i", { style: { borderColor: COLORS.target } }), `target: V_center = ${m.center_s} s`),
-      h("div", { class: "dn-legend-line" }, h("i", { style: { borderColor: "#ff2fb3", borderTopStyle: "dotted" } }), "failing cells (infeasible)")));
+      h("div", { class: "dn-legend-line" }, h("i", { style: { borderColor: "#ff2fb3", borderTopStyle: "dotted" } }), "failing cells (infeasible)"),
+      h("div", { class: "dn-legend-line" }, h("i", { style: { borderColor: CUT_OFF.color, borderTopStyle: "dashed" } }), "cut-off water: no path to the centre")));
   };
 
   const renderInfo = () => {
@@ -101,7 +106,7 @@ export function resultsSection(env: SectionEnv): Section {
       clear(info, h("p", { class: "dn-empty" }, "No policy yet for this pair. Run it in step 5 (Solve)."));
       return;
     }
-    const f = p.feasibility as Record<string, number | boolean | null>;
+    const f = feasibilityView(p.feasibility);
     const t = p.timings as Record<string, number>;
     const solve = Object.values(t).reduce((a, b) => a + (Number(b) || 0), 0);
     clear(info,
@@ -109,9 +114,41 @@ export function resultsSection(env: SectionEnv): Section {
         h("dt", null, "Policy"), h("dd", null, `#${p.id} · ${(p.size / 1024).toFixed(1)} kB · ${p.sha256.slice(0, 12)}…`,
           isOutdated(data.get("readiness"), p.window, p.path_choice, p.inputs_hash) ? flagLine("outdated") : null),
         h("dt", null, "Solved"), h("dd", null, `${new Date(p.created_at).toLocaleString("en-GB", { timeZone: "UTC" })} UTC in ${formatDuration(solve)} (${p.method})`),
-        h("dt", null, "Feasibility"), h("dd", { "data-testid": "feasibility" }, f.ok ? "every entry cell can reach the centre in time" : `${f.failing_cells} of ${f.entry_cells} entry cells fail (${(100 * Number(f.failing_fraction)).toFixed(1)} %)`),
-        f.worst_deficit_s !== null && f.worst_deficit_s !== undefined ? [h("dt", null, "Worst deficit"), h("dd", null, formatDuration(Number(f.worst_deficit_s)))] : null),
+        h("dt", null, "Feasibility"), h("dd", { "data-testid": "feasibility" }, f.text),
+        factRows(f.facts, "feasibility")),
+      placesTable(f.places),
+      certificateCard(p.feasibility),
       h("button", { type: "button", class: "dn-button", onclick: () => void downloadFile(p) }, "Download policy file"));
+  };
+
+  /** `dt`/`dd` pairs, each value marked `data-testid="<prefix>-<key>"`. */
+  const factRows = (facts: Fact[], prefix: string) => facts.flatMap((x) => [h("dt", null, x.label), h("dd", { "data-testid": `${prefix}-${x.key}` }, x.value)]);
+
+  const zoomTo = (lat: number, lon: number) => lmap.setView([lat, lon], Math.max(lmap.getZoom(), 18));
+
+  const placesTable = (places: Place[]) => (places.length
+    ? h("div", { class: "dn-scroll-x" },
+      h("table", { class: "dn-table dn-places", "aria-label": "Failing places" },
+        h("caption", { class: "dn-hint" }, "Failing places: connected groups of failing entry cells, largest first, at their worst cell."),
+        h("thead", null, h("tr", null, h("th", { scope: "col" }, "near"), h("th", { scope: "col" }, "where"), h("th", { scope: "col" }, "cells"), h("th", { scope: "col" }, "short by"), h("th", { scope: "col" }, ""))),
+        h("tbody", null, ...places.map((x, i) => h("tr", { "data-place": String(i + 1) },
+          h("th", { scope: "row" }, x.region ?? "—"),
+          h("td", { class: "dn-mono" }, formatLatLon(x.lat, x.lon)),
+          h("td", { class: "num" }, String(x.cells)),
+          h("td", { class: "num" }, placeShortfall(x)),
+          h("td", null, h("button", { type: "button", class: "dn-icon-button", "aria-label": `Show failing place ${i + 1}${x.region ? ` near ${x.region}` : ""} on the map`, onclick: () => zoomTo(x.lat, x.lon) }, "show")))))))
+    : null);
+
+  /** The safety certificate of V_shore: passed or failed, and what the check found. */
+  const certificateCard = (report: unknown) => {
+    const c = certificateView(report);
+    const slack = slackOf(report);
+    const badge = c.state === "passed" ? "saved" : c.state === "failed" ? "failed" : "changed";
+    return h("section", { class: "dn-certificate", "aria-label": "Safety certificate", "data-testid": "certificate", "data-state": c.state },
+      h("h3", null, "Safety certificate", h("span", { class: `dn-badge dn-badge--${badge}`, "data-testid": "certificate-state" }, c.state === "none" ? "not certified" : c.state)),
+      h("p", { "data-testid": "certificate-text" }, c.text),
+      c.facts.length ? h("dl", { class: "dn-summary" }, factRows(c.facts, "certificate")) : null,
+      slack ? h("p", { class: "dn-hint" }, `A stored value is a violation when it exceeds an achieved beaching time by more than ${slack}; every lower achieved time is repaired.`) : null);
   };
 
   const failingBox = h("div", { class: "dn-failing" });
@@ -133,7 +170,7 @@ export function resultsSection(env: SectionEnv): Section {
           return h("tr", null,
             h("th", { scope: "row" }, `[${c.properties.row}, ${c.properties.col}]`),
             h("td", { class: "num" }, t(c.properties.v_shore_s)), h("td", { class: "num" }, t(c.properties.v_center_s)), h("td", { class: "num" }, t(c.properties.deficit_s)),
-            h("td", null, h("button", { type: "button", class: "dn-icon-button", "aria-label": `Zoom to cell ${c.properties.row}, ${c.properties.col}`, onclick: () => lmap.setView([lat, lon], Math.max(lmap.getZoom(), 18)) }, "zoom")));
+            h("td", null, h("button", { type: "button", class: "dn-icon-button", "aria-label": `Zoom to cell ${c.properties.row}, ${c.properties.col}`, onclick: () => zoomTo(lat, lon) }, "zoom")));
         }))));
   };
 
@@ -188,7 +225,8 @@ export function resultsSection(env: SectionEnv): Section {
       unwrap(ctx.api.GET("/api/v1/policies/{policy_id}/feasibility", { params: { path: { policy_id: p.id } } })).catch(() => null),
     ]);
     if (my !== token) return;
-    const lines = { ...contours, features: contours.features.filter((f) => f.properties?.role !== "infeasible") };
+    const role = (r: string) => contours.features.filter((f) => f.properties?.role === r);
+    const lines = { ...contours, features: [...role("danger"), ...role("target")] };
     layers.contours = L.geoJSON(lines, {
       ...OVERLAY,
       pane: "contours",
@@ -196,7 +234,7 @@ export function resultsSection(env: SectionEnv): Section {
       style: (f) => ({ color: f?.properties?.role === "danger" ? COLORS.danger : COLORS.target, weight: 2.4, opacity: 1, className: `dn-contour dn-contour--${f?.properties?.role}` }),
     } as L.GeoJSONOptions);
     const failing = L.layerGroup([], { pane: "contours" });
-    const bad = contours.features.filter((f) => f.properties?.role === "infeasible");
+    const bad = role("infeasible");
     if (bad.length) failing.addLayer(L.geoJSON({ type: "FeatureCollection", features: bad } as GeoJSON.FeatureCollection, { ...OVERLAY, pane: "contours", interactive: false, style: { color: "#ff2fb3", weight: 1.5, dashArray: "2 3", fillColor: "#ff2fb3", fillOpacity: 0.35 } } as L.GeoJSONOptions));
     for (const c of feas?.cells.features ?? []) {
       const [lon, lat] = c.geometry.coordinates as [number, number];
@@ -205,6 +243,7 @@ export function resultsSection(env: SectionEnv): Section {
         .bindTooltip(`failing cell [${c.properties.row}, ${c.properties.col}]: short by ${d === null ? "∞" : formatDuration(d)}`));
     }
     layers.failing = failing;
+    layers.cutOff = L.geoJSON({ type: "FeatureCollection", features: role("cut_off") } as GeoJSON.FeatureCollection, { ...OVERLAY, pane: "contours", interactive: false, style: { ...CUT_OFF, className: "dn-cut-off" } } as L.GeoJSONOptions);
     renderFailing(feas?.cells.features ?? [], Boolean(feas?.truncated));
     if (feas?.truncated) status.set(`Showing the first ${feas.cells.features.length} failing cells.`, "info");
     attach();
@@ -305,7 +344,7 @@ export function resultsSection(env: SectionEnv): Section {
       h("div", { class: "dn-field" }, h("label", { for: "dn-res-choice" }, "Path choice"), choiceSel)),
     h("fieldset", null, h("legend", null, "Map layers"),
       h("div", { class: "dn-field" }, h("span", { class: "dn-field-label" }, "Heatmap"), layerRadios),
-      h("div", { class: "dn-checks" }, toggle("Danger and target lines", "contours"), toggle("Heading arrows", "arrows"), toggle("Failing cells", "failing")),
+      h("div", { class: "dn-checks" }, toggle("Danger and target lines", "contours"), toggle("Heading arrows", "arrows"), toggle("Failing cells", "failing"), toggle("Cut-off water", "cutOff")),
       h("div", { class: "dn-field" }, h("label", { for: "dn-res-opacity" }, "Heatmap opacity"), opacity)),
     status.el,
     info,
