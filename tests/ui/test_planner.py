@@ -6,6 +6,7 @@ a launch line picked on the map and see the trajectories. Screenshots go to the 
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import shutil
@@ -524,7 +525,11 @@ def test_solve_shows_progress_then_heatmap_and_contours(
         panel.get_by_role("table", name="Worst failing cells").wait_for()
         assert page.locator("path.leaflet-interactive[stroke='#ff2fb3']").count() > 0
     legend = page.get_by_test_id("results-legend")
-    assert "V_center (s)" in legend.inner_text() and "1200" in legend.inner_text()
+    vmax = policy["preview"]["scales"]["v_center"][1]  # the solve's horizon
+    scale = legend.get_by_role(
+        "img", name=f"V_center: colour scale from 0 to {vmax:g} s", exact=True
+    )
+    expect(scale).to_be_visible()
 
     # the hover readout answers for a point in the water
     _, row_points = upstream_row(page)
@@ -557,17 +562,15 @@ def test_solve_shows_progress_then_heatmap_and_contours(
     poll(lambda: page.evaluate(inked) > 2000, 20, "no heading arrows were drawn")
 
 
-NEAREST_FAILING_CELL = """() => {
-  const box = document.querySelector('.leaflet-container').getBoundingClientRect();
-  const cx = box.left + box.width / 2, cy = box.top + box.height / 2;
-  let best = Infinity;
-  for (const p of document.querySelectorAll("path.leaflet-interactive[stroke='#ff2fb3']")) {
-    const r = p.getBoundingClientRect();
-    best = Math.min(best, Math.hypot(r.left + r.width / 2 - cx, r.top + r.height / 2 - cy));
-  }
-  return best;
-}"""
-"""Pixels from the map's centre to the nearest failing cell's marker."""
+def map_centre(page) -> tuple[float, float]:
+    """(lat, lon) under the pointer moved to the centre of the map, as its readout gives it."""
+    box = page.locator(".leaflet-container").bounding_box()
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(x + 1, y)  # a pointer that does not move reads nothing new
+    page.mouse.move(x, y)
+    text = page.get_by_test_id("cursor-coords").inner_text()
+    lat, ns, lon, ew = re.fullmatch(r"([\d.]+)° ([NS])\s+([\d.]+)° ([EW])", text.strip()).groups()
+    return float(lat) * (1 if ns == "N" else -1), float(lon) * (1 if ew == "E" else -1)
 
 
 def test_results_show_the_certificate_failing_places_and_cut_off_water(ui_server, page, demo_id):
@@ -626,14 +629,14 @@ def test_results_show_the_certificate_failing_places_and_cut_off_water(ui_server
     places = panel.get_by_role("table", name="Failing places").locator("tbody tr")
     expect(places).to_have_count(len(report["places"]))
     expect(places.locator("th")).to_have_text([p["region"] for p in report["places"]])
-    page.locator("path.leaflet-interactive[stroke='#ff2fb3']").first.wait_for()
     for n in sorted({1, len(report["places"])}):  # two places apart: the map follows
-        region = report["places"][n - 1]["region"]
-        panel.get_by_role("button", name=f"Show failing place {n} near {region} on the map").click()
-        poll(
-            lambda: page.evaluate(NEAREST_FAILING_CELL) < 4,
+        place = report["places"][n - 1]
+        name = f"Show failing place {n} near {place['region']} on the map"
+        panel.get_by_role("button", name=name).click()
+        poll(  # within 2 m (the readout's 5 decimals are ~1 m; a pixel ~0.5 m at zoom 18)
+            lambda at=(place["lat"], place["lon"]): math.dist(map_centre(page), at) < 2e-5,
             10,
-            f"the map did not centre on failing place {n}",
+            f"the map did not centre on failing place {n} at {place['lat']}, {place['lon']}",
         )
 
 
