@@ -165,10 +165,12 @@ class Policy:
         failing = mask_outline(
             self.feasibility.failing, self.grid, properties={"role": "infeasible"}
         )
-        cut_off = mask_outline(self.feasibility.cut_off, self.grid, properties={"role": "cut_off"})
-        features = (
-            danger["features"] + target["features"] + failing["features"] + cut_off["features"]
-        )
+        features = danger["features"] + target["features"] + failing["features"]
+        if self.feasibility.cut_off.any():
+            cut_off = mask_outline(
+                self.feasibility.cut_off, self.grid, properties={"role": "cut_off"}
+            )
+            features += cut_off["features"]
         return {"type": "FeatureCollection", "features": features}
 
 

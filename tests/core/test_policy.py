@@ -81,7 +81,7 @@ def test_file_round_trip_and_contours(policy):
     assert data.meta.path_choice == "only" and data.meta.window == "all-day"
     contours = policy.contours()
     roles = [f["properties"]["role"] for f in contours["features"]]
-    assert roles == ["danger", "target", "infeasible", "cut_off"]
+    assert roles == ["danger", "target", "infeasible"]  # no water is cut off in the channel
     lines = contours["features"][0]["geometry"]["coordinates"]
     assert lines, "the danger line V_shore = 300 s is drawn"
     lon, lat = np.array(lines[0]).T

@@ -450,9 +450,11 @@ def test_regions_are_where_the_docstring_says(policy):
         X, Y = ORIGIN[0] + x, ORIGIN[1] + 700.0
         return policy.in_target(X, Y), policy.in_danger(X, Y), policy.safe_at(X, Y)
 
+    # Exact V_shore = (54 − |x|)/0.1 s: D begins where it is 300 s, at 24 m, less the margin.
     assert region(12.0) == (True, False, True)
     assert region(16.0) == (False, False, True)
-    assert region(20.0) == (False, True, True)
+    assert region(20.0) == (False, False, True)
+    assert region(26.0) == (False, True, True)
     assert region(50.0) == (False, True, True)
     assert region(52.0) == (False, True, False)
 

@@ -3,8 +3,8 @@
 Each test starts its own cluster (``dask scheduler`` and ``dask worker`` processes on a free
 loopback port, each in its own process group) and never touches the shared one of
 ``.ci/services``. The service runs in this process on SQLite with that cluster as executor.
-Solves are of the 120 m test channel at 0.7 m cells (about 5 s each on this machine), long
-enough to kill something while they run.
+Solves are of the 120 m test channel at 2 m cells with the default (level-set) solver and its
+certificate (about 5 s each on this machine), long enough to kill something while they run.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from app.store import sha256_hex
 
 API = "/api/v1"
 DASK = str(Path(sys.executable).with_name("dask"))
-RESOLUTION_M = 0.7
+RESOLUTION_M = 2.0
 
 
 def free_port() -> int:

@@ -8,6 +8,7 @@ from PIL import Image
 from webtools import create_channel_mission, wait_for_jobs
 
 from app.core.policyfile import decode
+from app.core.reach import DEFAULT_METHOD
 from app.jobs.task import PREVIEW_LAYERS
 
 API = "/api/v1"
@@ -34,7 +35,7 @@ def test_policy_metadata_and_download(service):
     listed = client.get(f"{API}/missions/{mission['id']}/policies").json()
     assert listed == [policy]
     assert client.get(f"{API}/missions/999/policies").status_code == 404
-    assert policy["mission_id"] == mission["id"] and policy["method"] == "fast"
+    assert policy["mission_id"] == mission["id"] and policy["method"] == DEFAULT_METHOD
     assert (policy["window"], policy["path_choice"]) == ("all-day", "only")
     assert policy["inputs_hash"] == job["inputs_hash"]
     assert len(sha) == 64 and int(sha, 16) >= 0 and size > 100

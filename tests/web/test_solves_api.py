@@ -8,6 +8,7 @@ from datetime import datetime
 from sqlalchemy import func, select
 from webtools import TERMINAL, channel_spec, create_channel_mission, wait_for_jobs, window_body
 
+from app.core.reach import DEFAULT_METHOD
 from app.db.models import Job, Policy, utcnow
 
 API = "/api/v1"
@@ -51,7 +52,7 @@ def test_solves_fan_out_reuse_and_invalidate(service):
     assert len({j["id"] for j in first}) == 4
     assert len({j["inputs_hash"] for j in first}) == 4
     assert all(j["status"] in ("accepted", "running") and not j["reused"] for j in first)
-    assert all(j["method"] == "fast" and j["mission_id"] == mid for j in first)
+    assert all(j["method"] == DEFAULT_METHOD and j["mission_id"] == mid for j in first)
 
     # Posting again at once returns the same active jobs, or (for jobs that finished in the
     # meantime) reused ones; never a second job solving the same inputs.
@@ -250,7 +251,7 @@ def test_bad_input_fails_once_with_the_core_error(service):
         # the same inputs would fail the same way on every attempt.
         too_big = Job(
             mission_id=mid, window_id=template.window_id, path_choice_id=template.path_choice_id,
-            method="fast", inputs_hash=template.inputs_hash,
+            method=template.method, inputs_hash=template.inputs_hash,
             spec={**template.spec, "max_cells": 100},
             max_attempts=3, created_at=utcnow(),
         )  # fmt: skip
