@@ -106,18 +106,18 @@ def test_solves_fan_out_reuse_and_invalidate(service):
     policy = client.get(f"{API}/policies/{job['policy_id']}").json()
     assert policy["inputs_hash"] == job["inputs_hash"]
 
-    # The level-set method solves the same inputs under its own hash.
-    (ls,) = solve(client, mid, windows=["all-day"], path_choices=["only"], method="levelset")
-    assert ls["method"] == "levelset" and ls["inputs_hash"] != job["inputs_hash"]
+    # The fast method (previews) solves the same inputs under its own hash.
+    (ls,) = solve(client, mid, windows=["all-day"], path_choices=["only"], method="fast")
+    assert ls["method"] == "fast" and ls["inputs_hash"] != job["inputs_hash"]
     (ls,) = wait_for_jobs(client, [ls["id"]])
     assert ls["status"] == "successful", ls
-    assert client.get(f"{API}/policies/{ls['policy_id']}").json()["method"] == "levelset"
+    assert client.get(f"{API}/policies/{ls['policy_id']}").json()["method"] == "fast"
 
     # Viewers read jobs but cannot enqueue.
     viewer = service.as_("viewer")
     assert viewer.post(f"{API}/missions/{mid}/solves", json={}).status_code == 403
     # Rows: the first 4, the reused ones of the second post, 4 reused, 1 picked, 1 changed,
-    # 1 level-set.
+    # 1 fast.
     rows = 4 + sum(j["reused"] for j in again.values()) + 4 + 1 + 1 + 1
     assert len(viewer.get(f"{API}/jobs", params={"mission_id": mid}).json()) == rows
 
