@@ -12,7 +12,7 @@ import pytest
 from scipy import ndimage
 
 from app.core.reach import min_time_to_reach
-from app.core.reach.analytic import DiskCase, disk_case
+from app.core.reach.analytic import DiskCase, disk_case, rectangle_sdf
 
 BAND_CELLS = 2
 MEAN_RELATIVE = 0.02
@@ -79,7 +79,7 @@ def test_a_wall_the_path_must_go_around():
     centre, radius = np.array([500.0, 250.0]), 50.0
     target = np.hypot(x - centre[0], y - centre[1]) - radius
     wall = np.minimum(
-        _rectangle_sdf(x, y, -100, 650, 490, 510), _rectangle_sdf(x, y, 750, 1100, 490, 510)
+        rectangle_sdf(x, y, -100, 650, 490, 510), rectangle_sdf(x, y, 750, 1100, 490, 510)
     )
     still = np.zeros((n, n))
     T = min_time_to_reach(target, still, still, 1.0, h, obstacle=wall)
@@ -90,10 +90,3 @@ def test_a_wall_the_path_must_go_around():
     for region, exact in ((upper_left, detour), (below, target)):
         relative = np.abs(T[region] - exact[region]) / exact[region]
         assert relative.mean() <= MEAN_RELATIVE, f"mean relative error {relative.mean():.2%}"
-
-
-def _rectangle_sdf(x, y, x0, x1, y0, y1):
-    qx = np.maximum(x0 - x, x - x1)
-    qy = np.maximum(y0 - y, y - y1)
-    outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
-    return outside + np.minimum(np.maximum(qx, qy), 0.0)

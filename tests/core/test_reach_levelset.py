@@ -16,7 +16,7 @@ from scipy import ndimage
 
 from app.core.errors import InvalidInput
 from app.core.reach import ReachProblem, levelset, min_time_to_reach
-from app.core.reach.analytic import DiskCase, disk_case, disk_time_uniform_current
+from app.core.reach.analytic import DiskCase, disk_case, disk_time_uniform_current, rectangle_sdf
 
 
 def solve(case: DiskCase, scheme: str = "weno5", **options) -> np.ndarray:
@@ -156,13 +156,6 @@ def test_weno5_converges_much_faster_than_first_order():
     # Halving the cells: WENO5 error falls ~20× (measured 24), first order ~3× (measured 3.1).
     assert ratios["weno5"] > 8.0
     assert 1.5 < ratios["first"] < 5.0
-
-
-def rectangle_sdf(x, y, x0, x1, y0, y1):
-    qx = np.maximum(x0 - x, x - x1)
-    qy = np.maximum(y0 - y, y - y1)
-    outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
-    return outside + np.minimum(np.maximum(qx, qy), 0.0)
 
 
 @pytest.mark.parametrize(("scheme", "slack_cells"), [("weno5", 2.0), ("first", 6.0)])

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["DiskCase", "disk_case", "disk_time_uniform_current"]
+__all__ = ["DiskCase", "disk_case", "disk_time_uniform_current", "rectangle_sdf"]
 
 
 def disk_time_uniform_current(
@@ -92,3 +92,14 @@ def disk_case(name: str, n: int) -> DiskCase:
     if name not in currents:
         raise KeyError(f"unknown case {name!r}; choose from {sorted(currents)}")
     return DiskCase(n, currents[name])
+
+
+def rectangle_sdf(
+    x: np.ndarray, y: np.ndarray, x0: float, x1: float, y0: float, y1: float
+) -> np.ndarray:
+    """Exact signed distance (m, negative inside) to the rectangle ``[x0, x1] × [y0, y1]``: the
+    walls of the obstacle reference cases."""
+    qx = np.maximum(x0 - x, x - x1)
+    qy = np.maximum(y0 - y, y - y1)
+    outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
+    return outside + np.minimum(np.maximum(qx, qy), 0.0)
