@@ -39,6 +39,7 @@ from app.core.reach import DEFAULT_METHOD, Progress, min_time_to_reach, optimal_
 
 __all__ = [
     "HORIZON_FACTOR",
+    "MAX_PLACES",
     "SHORE_MARGIN",
     "Feasibility",
     "Policy",

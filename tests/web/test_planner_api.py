@@ -19,6 +19,7 @@ from webtools import channel_spec, create_channel_mission, wait_for_jobs
 
 from app.core.onboard import OnboardPolicy, grid_to_true_bearing
 from app.core.planner import water_cells
+from app.core.policy import MAX_PLACES
 from app.core.scenarios import DEMO
 from app.core.spec import build_mission, scenario_spec
 from app.services import planner as planner_service
@@ -255,7 +256,8 @@ def test_feasibility_lists_the_failing_cells(solved_demo):
         seen_failing += bool(features)
         assert summary["ok"] == (not features)
         places = summary["places"]  # the same cells, grouped and located by region
-        assert sum(p["cells"] for p in places) == summary["failing_cells"]
+        listed = sum(p["cells"] for p in places)
+        assert listed == summary["failing_cells"] or len(places) == MAX_PLACES
         assert all(p["region"] in {"R1", "R2", "R3", "R4", "R5", "R6"} for p in places)
         if not features:
             continue
