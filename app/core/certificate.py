@@ -16,8 +16,9 @@ Strategies (time-invariant state feedback, each ``|push| = ā_push``):
 - toward the nearest bank point, ``−∇d`` of the shore signed distance ``d``;
 - along ``−∇V_shore``, the optimal push if ``V_shore`` were right (a wrong ``V_shore`` still
   gives an admissible push);
-- a fan of ``BEARINGS`` fixed compass bearings (a steady wind from one side), those within 120°
-  of the direction to the nearest bank.
+- a fan of ``BEARINGS`` fixed compass bearings (a steady wind from one side), all of them: on a
+  random river a bearing more than 120° from the nearest bank beat the stored value by 3 s
+  where the others did not.
 
 Integration: classical RK4 of ``ẋ = w(x) + ā_push·σ(x)`` with ``w`` and ``σ`` interpolated
 bilinearly between cell centres (the continuous current the solvers discretize), steps of
@@ -40,7 +41,6 @@ from numba import njit, prange
 
 __all__ = [
     "BEARINGS",
-    "FAN_COSINE",
     "SLACK",
     "STEP_CELLS",
     "STRATEGIES",
@@ -54,12 +54,6 @@ BEARINGS = 8
 
 STRATEGIES = 2 + BEARINGS
 """Strategies integrated from every cell: toward the bank, down ``V_shore``, the bearings."""
-
-FAN_COSINE = -0.5
-"""A bearing is tried from a cell when its cosine with the direction to the nearest bank point
-is at least this (within 120° of it). On the demo and the oxbow (ebb, both path choices, both
-solvers' ``V_shore``) the bearings further round found no violation the others missed: the
-counts and worst excesses were the same with the whole fan and with only the half-plane."""
 
 STEP_CELLS = 0.5
 """RK4 step, in cells covered at the trajectory's own speed. Against steps of 0.25 cells the
@@ -236,8 +230,6 @@ def _integrate(V, sdf, ui, vi, fields, bearings, exited, dx, dy, a_push, horizon
                 bx = by = 0.0
                 if s >= 2:
                     bx, by = bearings[s - 2, 0], bearings[s - 2, 1]
-                    if bx * fields[0, 0, j, i] + by * fields[0, 1, j, i] < FAN_COSINE:
-                        continue  # points away from the nearest bank
                 fx, fy, t, d = float(i), float(j), 0.0, sdf[j, i]
                 while t + d * inv_fast < best:
                     k1x, k1y = _rate(fx, fy, ui, vi, fields, s, bx, by, apx, apy, ny, nx)
