@@ -364,7 +364,7 @@ def _places(failing: np.ndarray, deficit: np.ndarray, mission: Mission) -> list[
         return []
     sizes = np.bincount(labels.ravel())[1:]
     grid = mission.grid
-    regions = {label: geom for label, geom in mission.geometry.regions.items()}
+    regions = mission.geometry.regions
     places = []
     for k in np.argsort(-sizes, kind="stable")[:MAX_PLACES]:
         cells = labels == k + 1
