@@ -17,9 +17,15 @@ from app.store import CorruptBlob, StorageFull
 from app.telemetry import MalformedTelemetry
 
 __all__ = [
-    "DATABASE_FULL", "DATABASE_UNAVAILABLE", "RETRY_AFTER_S", "Conflict", "NotFound", "disk_full",
-    "install",
+    "DATABASE_FULL", "DATABASE_UNAVAILABLE", "MAX_REPORTED_ERRORS", "RETRY_AFTER_S", "Conflict",
+    "NotFound", "disk_full", "install", "reported_errors",
 ]  # fmt: skip
+
+MAX_REPORTED_ERRORS = 10
+"""Most validation problems one 422 lists; the rest are counted. The schemas bound how many
+there can be (unknown fields are refused in one error past this many, lists have a
+``max_length``), and the answer's size stays bounded whatever the body held."""
+_MAX_ECHO = 200  # characters of a refused value, or of one part of a location, echoed back
 
 RETRY_AFTER_S = "5"
 DATABASE_UNAVAILABLE = "the database is unavailable (down, restarting or unreachable); retry later"
@@ -47,6 +53,39 @@ def _finite(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return [_finite(v) for v in value]
     return value
+
+
+def _short(value: Any) -> Any:
+    """A location part or refused value small enough to echo: long text is cut, a large
+    structure is described instead of repeated."""
+    if isinstance(value, str):
+        return value if len(value) <= _MAX_ECHO else value[:_MAX_ECHO] + "…"
+    if isinstance(value, bool | int | float) or value is None:
+        return value
+    text = repr(value)
+    if len(text) <= _MAX_ECHO:
+        return value
+    size = f" of {len(value):,} items" if hasattr(value, "__len__") else ""
+    return f"<{type(value).__name__}{size}>"
+
+
+def reported_errors(errors: list[dict[str, Any]]) -> tuple[str, list[dict[str, Any]]]:
+    """The ``detail`` sentence and the ``errors`` list of a validation 422: at most
+    :data:`MAX_REPORTED_ERRORS` problems, refused values and location parts cut short."""
+    shown = []
+    for error in errors[:MAX_REPORTED_ERRORS]:
+        error = {**error, "loc": tuple(_short(part) for part in error["loc"])}
+        if "input" in error:
+            error["input"] = _short(error["input"])
+        error.pop("url", None)
+        shown.append(error)
+    problems = []
+    for error in shown:
+        where = ".".join(str(part) for part in error["loc"] if part != "body") or "body"
+        problems.append(f"{where}: {error['msg']}")
+    if len(errors) > len(shown):
+        problems.append(f"and {len(errors) - len(shown):,} more problems")
+    return "; ".join(problems), _finite(jsonable_encoder(shown))
 
 
 def install(app: FastAPI) -> None:
@@ -94,14 +133,11 @@ def install(app: FastAPI) -> None:
     app.add_exception_handler(InterfaceError, database_down)
 
     async def invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
-        """One sentence per problem, naming the field; the structured list stays in ``errors``."""
-        problems = []
-        for error in exc.errors():
-            where = ".".join(str(part) for part in error["loc"] if part != "body") or "body"
-            problems.append(f"{where}: {error['msg']}")
+        """One sentence per problem, naming the field; the structured list stays in ``errors``
+        (both cut at :data:`MAX_REPORTED_ERRORS`)."""
+        detail, shown = reported_errors(list(exc.errors()))
         return JSONResponse(
-            {"detail": "; ".join(problems), "errors": _finite(jsonable_encoder(exc.errors()))},
-            status_code=status.HTTP_422_UNPROCESSABLE_CONTENT,
+            {"detail": detail, "errors": shown}, status_code=status.HTTP_422_UNPROCESSABLE_CONTENT
         )
 
     app.add_exception_handler(RequestValidationError, invalid_request)

@@ -6,7 +6,8 @@ from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from fastapi import Path, Query
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
+from pydantic_core import PydanticCustomError
 
 from app.core.reach import DEFAULT_METHOD
 
@@ -72,8 +73,30 @@ PathId = Annotated[int, Path(**_ID)]
 QueryId = Annotated[int | None, Query(**_ID)]
 
 
+MAX_UNKNOWN_FIELDS = 10
+"""Unknown fields named one by one; past this many a body is refused in one error before any
+field is validated, so the work and the answer do not grow with the number of keys sent."""
+MAX_NAMES = 100
+"""Most names one request lists (windows, path choices, regions of a path choice)."""
+
+
 class _In(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _few_unknown_fields(cls, data: Any) -> Any:
+        if isinstance(data, dict) and len(data) > len(cls.model_fields) + MAX_UNKNOWN_FIELDS:
+            unknown = [key for key in data if key not in cls.model_fields]
+            if len(unknown) > MAX_UNKNOWN_FIELDS:
+                first = ", ".join(repr(str(key)[:40]) for key in unknown[:3])
+                raise PydanticCustomError(
+                    "extra_forbidden",
+                    "{count} unknown fields (the first: {first}); the fields are {fields}",
+                    {"count": f"{len(unknown):,}", "first": first,
+                     "fields": ", ".join(cls.model_fields)},
+                )  # fmt: skip
+        return data
 
 
 class _Out(BaseModel):
@@ -140,9 +163,9 @@ class MissionOut(_Out):
 
 class PathChoiceIn(_In):
     name: Name
-    shore: list[Annotated[str, Field(min_length=1, max_length=64)]] = Field(max_length=100)
+    shore: list[Annotated[str, Field(min_length=1, max_length=64)]] = Field(max_length=MAX_NAMES)
     center: list[Annotated[str, Field(min_length=1, max_length=64)]] = Field(
-        min_length=1, max_length=100
+        min_length=1, max_length=MAX_NAMES
     )
 
 
@@ -202,8 +225,12 @@ class FlowFileOut(_Out):
 
 
 class SolveRequest(_In):
-    windows: list[Name] | None = Field(None, description="Tidal windows; default all.")
-    path_choices: list[Name] | None = Field(None, description="Path choices; default all.")
+    windows: list[Name] | None = Field(
+        None, max_length=MAX_NAMES, description="Tidal windows; default all."
+    )
+    path_choices: list[Name] | None = Field(
+        None, max_length=MAX_NAMES, description="Path choices; default all."
+    )
     method: Literal["levelset", "fast"] = Field(
         DEFAULT_METHOD,
         description="MTTR solver: levelset (default, certified before repair) or fast (previews).",
