@@ -82,7 +82,8 @@ def reported_errors(errors: list[dict[str, Any]]) -> tuple[str, list[dict[str, A
     problems = []
     for error in shown:
         where = ".".join(str(part) for part in error["loc"] if part != "body") or "body"
-        problems.append(f"{where}: {error['msg']}")
+        joint = " " if error.get("type") == "number_range" else ": "  # "x must be …"
+        problems.append(f"{where}{joint}{error['msg']}")
     if len(errors) > len(shown):
         problems.append(f"and {len(errors) - len(shown):,} more problems")
     return "; ".join(problems), _finite(jsonable_encoder(shown))

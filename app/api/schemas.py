@@ -6,7 +6,15 @@ from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from fastapi import Path, Query
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StringConstraints,
+    ValidationError,
+    WrapValidator,
+    model_validator,
+)
 from pydantic_core import PydanticCustomError
 
 from app.core.reach import DEFAULT_METHOD
@@ -80,6 +88,68 @@ MAX_NAMES = 100
 """Most names one request lists (windows, path choices, regions of a path choice)."""
 
 
+def _shown(bound: float) -> str:
+    return f"{int(bound):,}" if float(bound).is_integer() and abs(bound) < 1e15 else f"{bound:g}"
+
+
+def number(
+    unit: str,
+    *,
+    ge: float | None = None,
+    gt: float | None = None,
+    le: float | None = None,
+    lt: float | None = None,
+    strict: bool = False,
+    **field: Any,
+) -> Any:
+    """A float field that must be finite and inside a physical range: the one number check
+    of every request schema. A refusal is one sentence in the product's words (the 422 reads
+    "resolution_m must be a finite number of metres from 0.01 to 10,000, got 1e-320"); the
+    range is in the OpenAPI schema as ``minimum``/``maximum`` (or their exclusive forms)."""
+    if (ge is None) == (gt is None) or (le is None) == (lt is None):
+        raise TypeError("number() takes one lower bound (ge or gt) and one upper (le or lt)")
+    if ge is not None:
+        span = f"from {_shown(ge)} to {_shown(le)}" if le is not None else (
+            f"from {_shown(ge)} to below {_shown(lt)}"
+        )  # fmt: skip
+    else:
+        span = f"greater than {_shown(gt)} and at most {_shown(le)}" if le is not None else (
+            f"greater than {_shown(gt)} and below {_shown(lt)}"
+        )  # fmt: skip
+    wanted = f"a finite number of {unit} {span}"
+
+    def check(value: Any, handler: Any) -> float:
+        try:
+            if isinstance(value, bool):
+                raise ValueError(value)
+            return handler(value)
+        except (ValidationError, ValueError):
+            got = repr(value) if isinstance(value, int | float | str) else type(value).__name__
+            raise PydanticCustomError(
+                "number_range", "must be {wanted}, got {got}",
+                {"wanted": wanted, "got": got[:40]},
+            ) from None  # fmt: skip
+
+    constraints = Field(ge=ge, gt=gt, le=le, lt=lt, allow_inf_nan=False, strict=strict, **field)
+    return Annotated[float, constraints, WrapValidator(check)]
+
+
+METRES, SECONDS, SPEED = "metres", "seconds", "metres per second"
+MAX_SPEED = 50.0
+"""Fastest propulsion, disturbance or push, m/s (ten times any river current)."""
+MAX_THRESHOLD_S = 86_400.0
+"""Longest target or danger threshold, s (a day; the solve horizon is twice ``shore_s``)."""
+Lon = number("degrees of longitude", ge=-180, le=180, strict=True, description="Degrees.")
+Lat = number("degrees of latitude", ge=-90, le=90, strict=True, description="Degrees.")
+Resolution = number(METRES, ge=0.01, le=10_000, description="Grid cell size, m.")
+Padding = number(METRES, ge=0, le=100_000, description="Margin around the reach, m.")
+AMax = number(SPEED, gt=0, le=MAX_SPEED, description="Propulsion speed ā, m/s.")
+BMax = number(SPEED, ge=0, le=MAX_SPEED, description="Disturbance speed b̄, m/s (below ā).")
+APush = number(SPEED, gt=0, le=MAX_SPEED, description="Worst-case push towards the bank, m/s.")
+CenterS = number(SECONDS, gt=0, le=MAX_THRESHOLD_S, description="Target region threshold, s.")
+ShoreS = number(SECONDS, gt=0, le=MAX_THRESHOLD_S, description="Danger region threshold, s.")
+
+
 class _In(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -106,13 +176,13 @@ class _Out(BaseModel):
 class MissionIn(_In):
     name: MissionName
     title: Title = ""
-    resolution_m: float = Field(gt=0, description="Grid cell size, m.")
-    padding_m: float = Field(0.0, ge=0, description="Margin around the reach, m.")
-    a_max: float = Field(gt=0, description="Propulsion speed ā, m/s.")
-    b_max: float = Field(ge=0, description="Disturbance speed b̄, m/s (below ā).")
-    a_push: float = Field(gt=0, description="Worst-case push towards the bank, m/s.")
-    center_s: float = Field(8.0, gt=0, description="Target region threshold, s.")
-    shore_s: float = Field(300.0, gt=0, description="Danger region threshold, s.")
+    resolution_m: Resolution
+    padding_m: Padding = 0.0
+    a_max: AMax
+    b_max: BMax
+    a_push: APush
+    center_s: CenterS = 8.0
+    shore_s: ShoreS = 300.0
     water: GeoJSON = Field(description="River outline: GeoJSON Polygon/Feature(Collection).")
     reach: GeoJSON | None = Field(
         None, description="Modelled rectangle (open ends); default the water's bounding box."
@@ -121,13 +191,13 @@ class MissionIn(_In):
 
 class MissionPatch(_In):
     title: Title | None = None
-    resolution_m: float | None = Field(None, gt=0)
-    padding_m: float | None = Field(None, ge=0)
-    a_max: float | None = Field(None, gt=0)
-    b_max: float | None = Field(None, ge=0)
-    a_push: float | None = Field(None, gt=0)
-    center_s: float | None = Field(None, gt=0)
-    shore_s: float | None = Field(None, gt=0)
+    resolution_m: Resolution | None = None
+    padding_m: Padding | None = None
+    a_max: AMax | None = None
+    b_max: BMax | None = None
+    a_push: APush | None = None
+    center_s: CenterS | None = None
+    shore_s: ShoreS | None = None
     water: GeoJSON | None = None
     reach: GeoJSON | None = None
 
@@ -176,23 +246,34 @@ class PathChoiceOut(_Out):
     center: list[str]
 
 
+CycleValue = number("seconds of day (or degrees of tidal phase)", ge=0, lt=86_400)
+
+
 class Validity(_In):
     kind: Literal["time_of_day", "tidal_phase"]
-    start: float = Field(ge=0, description="UTC seconds of day, or degrees of tidal phase.")
-    end: float = Field(ge=0)
+    start: CycleValue = Field(description="UTC seconds of day, or degrees of tidal phase.")
+    end: CycleValue
 
 
 class BankPoint(_In):
-    position: tuple[float, float] = Field(description="[lon, lat] on the land piece.")
-    fraction: float = Field(ge=0, le=1, description="Stream-function fraction of that bank.")
+    position: tuple[Lon, Lat] = Field(description="[lon, lat] on the land piece.")
+    fraction: number(
+        "(a fraction)", ge=0, le=1, description="Stream-function fraction of that bank."
+    )
+
+
+DISCHARGE, MAX_DISCHARGE = "cubic metres per second", 1e6  # the Amazon carries 2·10⁵ m³/s
+Discharge = number(DISCHARGE, ge=-MAX_DISCHARGE, le=MAX_DISCHARGE)
 
 
 class SyntheticFlow(_In):
     kind: Literal["synthetic"]
-    discharge: float = Field(description="Mean river discharge, m³/s.")
-    tidal_amplitude: float = Field(0.0, ge=0, description="M2 discharge amplitude, m³/s.")
-    phase: float = Field(0.0, ge=0, lt=1, description="M2 phase in cycles.")
-    depth: float = Field(gt=0, description="Uniform depth, m.")
+    discharge: Discharge = Field(description="Mean river discharge, m³/s.")
+    tidal_amplitude: number(
+        DISCHARGE, ge=0, le=MAX_DISCHARGE, description="M2 discharge amplitude, m³/s."
+    ) = 0.0
+    phase: number("cycles", ge=0, lt=1, description="M2 phase in cycles.") = 0.0
+    depth: number(METRES, gt=0, le=11_000, description="Uniform depth, m.")
     banks: list[BankPoint] = Field(min_length=1, max_length=64)
 
 
@@ -371,12 +452,6 @@ class ConfigOut(BaseModel):
 
 # -- the planner's map queries (app/services/planner.py) ----------------------------------
 
-Lon = Annotated[
-    float, Field(strict=True, ge=-180, le=180, allow_inf_nan=False, description="Degrees.")
-]
-Lat = Annotated[
-    float, Field(strict=True, ge=-90, le=90, allow_inf_nan=False, description="Degrees.")
-]
 Seconds = Annotated[float | None, Field(description="Seconds; null: infinite.")]
 
 

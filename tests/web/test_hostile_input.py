@@ -79,3 +79,107 @@ def test_many_errors_are_cut_and_counted(service):
 
 def _window(spec, name="w2"):
     return {**window_body(spec["windows"][0]), "name": name}
+
+
+# -- numbers: finite and physically ranged (issue 13, 3 and 4) -----------------------------
+
+EXTREME = [
+    ("resolution_m", "1e-320"),
+    ("resolution_m", "5e-324"),
+    ("resolution_m", "1e999"),
+    ("padding_m", "1e300"),
+    ("center_s", "1e999"),
+    ("shore_s", "1e999"),
+    ("shore_s", "-1e999"),
+    ("a_max", "1e300"),
+    ("b_max", "NaN"),
+]
+
+
+@pytest.mark.parametrize(("field", "literal"), EXTREME)
+def test_extreme_numbers_are_refused_in_words_on_post_and_patch(service, field, literal):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    base = f"{API}/missions/{mission['id']}"
+    body = json.dumps({**mission_body(channel_spec(), name="other"), field: 1.0})
+    body = body.replace(f'"{field}": 1.0', f'"{field}": {literal}')
+    headers = {"Content-Type": "application/json"}
+    for method, url, content in (
+        ("POST", f"{API}/missions", body),
+        ("PATCH", base, f'{{"{field}": {literal}}}'),
+    ):
+        r = client.request(method, url, content=content, headers=headers)
+        assert r.status_code == 422, (method, r.text)
+        detail = r.json()["detail"]
+        assert detail.startswith(f"{field} must be a finite number of "), detail
+        assert "got" in detail
+    assert client.get(base).json()[field] == mission[field]
+    assert [m["name"] for m in client.get(f"{API}/missions").json()] == ["channel"]
+    r = client.post(f"{base}/solves", json={"method": "fast"})
+    assert r.status_code < 500, r.text
+
+
+def test_window_numbers_are_finite_and_ranged(service):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    base = f"{API}/missions/{mission['id']}"
+    window = _window(channel_spec())
+    before = client.get(f"{base}/windows").json()
+    cases = [
+        (("validity", "start"), "1e999", "validity.start must be a finite number of seconds"),
+        (("validity", "end"), "86400", "validity.end must be a finite number of seconds"),
+        (("flow", "depth"), "1e-400", "flow.synthetic.depth must be a finite number of metres"),
+        (("flow", "discharge"), "1e999", "flow.synthetic.discharge must be a finite number"),
+        (("flow", "tidal_amplitude"), "-1", "flow.synthetic.tidal_amplitude must be"),
+    ]
+    for (outer, inner), literal, words in cases:
+        body = json.loads(json.dumps(window))
+        body[outer][inner] = "@@"
+        content = json.dumps(body).replace('"@@"', literal)
+        r = client.post(f"{base}/windows", content=content,
+                        headers={"Content-Type": "application/json"})  # fmt: skip
+        assert r.status_code == 422 and words in r.json()["detail"], r.text
+    assert client.get(f"{base}/windows").json() == before
+
+
+PENDING = {"SimulationIn.duration_s[0]"}  # bounded by the service's setting, see SimulationIn
+
+
+def test_every_number_in_every_request_schema_is_finite_and_bounded(service):
+    """Each number property of each request body (nested ones included) and each number
+    query parameter has a lower and an upper bound in the OpenAPI schema."""
+    schema = service.client.get(f"{API}/openapi.json").json()
+    components = schema["components"]["schemas"]
+    unbounded = []
+
+    def walk(node, where, seen):
+        if "$ref" in node:
+            name = node["$ref"].rsplit("/", 1)[-1]
+            if name not in seen:
+                walk(components[name], name, seen | {name})
+            return
+        for key in ("anyOf", "oneOf", "allOf", "prefixItems"):
+            for i, option in enumerate(node.get(key, [])):
+                walk(option, f"{where}[{i}]", seen)
+        if "items" in node and isinstance(node["items"], dict):
+            walk(node["items"], f"{where}[]", seen)
+        for name, sub in node.get("properties", {}).items():
+            walk(sub, f"{where}.{name}", seen)
+        if isinstance(node.get("additionalProperties"), dict):
+            walk(node["additionalProperties"], f"{where}{{}}", seen)
+        if node.get("type") == "number":
+            low = "minimum" in node or "exclusiveMinimum" in node
+            high = "maximum" in node or "exclusiveMaximum" in node
+            if not (low and high) and where not in PENDING:
+                unbounded.append(where)
+
+    for path, item in schema["paths"].items():
+        for method, operation in item.items():
+            if method not in ("post", "put", "patch", "get", "delete"):
+                continue
+            for parameter in operation.get("parameters", []):
+                walk(parameter.get("schema", {}), f"{method} {path} ?{parameter['name']}", set())
+            content = operation.get("requestBody", {}).get("content", {})
+            if "application/json" in content and "$ref" in str(content["application/json"]):
+                walk(content["application/json"]["schema"], f"{method} {path}", set())
+    assert unbounded == []

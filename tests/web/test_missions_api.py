@@ -128,7 +128,7 @@ def test_window_with_bank_outside_reach(service):
     assert r.status_code == 422 and "outside the modelled reach" in r.json()["detail"]
     window["validity"]["start"] = 90000
     r = client.post(f"{base}/windows", json=window)
-    assert r.status_code == 422 and "validity start" in r.json()["detail"]
+    assert r.status_code == 422 and "validity.start must be a finite number" in r.json()["detail"]
     assert [w["name"] for w in client.get(f"{base}/windows").json()] == ["all-day"]
 
 
