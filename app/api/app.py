@@ -118,6 +118,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         openapi_url=f"{API_PREFIX}/openapi.json",
         docs_url=f"{API_PREFIX}/docs",
         redoc_url=None,
+        # No 307 to the path with(out) a trailing slash: clients follow it with the same
+        # method, so a DELETE meant for one name could land on another resource.
+        redirect_slashes=False,
     )
     errors.install(app)
     routers = (health, config, missions, solves, policies, planner, drifters, telemetry, tokens)

@@ -7,6 +7,7 @@ from typing import Annotated, Any, Literal
 
 from fastapi import Path, Query
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -17,7 +18,9 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from app.core.errors import InvalidInput
 from app.core.reach import DEFAULT_METHOD
+from app.core.spec import check_path_name
 
 __all__ = [
     "BankPoint",
@@ -67,7 +70,21 @@ __all__ = [
 ]
 
 NO_CONTROL = r"^[^\x00-\x1f\x7f]*$"
-Name = Annotated[str, Field(min_length=1, max_length=32, pattern=NO_CONTROL)]
+
+
+def _addressable(value: str) -> str:
+    try:
+        return check_path_name(value)
+    except InvalidInput as error:
+        raise PydanticCustomError("unaddressable_name", str(error)) from None
+
+
+Name = Annotated[
+    str,
+    Field(min_length=1, max_length=32, pattern=NO_CONTROL),
+    AfterValidator(_addressable),
+]
+"""A path-choice or window name: what a URL path addresses (``check_path_name``, NFC)."""
 MissionName = Annotated[str, Field(min_length=1, max_length=64, pattern=NO_CONTROL)]
 Title = Annotated[str, Field(max_length=200, pattern=NO_CONTROL)]
 GeoJSON = dict[str, Any]

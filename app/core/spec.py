@@ -29,6 +29,7 @@ import hashlib
 import json
 import re
 import tempfile
+import unicodedata
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -47,6 +48,7 @@ __all__ = [
     "SPEC_VERSION",
     "build_mission",
     "check_name",
+    "check_path_name",
     "inputs_hash",
     "mission_grid",
     "read_flow_file",
@@ -59,6 +61,40 @@ policies built by older code are not reused. 2: certified ``V_shore`` (margin fr
 error, repair), horizon ``2·shore_s``, the feasibility report's entry cells and places."""
 
 FLOW_FORMATS = ("csv", "netcdf")
+
+
+_UNADDRESSABLE_CATEGORIES = {
+    "Cc": "a control character",
+    "Cf": "an invisible formatting character",
+    "Cs": "a surrogate",
+    "Co": "a private-use character",
+    "Cn": "an unassigned character",
+    "Zl": "a line separator",
+    "Zp": "a paragraph separator",
+}
+
+
+def check_path_name(value: str, what: str = "a name") -> str:
+    """The name rule for everything a URL path addresses by name (path choices, tidal
+    windows): ``value`` in Unicode NFC, or InvalidInput saying why it cannot be addressed.
+
+    A name must not be ``.`` or ``..`` or hold ``/`` or ``\\`` (clients normalise such paths:
+    ``DELETE …/path-choices/..`` went out as ``DELETE …/missions/2``), nor start or end with
+    a space, nor hold control, invisible-formatting (zero-width), separator, private-use or
+    unassigned characters (U+0085, U+200B look like nothing, or like another name).
+    """
+    name = unicodedata.normalize("NFC", value)
+    if name in (".", ".."):
+        raise InvalidInput(f"{what} cannot be {name!r}: a URL path cannot address it")
+    if "/" in name or "\\" in name:
+        raise InvalidInput(f"{what} cannot hold '/' or '\\' (it names one URL segment)")
+    for char in name:
+        kind = _UNADDRESSABLE_CATEGORIES.get(unicodedata.category(char))
+        if kind is not None:
+            raise InvalidInput(f"{what} cannot hold {kind} (U+{ord(char):04X})")
+    if name != name.strip():
+        raise InvalidInput(f"{what} cannot start or end with a space")
+    return name
 
 
 def check_name(value: Any, what: str) -> str:

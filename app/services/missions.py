@@ -7,6 +7,7 @@ the core's message, and never half-way through a queued solve.
 
 from __future__ import annotations
 
+import unicodedata
 from collections.abc import Sequence
 from typing import Any
 
@@ -37,6 +38,7 @@ __all__ = [
     "region_collection",
     "regions_rows",
     "storable",
+    "url_name",
     "utm_zone",
     "window_spec",
 ]
@@ -58,6 +60,11 @@ def storable(name: str) -> bool:
     return "\x00" not in name
 
 
+def url_name(name: str) -> str:
+    """A name from a URL path as names are stored: in Unicode NFC (``check_path_name``)."""
+    return unicodedata.normalize("NFC", name)
+
+
 def get_mission(session: Session, mission_id: int) -> Mission:
     mission = session.get(Mission, mission_id)
     if mission is None:
@@ -66,6 +73,7 @@ def get_mission(session: Session, mission_id: int) -> Mission:
 
 
 def get_window(session: Session, mission_id: int, name: str) -> TidalWindow:
+    name = url_name(name)
     window = storable(name) and session.scalar(
         select(TidalWindow).where(TidalWindow.mission_id == mission_id, TidalWindow.name == name)
     )

@@ -183,3 +183,70 @@ def test_every_number_in_every_request_schema_is_finite_and_bounded(service):
             if "application/json" in content and "$ref" in str(content["application/json"]):
                 walk(content["application/json"]["schema"], f"{method} {path}", set())
     assert unbounded == []
+
+
+# -- names addressed in URL paths (issue 13, 5) --------------------------------------------
+
+UNADDRESSABLE = [
+    ".",
+    "..",
+    "a/b",
+    "a\\b",
+    "x\u0085y",
+    "a\u200bb",
+    "\ufeffmain",
+    "tab\u2028",
+    " main",
+]
+
+
+@pytest.mark.parametrize("name", UNADDRESSABLE)
+def test_unaddressable_names_are_refused(service, name):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    base = f"{API}/missions/{mission['id']}"
+    choice = {"name": name, "shore": ["R1"], "center": ["C"]}
+    for url, body in (
+        (f"{base}/path-choices", choice),
+        (f"{base}/windows", _window(channel_spec(), name)),
+    ):
+        r = client.post(url, json=body)
+        assert r.status_code == 422, (url, r.text)
+        assert r.json()["detail"].startswith("name: a name cannot"), r.text
+    r = client.put(f"{base}/path-choices/only", json=choice)
+    assert r.status_code == 422
+    assert [c["name"] for c in client.get(f"{base}/path-choices").json()] == ["only"]
+    assert len(client.get(f"{base}/windows").json()) == 1
+
+
+def test_names_are_stored_and_found_in_nfc(service):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    base = f"{API}/missions/{mission['id']}"
+    decomposed, composed = "rive\u0301", "riv\u00e9"
+    r = client.post(
+        f"{base}/path-choices", json={"name": decomposed, "shore": ["R1"], "center": ["C"]}
+    )
+    assert r.status_code == 201 and r.json()["name"] == composed
+    r = client.post(
+        f"{base}/path-choices", json={"name": composed, "shore": ["R1"], "center": ["C"]}
+    )
+    assert r.status_code == 409
+    assert client.get(f"{base}/path-choices").json()[-1]["name"] == composed
+    r = client.delete(f"{base}/path-choices/{decomposed}")
+    assert r.status_code == 204
+    assert [c["name"] for c in client.get(f"{base}/path-choices").json()] == ["only"]
+
+
+def test_unsafe_methods_on_unknown_paths_are_not_redirected(service):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    base = f"{API}/missions/{mission['id']}"
+    client.post(f"{base}/path-choices", json={"name": "side", "shore": ["R1"], "center": ["C"]})
+    for method in ("DELETE", "PUT", "PATCH", "POST"):
+        for url in (f"{base}/path-choices/side/", f"{base}/", f"{API}/missions/"):
+            r = client.request(method, url, follow_redirects=False)
+            assert r.status_code in (404, 405), (method, url, r.status_code)
+            assert "location" not in r.headers
+    assert client.get(base).status_code == 200
+    assert [c["name"] for c in client.get(f"{base}/path-choices").json()] == ["only", "side"]

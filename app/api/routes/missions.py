@@ -38,6 +38,7 @@ from app.services.missions import (
     region_collection,
     regions_rows,
     storable,
+    url_name,
     utm_zone,
     window_spec,
 )
@@ -167,6 +168,7 @@ def import_regions_kml(
 
 
 def _choice(session, mission_id: int, name: str) -> PathChoice:
+    name = url_name(name)
     choice = storable(name) and session.scalar(
         select(PathChoice).where(PathChoice.mission_id == mission_id, PathChoice.name == name)
     )
