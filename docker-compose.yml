@@ -16,8 +16,9 @@ services:
     environment:
       DRIFTNAV_DATABASE_URL: postgresql+psycopg://driftnav:${DRIFTNAV_DB_PASSWORD:-driftnav}@db:5432/driftnav
       DRIFTNAV_DASK_SCHEDULER: tcp://scheduler:8786
-      # uvicorn trusts X-Forwarded-For/-Proto from these addresses: nginx, on this network.
-      FORWARDED_ALLOW_IPS: "*"
+      # X-Forwarded-For/-Proto is believed from these addresses: nginx, on this network (no
+      # other client reaches the API). Empty (the default), no forwarded header is believed.
+      DRIFTNAV_TRUSTED_PROXIES: "*"
     deploy:
       replicas: 2
     volumes:

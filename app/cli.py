@@ -362,7 +362,7 @@ def _local_admin(settings) -> str:
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from app.api.app import create_app
+    from app.api.app import create_app, server_options
 
     settings = _service_settings(args)
     _db_upgrade_quiet(settings)
@@ -374,7 +374,7 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"driftnav: local admin token (kept in {settings.data_dir}/local-admin.token):")
         print(f"  {secret}", flush=True)
         print(f"driftnav: try  curl -H 'Authorization: Bearer {secret}' {base}/api/v1/jobs")
-    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
+    uvicorn.run(create_app(settings), **server_options(settings))
     return 0
 
 

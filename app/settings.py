@@ -76,6 +76,18 @@ class Settings(BaseSettings):
         description="Comma-separated origins (https://host:port) allowed to call the API from "
         "a browser; empty: same origin only, no CORS headers.",
     )
+    public_url: str = Field(
+        "",
+        description="The service's public base URL (https://host[:port][/prefix]) for the links "
+        "it hands out (policy file URLs); empty: links are paths relative to the server. Never "
+        "taken from the request's Host header.",
+    )
+    trusted_proxies: str = Field(
+        "",
+        description="Comma-separated addresses or networks of reverse proxies whose "
+        "X-Forwarded-For/-Proto is believed (e.g. 127.0.0.1, or * on a network only the proxy "
+        "reaches); empty: none, the client address is the connection's.",
+    )
     migrations_dir: Path = MIGRATIONS_DIR
     frontend_dir: Path = Field(
         FRONTEND_DIR, description="The built browser app served at / (`make run` builds it)."
@@ -85,6 +97,11 @@ class Settings(BaseSettings):
     def cors_origin_list(self) -> list[str]:
         """``cors_origins`` as a list, without blanks or trailing slashes."""
         return [o.strip().rstrip("/") for o in self.cors_origins.split(",") if o.strip()]
+
+    @cached_property
+    def trusted_proxy_list(self) -> list[str]:
+        """``trusted_proxies`` as a list, without blanks."""
+        return [p.strip() for p in self.trusted_proxies.split(",") if p.strip()]
 
     @cached_property
     def url(self) -> str:

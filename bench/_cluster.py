@@ -118,6 +118,8 @@ class Cluster:
             "DRIFTNAV_HOST": "127.0.0.1",
             "DRIFTNAV_DATABASE_URL": self.database_url,
             "DRIFTNAV_DASK_SCHEDULER": self.dask_scheduler,
+            # nginx on this host is the one proxy whose X-Forwarded-For is believed.
+            **({"DRIFTNAV_TRUSTED_PROXIES": "127.0.0.1"} if self.proxy else {}),
             **self.extra_env,
         }
         if port is not None:

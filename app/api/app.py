@@ -36,7 +36,7 @@ from app.services.telemetry import TRACK_CACHE_SIZE
 from app.settings import Settings
 from app.store import BlobStore
 
-__all__ = ["API_PREFIX", "create_app"]
+__all__ = ["API_PREFIX", "create_app", "server_options"]
 
 API_PREFIX = "/api/v1"
 UPLOAD_PATHS = ("/regions/kml", "/flow-files")
@@ -47,6 +47,21 @@ log = logging.getLogger("driftnav")
 def _operation_id(route: APIRoute) -> str:
     """Operation ids are the handler names: stable, and readable in generated clients."""
     return route.name
+
+
+def server_options(settings: Settings) -> dict:
+    """uvicorn's options for ``driftnav serve``. ``X-Forwarded-For`` is believed only from
+    ``trusted_proxies`` (empty by default): uvicorn's own default trusts 127.0.0.1, where any
+    local client (or one reaching the port with no proxy in front) could then name any address
+    and step around the failed-authentication limit."""
+    proxies = settings.trusted_proxy_list
+    return {
+        "host": settings.host,
+        "port": settings.port,
+        "log_level": "info",
+        "proxy_headers": bool(proxies),
+        "forwarded_allow_ips": proxies or None,
+    }
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

@@ -8,7 +8,13 @@ the bytes of the error answer, which must not grow with the input.
 import json
 
 import pytest
-from webtools import channel_spec, create_channel_mission, mission_body, window_body
+from webtools import (
+    channel_spec,
+    create_channel_mission,
+    mission_body,
+    wait_for_jobs,
+    window_body,
+)
 
 from app.api.errors import MAX_REPORTED_ERRORS
 from app.api.schemas import MissionIn, SolveRequest, TokenIn
@@ -250,3 +256,31 @@ def test_unsafe_methods_on_unknown_paths_are_not_redirected(service):
             assert "location" not in r.headers
     assert client.get(base).status_code == 200
     assert [c["name"] for c in client.get(f"{base}/path-choices").json()] == ["only", "side"]
+
+
+# -- links the service hands out (issue 13, 7) ---------------------------------------------
+
+
+@pytest.mark.parametrize("public_url", ["", "https://river.example/driftnav/"])
+def test_policy_urls_never_come_from_the_host_header(service_factory, public_url):
+    service = service_factory(public_url=public_url)
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    r = client.post(f"{API}/missions/{mission['id']}/solves", json={"method": "fast"})
+    assert r.status_code < 300, r.text
+    job = wait_for_jobs(client, [j["id"] for j in r.json()["jobs"]], timeout=240)[0]
+    assert job["status"] == "successful", job
+    pid = job["policy_id"]
+    r = client.get(f"{API}/policies/{pid}", headers={"Host": "evil.example"})
+    url = r.json()["url"]
+    assert "evil.example" not in url and "testserver" not in url
+    assert url == f"{public_url.rstrip('/')}{API}/policies/{pid}/file"
+    drifter = client.post(
+        f"{API}/drifters", json={"name": "d1", "mission_id": mission["id"], "path_choice": "only"}
+    ).json()
+    device = {"Authorization": f"Bearer {drifter['token']}", "Host": "evil.example"}
+    manifest = service.client.get(f"{API}/drifters/{drifter['id']}/manifest", headers=device)
+    assert manifest.status_code == 200, manifest.text
+    assert [e["url"] for e in manifest.json()["policies"]] == [url]
+    if not public_url:  # a relative link resolves against the server the client talks to
+        assert client.get(url).status_code == 200

@@ -28,7 +28,10 @@ CACHE = "private, max-age=0, must-revalidate"
 
 
 def policy_url(request: Request, policy: Policy) -> str:
-    return str(request.url_for("download_policy", policy_id=policy.id))
+    """The policy file's URL: under the configured ``public_url``, else a path relative to the
+    server. Never built from the request's Host header, which the client chooses."""
+    path = request.app.url_path_for("download_policy", policy_id=policy.id)
+    return request.app.state.settings.public_url.rstrip("/") + path
 
 
 def policy_out(request: Request, session, policy: Policy) -> PolicyOut:
