@@ -114,22 +114,28 @@ def _fleet(args: argparse.Namespace) -> dict[str, int]:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    """Build the policies of one window, roll the fleet out controlled and passive."""
-    from app.core.planner import simulate_mission
-    from app.core.simulate import FleetConfig
+    """Build the policies of one window, roll the fleet out controlled and passive, and
+    bisect the worst-case wind speed for its robustness margin (unless ``--no-margin``)."""
+    from app.core.planner import fleet_config, mission_margin, simulate_mission
 
     assignments = _fleet(args)
     mission = _mission(args)
     window = mission.window(args.window) if args.window else mission.windows[0]
+    options = {
+        "wind_speed_m_s": mission.b_max if args.wind_speed is None else args.wind_speed,
+        "design_b_max_m_s": mission.b_max,
+        "current_error": args.current_error,
+        "gps_sigma_m": args.gps_sigma,
+        "control_period_s": args.control_period,
+        "actuator_response_s": args.actuator_response,
+    }
+    config = fleet_config(
+        mission, mission.launch, assignments, seed=args.seed, duration_s=7200.0,
+        disturbance=args.disturbance, wind_speed=options["wind_speed_m_s"],
+        current_error=args.current_error, gps_sigma=args.gps_sigma,
+        control_period=args.control_period, actuator_response=args.actuator_response,
+    )  # fmt: skip
     policies = _build(mission, window, args.method)
-    config = FleetConfig(
-        assignments=assignments,
-        launch=mission.launch,
-        a_max=mission.a_max,
-        b_max=mission.b_max,
-        disturbance=args.disturbance,
-        seed=args.seed,
-    )
     files = {name: p.encode() for name, p in policies.items()}
     runs = {
         controlled: simulate_mission(
@@ -137,19 +143,28 @@ def _simulate(args: argparse.Namespace) -> int:
         ).metrics()
         for controlled in (True, False)
     }
+    margin = None if args.no_margin else mission_margin(mission, window, files, config)
     result = {k: runs[True][k] for k in METRIC_KEYS}
     result["passive"] = {k: runs[False][k] for k in METRIC_KEYS}
+    result["robustness_margin_m_s"] = None if margin is None else margin.margin_m_s
     result["window"], result["disturbance"], result["seed"] = (
         window.name,
         args.disturbance,
         args.seed,
     )
+    result["options"] = options
+    result["robustness"] = None if margin is None else margin.to_dict()
     result["details"] = {"controlled": runs[True], "passive": runs[False]}
     result["feasibility"] = {name: p.report() for name, p in policies.items()}
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
     print(f"{mission.name}: window {window.name}, disturbance {args.disturbance}, seed {args.seed}")
+    print(
+        "  wind {wind_speed_m_s:g} m/s (design {design_b_max_m_s:g}), current error "
+        "{current_error:g}, GPS sigma {gps_sigma_m:g} m, control period {control_period_s:g} s, "
+        "actuator response {actuator_response_s:g} s".format(**options)
+    )
     print(f"{'':<22}{'controlled':>12}{'passive':>12}")
     for key in METRIC_KEYS:
         a, b = result[key], result["passive"][key]
@@ -157,7 +172,24 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"{key:<22}" + fmt.format(a) + fmt.format(b))
     for label, run in (("controlled", runs[True]), ("passive", runs[False])):
         print(f"{label} branches: {run['branches']}")
+    if margin is not None:
+        print(_margin_text(margin))
     return 0
+
+
+def _margin_text(margin) -> str:
+    if margin.beached_without_wind:
+        return "robustness margin: 0 m/s (a drifter beaches even without wind)"
+    if margin.capped:
+        return (
+            f"robustness margin: at least {margin.upper_m_s:.3f} m/s (no drifter beached at the "
+            "highest worst-case wind tried)"
+        )
+    return (
+        f"robustness margin: {margin.margin_m_s:.3f} m/s worst-case wind (none beached; one "
+        f"did at {margin.beached_above_m_s:.3f} m/s; {len(margin.probes)} rollouts, "
+        f"tolerance {margin.tolerance_m_s:g} m/s)"
+    )
 
 
 def _policy_build(args: argparse.Namespace) -> int:
@@ -405,7 +437,37 @@ def main(argv: list[str] | None = None) -> int:
         help="drifters per path choice, repeatable (default: the scenario's own fleet)",
     )  # fmt: skip
     sim.add_argument("--disturbance", default="constant", choices=("constant", "gusty", "worst"))
-    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--seed", type=int, default=0, help="seeds every random draw (default 0)")
+    stress = sim.add_argument_group(
+        "stress options", "the simulated world need not be the one the policies were solved for"
+    )
+    stress.add_argument(
+        "--wind-speed", type=float, metavar="M",
+        help="magnitude of the simulated disturbance, m/s, for every --disturbance model "
+        "(default: the mission's design b̄)",
+    )  # fmt: skip
+    stress.add_argument(
+        "--current-error", type=float, default=0.0, metavar="F",
+        help="the simulated current is (1 ± F)·w plus a seeded divergence-free perturbation "
+        "of relative RMS F, no flow through banks (default 0)",
+    )  # fmt: skip
+    stress.add_argument(
+        "--gps-sigma", type=float, default=2.0, metavar="M",
+        help="GPS error per axis, m (default 2)",
+    )  # fmt: skip
+    stress.add_argument(
+        "--control-period", type=float, default=2.0, metavar="S",
+        help="seconds between fixes and controller runs (default 2)",
+    )  # fmt: skip
+    stress.add_argument(
+        "--actuator-response", type=float, default=0.0, metavar="S",
+        help="first-order response time of heading and thrust, s (default 0: at once)",
+    )  # fmt: skip
+    sim.add_argument(
+        "--no-margin", action="store_true",
+        help="skip the robustness margin (a bisection of the worst-case wind, about 8 more "
+        "rollouts)",
+    )  # fmt: skip
     sim.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     sim.set_defaults(run=_simulate)
 

@@ -22,7 +22,14 @@ from app.core.geometry import parse_outline, project, rasterize
 from app.core.grid import Grid
 from app.core.mission import Mission, TidalWindow, reach_cells
 from app.core.onboard import OnboardPolicy, grid_to_true_bearing, utm_forward
-from app.core.simulate import FleetConfig, FleetResult, in_mask, simulate_fleet
+from app.core.simulate import (
+    FleetConfig,
+    FleetResult,
+    Margin,
+    in_mask,
+    robustness_margin,
+    simulate_fleet,
+)
 
 __all__ = [
     "MAX_FAILING_POINTS",
@@ -33,6 +40,7 @@ __all__ = [
     "fleet_geojson",
     "flow_arrows",
     "grid_of",
+    "mission_margin",
     "point_readout",
     "simulate_mission",
     "water_cells",
@@ -276,6 +284,18 @@ def simulate_mission(
     )  # fmt: skip
 
 
+def mission_margin(
+    mission: Mission, window: TidalWindow, policies: Mapping[str, bytes], config: FleetConfig
+) -> Margin:
+    """:func:`~app.core.simulate.robustness_margin` of a fleet on a mission (the hazard,
+    open ends and branches :func:`simulate_mission` uses)."""
+    branches = mission.branch_masks() if mission.branches else mission.lane_masks()
+    return robustness_margin(
+        mission.grid, window.u, window.v, policies, mission.hazard(), branches, config,
+        beyond=mission.beyond_reach(),
+    )  # fmt: skip
+
+
 def check_launch(
     mission: Mission, launch: Sequence[Sequence[float]]
 ) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -391,15 +411,28 @@ def fleet_config(
     seed: int,
     duration_s: float,
     disturbance: str = "constant",
+    wind_speed: float | None = None,
+    current_error: float = 0.0,
+    gps_sigma: float = 2.0,
+    control_period: float = 2.0,
+    actuator_response: float = 0.0,
 ) -> FleetConfig:
-    """The :class:`FleetConfig` of a planner's request: the mission's speeds, the drifters
-    per path choice (choices given 0 are left out), ``duration_s`` of simulated time."""
+    """The :class:`FleetConfig` of a planner's request: the mission's thrust, the drifters
+    per path choice (choices given 0 are left out), ``duration_s`` of simulated time, and the
+    stress options (:mod:`app.core.simulate`): ``wind_speed`` m/s (None: the mission's design
+    ``b̄``), ``current_error``, ``gps_sigma`` m, ``control_period`` s (integration steps of at
+    most 1 s) and ``actuator_response`` s."""
     return FleetConfig(
         assignments={name: int(n) for name, n in counts.items() if int(n) > 0},
         launch=launch,
         a_max=mission.a_max,
-        b_max=mission.b_max,
+        b_max=mission.b_max if wind_speed is None else wind_speed,
         disturbance=disturbance,
         seed=seed,
+        gps_sigma=gps_sigma,
+        fix_interval=control_period,
+        dt=min(1.0, control_period),
         max_time=duration_s,
+        current_error=current_error,
+        actuator_response=actuator_response,
     )

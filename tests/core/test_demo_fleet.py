@@ -35,10 +35,16 @@ def simulate(capsys, *args):
 
 @pytest.mark.parametrize("disturbance", ["constant", "gusty", "worst"])
 def test_controlled_fleet_takes_its_branches_and_passive_does_not(capsys, disturbance):
-    result = simulate(capsys, "--disturbance", disturbance)
+    # The margin bisects the worst-case wind whatever the disturbance: computed once, below.
+    result = simulate(capsys, "--disturbance", disturbance, "--no-margin")
     assert {"drifters", "reached_assigned", "beached", "motors_off_fraction", "passive"} <= set(
         result
     )
+    assert result["robustness_margin_m_s"] is None and result["robustness"] is None
+    assert result["options"] == {
+        "wind_speed_m_s": 0.1, "design_b_max_m_s": 0.1, "current_error": 0.0,
+        "gps_sigma_m": 2.0, "control_period_s": 2.0, "actuator_response_s": 0.0,
+    }  # fmt: skip
     assert result["drifters"] == 30
     assert result["reached_assigned"] >= 29
     assert result["beached"] == 0
@@ -51,10 +57,61 @@ def test_controlled_fleet_takes_its_branches_and_passive_does_not(capsys, distur
     assert passive["beached"] > 0
 
 
+def test_the_default_fleet_has_a_margin_above_its_design_wind(capsys):
+    """With default options (the design conditions) the worst-case wind bisection finds a
+    margin of at least the design b̄ (0.1 m/s: the 30/30 above), below the wind the issue saw
+    beach side-branch drifters (0.12 m/s); a rollout at the reported margin beaches none."""
+    result = simulate(capsys, "--disturbance", "worst")
+    margin = result["robustness_margin_m_s"]
+    robustness = result["robustness"]
+    assert robustness["margin_m_s"] == margin
+    assert 0.1 <= margin < 0.12
+    assert 0 < robustness["beached_above_m_s"] - margin <= robustness["tolerance_m_s"] == 0.005
+    assert not robustness["capped"] and not robustness["beached_without_wind"]
+    assert robustness["rollouts"] == len(robustness["probes"]) <= 9
+    again = simulate(capsys, "--disturbance", "worst", "--wind-speed", str(margin), "--no-margin")
+    assert again["beached"] == 0 and again["options"]["wind_speed_m_s"] == margin
+
+
+def test_a_stress_run_through_the_cli(capsys):
+    """The issue's stress form runs and says what it ran; beaching is allowed (no robust
+    design yet), but every number is in range and the passive baseline shares the settings."""
+    result = simulate(
+        capsys, "--disturbance", "worst", "--wind-speed", "0.15", "--current-error", "0.2",
+        "--gps-sigma", "5", "--control-period", "10", "--seed", "0", "--no-margin",
+    )  # fmt: skip
+    assert result["options"] == {
+        "wind_speed_m_s": 0.15, "design_b_max_m_s": 0.1, "current_error": 0.2,
+        "gps_sigma_m": 5.0, "control_period_s": 10.0, "actuator_response_s": 0.0,
+    }  # fmt: skip
+    assert result["drifters"] == 30
+    assert result["reached_assigned"] + result["beached"] <= 30
+    assert 0 < result["motors_off_fraction"] < 1
+    assert result["passive"]["beached"] == 30  # 1.5 b̄ toward the banks, no motors
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "words"),
+    [
+        ("--wind-speed", "-0.1", "wind speed"),
+        ("--wind-speed", "nan", "wind speed"),
+        ("--current-error", "2", "current_error"),
+        ("--gps-sigma", "inf", "gps_sigma"),
+        ("--control-period", "0", "control period"),
+        ("--actuator-response", "-1", "actuator_response"),
+    ],
+)
+def test_bad_stress_options_are_named(capsys, option, value, words):
+    args = ["simulate", "--drifters", "2", "--side-branch", "1", option, value]
+    assert main(args) == 2
+    assert words in capsys.readouterr().err
+
+
 def test_human_table_and_bad_arguments(capsys):
-    assert main(["simulate", "--drifters", "4", "--side-branch", "2"]) == 0
+    assert main(["simulate", "--drifters", "4", "--side-branch", "2", "--no-margin"]) == 0
     out = capsys.readouterr().out
     assert "controlled" in out and "passive" in out and "motors_off_fraction" in out
+    assert "wind 0.1 m/s (design 0.1)" in out and "robustness margin" not in out
     with pytest.raises(SystemExit):
         main(["simulate", "--drifters", "4", "--side-branch", "9"])
     assert main(["simulate", "--scenario", "nowhere"]) == 2
