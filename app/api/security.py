@@ -20,6 +20,7 @@ the one place the service's HTTP hardening is installed (``docs/security.md``).
 
 from __future__ import annotations
 
+import json
 import logging
 import re
 
@@ -34,6 +35,12 @@ from app.api.ratelimit import RateLimits
 __all__ = ["SECRET_QUERY_PARAMETERS", "RedactSecrets", "SecurityHeaders", "install"]
 
 API_CSP = "default-src 'none'; frame-ancestors 'none'"
+INTERNAL_ERROR = json.dumps(
+    {
+        "detail": "the server failed on this request (a fault, logged for the operator); retry "
+        "later, and report it if it persists"
+    }
+).encode()
 DOCS_CSP = "frame-ancestors 'none'"
 CORS_METHODS = ("GET", "POST", "PUT", "PATCH", "DELETE")
 CORS_REQUEST_HEADERS = ("Authorization", "Content-Type", "If-None-Match", "Range")
@@ -88,8 +95,12 @@ class SecurityHeaders:
         api = path == self.api_prefix or path.startswith(self.api_prefix + "/")
         csp = DOCS_CSP if path == self.docs_url else API_CSP if api else self.frontend_csp
 
+        started = False
+
         async def with_headers(message: Message) -> None:
+            nonlocal started
             if message["type"] == "http.response.start":
+                started = True
                 headers = MutableHeaders(scope=message)
                 headers["X-Content-Type-Options"] = "nosniff"
                 headers["Referrer-Policy"] = "no-referrer"
@@ -99,7 +110,21 @@ class SecurityHeaders:
                     headers["Cache-Control"] = "no-store"
             await send(message)
 
-        await self.app(scope, receive, with_headers)
+        try:
+            await self.app(scope, receive, with_headers)
+        except Exception:
+            # An exception no handler knows: answer the 500 here, inside this middleware, so
+            # it carries the headers too (Starlette's last-resort answer is sent outside every
+            # middleware), then let it propagate to be logged with its traceback.
+            if not started:
+                await with_headers(
+                    {"type": "http.response.start", "status": 500, "headers": [
+                        (b"content-type", b"application/json"),
+                        (b"content-length", str(len(INTERNAL_ERROR)).encode()),
+                    ]}
+                )  # fmt: skip
+                await send({"type": "http.response.body", "body": INTERNAL_ERROR})
+            raise
 
 
 def install(app: FastAPI, settings, *, api_prefix: str) -> None:

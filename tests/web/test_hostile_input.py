@@ -6,8 +6,11 @@ the bytes of the error answer, which must not grow with the input.
 """
 
 import json
+import time
+from pathlib import Path
 
 import pytest
+from fastapi.testclient import TestClient
 from webtools import (
     channel_spec,
     create_channel_mission,
@@ -16,8 +19,10 @@ from webtools import (
     window_body,
 )
 
+from app.api.app import create_app
 from app.api.errors import MAX_REPORTED_ERRORS
 from app.api.schemas import MissionIn, SolveRequest, TokenIn
+from app.settings import Settings
 
 API = "/api/v1"
 ERROR_BODY_BOUND = 16 * 1024
@@ -284,3 +289,85 @@ def test_policy_urls_never_come_from_the_host_header(service_factory, public_url
     assert [e["url"] for e in manifest.json()["policies"]] == [url]
     if not public_url:  # a relative link resolves against the server the client talks to
         assert client.get(url).status_code == 200
+
+
+# -- telemetry from real clients, answers in the product's words (issue 13, 8) -------------
+
+UBLOX = Path(__file__).resolve().parents[1] / "telemetry" / "samples" / "ublox_m8.nmea"
+
+
+def _drifter(client, mission) -> dict:
+    body = {"name": "phone-1", "mission_id": mission["id"], "path_choice": "only"}
+    r = client.post(f"{API}/drifters", json=body)
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
+def test_a_ublox_log_with_noise_first_is_stored_as_nmea(service):
+    client = service.as_("planner")
+    drifter = _drifter(client, create_channel_mission(client))
+    lines = UBLOX.read_bytes().split(b"\n")
+    first = next(
+        i for i, line in enumerate(lines) if line.startswith(b"$GNRMC,") and b",A," in line
+    )
+    body = bytes.fromhex("b56201075c00") + b"\n".join(lines[first:])
+    r = service.client.post(
+        f"{API}/telemetry",
+        content=body,
+        headers={"Authorization": f"Bearer {drifter['token']}", "Content-Type": "text/plain"},
+    )
+    assert r.status_code == 200, r.text
+    assert r.headers["X-Driftnav-Format"] == "nmea"
+    ok, accepted, *_ = r.text.splitlines()[0].split()
+    assert ok == "OK" and int(accepted) >= 1, r.text
+
+
+def test_the_osmand_query_form_refuses_mock_locations(service):
+    client = service.as_("planner")
+    drifter = _drifter(client, create_channel_mission(client))
+    service.client.headers.pop("Authorization", None)
+    query = {"id": drifter["token"], "lat": "38.24", "lon": "-121.52", "mock": "true",
+             "timestamp": str(int(time.time()) - 60)}  # fmt: skip
+    r = service.client.get(f"{API}/telemetry/osmand", params=query)
+    assert r.status_code == 200, r.text
+    assert [x["status"] for x in r.json()["results"]] == ["rejected"]
+    assert "mock (simulated) location" in r.json()["results"][0]["reason"]
+
+
+def test_an_unexpected_500_carries_the_security_headers(tmp_path):
+    app = create_app(Settings(data_dir=tmp_path, seed_demo=False))
+
+    @app.get(f"{API}/fault-for-the-test")
+    def fault() -> None:
+        raise RuntimeError("a bug")
+
+    with TestClient(app, raise_server_exceptions=False) as client:
+        r = client.get(f"{API}/fault-for-the-test")
+    assert r.status_code == 500
+    assert r.headers["X-Content-Type-Options"] == "nosniff"
+    assert r.headers["X-Frame-Options"] == "DENY"
+    assert r.headers["Content-Security-Policy"] == "default-src 'none'; frame-ancestors 'none'"
+    assert r.headers["Cache-Control"] == "no-store"
+    assert "a bug" not in r.text and "RuntimeError" not in r.text
+    assert r.json()["detail"].startswith("the server failed on this request")
+
+
+@pytest.mark.parametrize(
+    "content",
+    [
+        b"\x89HDF\r\n\x1a\n" + b"\x07" * 4000,  # an HDF5 signature, a bad superblock
+        b"CDF\x01" + b"\xff" * 200,  # classic NetCDF, garbage header
+    ],
+)
+def test_unreadable_netcdf_is_refused_in_the_products_words(service, content):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    r = client.post(
+        f"{API}/missions/{mission['id']}/flow-files",
+        files={"file": ("river.nc", content, "application/x-netcdf")},
+    )
+    assert r.status_code == 422, r.text
+    detail = r.json()["detail"]
+    assert detail.startswith("'river.nc' is damaged or not a NetCDF file"), detail
+    for internal in ("Error", "superblock", "h5py", "errno", "Errno", "0x"):
+        assert internal not in detail, detail

@@ -40,20 +40,13 @@ from app.core.track import (
 from app.db.models import Drifter, FleetEvent, utcnow
 from app.services.errors import Forbidden, NotFound
 from app.services.telemetry import drifter_fixes, fix_json, fleet_summary
-from app.telemetry import (
-    MAX_FIXES_PER_REQUEST,
-    MalformedTelemetry,
-    decode_json_batch,
-    decode_lines,
-    decode_nmea,
-    decode_osmand,
-)
-from app.telemetry.protocols.common import text_lines
+from app.telemetry import MAX_FIXES_PER_REQUEST, decode, decode_osmand
 
 router = APIRouter(tags=["telemetry"])
 log = logging.getLogger(__name__)
 
 TEXT_FORMATS = ("lines", "nmea")
+FORMAT_HEADER = "X-Driftnav-Format"
 
 
 def _unavailable(error: DBAPIError) -> JSONResponse:
@@ -84,22 +77,6 @@ def _ingest(
             state.broker.publish("fix", {"drifter_id": drifter_id, "drifter": name,
                                          **fix_json(fix)})  # fmt: skip
     return {**result.counts(), "results": result.results}
-
-
-def _format(request: Request, declared: str | None, body: bytes) -> str:
-    if declared:
-        return declared
-    content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
-    if content_type in ("application/json", ""):
-        return "json"
-    if content_type == "text/plain":
-        # By the first line carrying data: a GPS log may open with comments or AIS (!) lines.
-        first = next(text_lines(body, "text/plain"), None)
-        return "nmea" if first is not None and first[1][:1] in ("$", "!") else "lines"
-    raise MalformedTelemetry(
-        f"content type {content_type!r} is not a telemetry format; send application/json or "
-        "text/plain, or name it with ?format=json|lines|nmea"
-    )
 
 
 def _text_reply(reply: dict[str, Any]) -> PlainTextResponse:
@@ -166,18 +143,18 @@ def post_telemetry(
     JSON batch, compact lines or NMEA 0183 (``docs/telemetry-protocol.md``)."""
     try:
         drifter = authenticate_device(session, request, body)
-        kind = _format(request, format, body)
-        now = datetime.now(UTC)
-        if kind == "json":
-            items = decode_json_batch(body, now=now)
-        elif kind == "lines":
-            items = decode_lines(body, now=now)
-        else:
-            items = decode_nmea(body, now=now, mode=mode)
-        reply = _ingest(request, session, drifter, items, kind)
+        content_type = request.headers.get("content-type", "")
+        decoded = decode(body, content_type, format, now=datetime.now(UTC), mode=mode)
+        reply = _ingest(request, session, drifter, decoded.items, decoded.format)
     except DBAPIError as error:
         return _unavailable(error)
-    return _text_reply(reply) if kind in TEXT_FORMATS else JSONResponse(reply)
+    # What the body was read as, so a client whose fixes are all rejected sees the guess.
+    headers = {FORMAT_HEADER: decoded.format}
+    if decoded.format in TEXT_FORMATS:
+        response = _text_reply(reply)
+        response.headers.update(headers)
+        return response
+    return JSONResponse({"format": decoded.format, **reply}, headers=headers)
 
 
 def _osmand(request: Request, session: Session, body: bytes) -> Response:

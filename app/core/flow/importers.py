@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import csv
 import io
+import logging
 import os
 from datetime import UTC, datetime
 from pathlib import Path
@@ -49,6 +50,8 @@ from app.core.grid import Grid
 
 if TYPE_CHECKING:
     import xarray as xr
+
+log = logging.getLogger(__name__)
 
 __all__ = ["DEFAULT_MAX_BYTES", "read_csv_flow", "read_netcdf_flow"]
 
@@ -307,9 +310,7 @@ def _check_declared_sizes(path: Path, max_bytes: int) -> None:
         with h5py.File(path, "r") as f:
             f.visititems(visit)
     except Exception as exc:  # h5py raises many types for corrupt files
-        raise UnreadableFlowFile(
-            f"{path.name!r} cannot be read as NetCDF ({type(exc).__name__}: {str(exc)[:200]})"
-        ) from None
+        raise _damaged(path, exc, "its NetCDF4 (HDF5) structure cannot be read") from None
     for name, (decoded, shape, dtype) in sizes.items():
         if decoded > max_bytes:
             raise FlowFileTooLarge(
@@ -345,19 +346,24 @@ def _open_netcdf(path: Path, size: int, max_bytes: int = DEFAULT_MAX_BYTES) -> x
     try:
         return xr.open_dataset(path, engine=engine, decode_timedelta=False)
     except Exception as exc:  # the backends raise many types for corrupt files
-        raise UnreadableFlowFile(
-            f"{path.name!r} cannot be read as NetCDF ({type(exc).__name__}: {str(exc)[:200]})"
-        ) from None
+        raise _damaged(path, exc, "its variables and dimensions cannot be read") from None
 
 
 def _load(da: xr.DataArray, path: Path) -> np.ndarray:
     try:
         return np.asarray(da.values, dtype=np.float64)
     except Exception as exc:  # decoding a truncated or corrupt chunk fails in the backend
-        raise UnreadableFlowFile(
-            f"{path.name!r}: variable {da.name!r} cannot be decoded "
-            f"({type(exc).__name__}: {str(exc)[:200]})"
-        ) from None
+        raise _damaged(path, exc, f"the values of variable {da.name!r} cannot be decoded") from None
+
+
+def _damaged(path: Path, exc: Exception, what: str) -> UnreadableFlowFile:
+    """A refusal in the product's words; the library's own message (``OSError: … bad
+    superblock version number``) goes to the log, for whoever debugs the reader."""
+    log.info("flow file %r unreadable: %s: %s", path.name, type(exc).__name__, exc)
+    return UnreadableFlowFile(
+        f"{path.name!r} is damaged or not a NetCDF file: {what} (truncated upload? export it "
+        "again as NetCDF4 or classic NetCDF)"
+    )
 
 
 def _velocity_variables(

@@ -116,6 +116,10 @@ def decode_nmea(body: bytes, *, now: datetime, mode: str | None = None) -> list[
         count_check(len(entries), "NMEA fixes")
 
     for number, line in text_lines(body, "NMEA"):
+        if not line.startswith(("$", "!")) and printable_problem(line.rpartition("$")[0]):
+            # A receiver's binary output (u-blox UBX) glued in front of a sentence: the
+            # sentence is what follows the last '$', and its checksum says if it is whole.
+            line = line[line.rindex("$") :]
         if not line.startswith("$"):
             if not line.startswith("!"):  # ! encapsulates other data (AIS): not ours, skipped
                 add(number, f"line {number}: not an NMEA sentence ({line[:12]!r})")

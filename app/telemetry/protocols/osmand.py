@@ -4,7 +4,7 @@ Two forms, as Traccar's ``osmand`` decoder reads them:
 
 - query parameters (or a form-encoded body): ``id``/``deviceid``, ``lat`` and ``lon`` (or
   ``location=lat,lon``), ``timestamp`` (unix seconds, unix milliseconds from 2^31 on, or ISO
-  8601; without an offset it is UTC), ``hdop``, ``valid``, and ``batt``, ``accuracy``, ``speed``,
+  8601; without an offset it is UTC), ``hdop``, ``valid``, ``mock`` (``true``: refused, as in JSON), and ``batt``, ``accuracy``, ``speed``,
   ``bearing``, ``altitude`` … which a :class:`~app.core.fixes.Fix` does not carry;
 - the Traccar Client JSON body: ``{"device_id", "location": {"timestamp", "coords":
   {"latitude", "longitude", …}, "battery": {"level", …}, "mock", …}}``, ``location`` also a list.
@@ -110,8 +110,18 @@ def _device_id(candidates: list[object]) -> str:
     return device
 
 
+_MOCK = "the phone reports a mock (simulated) location"
+
+
+def _is_mock(value: object) -> bool:
+    """``mock`` as every form sends it: JSON ``true``, or ``true``/``1`` as text."""
+    return value is True or (isinstance(value, str) and value.strip().lower() in ("true", "1"))
+
+
 def _query_fix(params: Mapping[str, str], mode: str, now: datetime) -> Item:
     where = "fix 0"
+    if _is_mock(params.get("mock")):
+        return Rejected(0, f"{where}: {_MOCK}")
     valid = params.get("valid")
     if valid is not None and valid.lower() not in ("true", "1"):
         return Rejected(0, f"{where}: the device marks the fix invalid (valid={valid[:8]!r})")
@@ -148,15 +158,16 @@ def _json_form(params: Mapping[str, str], data: object, now: datetime) -> tuple[
         raise MalformedTelemetry('Traccar Client JSON has no "location" object or list')
     count_check(len(locations), "locations")
     mode = params.get("mode", "drift")
-    return device, [_json_fix(index, item, mode, now) for index, item in enumerate(locations)]
+    mock = _is_mock(params.get("mock"))  # in the query: every location of the body
+    return device, [_json_fix(index, item, mode, now, mock) for index, item in enumerate(locations)]
 
 
-def _json_fix(index: int, location: object, mode: str, now: datetime) -> Item:
+def _json_fix(index: int, location: object, mode: str, now: datetime, mock: bool) -> Item:
     where = f"fix {index}"
     if not isinstance(location, dict):
         return Rejected(index, f"{where}: a location must be an object")
-    if location.get("mock") is True:
-        return Rejected(index, f"{where}: the phone reports a mock (simulated) location")
+    if mock or _is_mock(location.get("mock")):
+        return Rejected(index, f"{where}: {_MOCK}")
     coords = location.get("coords")
     if not isinstance(coords, dict):
         return Rejected(index, f"{where}: no coords (the phone has no position yet)")
