@@ -27,9 +27,9 @@ other backends happen to be installed.
 from __future__ import annotations
 
 import csv
-import io
 import logging
 import os
+from array import array
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -113,7 +113,7 @@ def read_csv_flow(
         Naming the line, column or cells at fault.
     """
     path = Path(path)
-    columns = _read_csv(path, _read_limited(path, max_bytes))
+    columns = _read_csv(path, max_bytes)
     if "lon" in columns:
         if epsg is not None:
             raise InvalidInput("epsg applies to x,y columns; lon,lat are always WGS84 degrees")
@@ -222,43 +222,55 @@ def _file_size(path: Path, max_bytes: int) -> int:
     return size
 
 
-def _read_limited(path: Path, max_bytes: int) -> bytes:
+MAX_CSV_POINTS = 250_000
+"""Most points a CSV flow file may hold (a 2 m grid over 1 km² has as many cells)."""
+CSV_BYTES_PER_POINT = 4 * 8
+"""What :func:`_read_csv` keeps per point while it reads: four float64 columns (lon/x,
+lat/y, u, v) in ``array('d')``; a line is decoded, split and dropped as it is read. So the
+parser holds at most ``MAX_CSV_POINTS × 32 B`` = 8 MB of values and one line, whatever the
+upload's size: a line of a flow CSV is ~30 bytes, ~1.1 MB of values per MiB of upload."""
+
+
+def _read_csv(path: Path, max_bytes: int) -> dict[str, np.ndarray]:
+    """The ``lon,lat`` or ``x,y`` and ``u,v`` columns of a CSV file as float arrays, read
+    line by line (see :data:`CSV_BYTES_PER_POINT`), at most :data:`MAX_CSV_POINTS` points."""
     _file_size(path, max_bytes)
-    with path.open("rb") as f:
-        data = f.read(max_bytes + 1)  # the file may have grown since stat
-    if len(data) > max_bytes:
-        raise FlowFileTooLarge(f"flow file {path.name!r} exceeds the limit of {max_bytes:,} bytes")
-    return data
-
-
-def _read_csv(path: Path, data: bytes) -> dict[str, np.ndarray]:
-    """The ``lon,lat`` or ``x,y`` and ``u,v`` columns of a CSV file as float arrays."""
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise UnreadableFlowFile(f"{path.name!r} is not UTF-8 text (byte {exc.start})") from None
-    rows = csv.reader(io.StringIO(text, newline=""))
-    try:
-        header = next((row for row in rows if any(cell.strip() for cell in row)), None)
-        if header is None:
-            raise UnreadableFlowFile(f"{path.name!r} is empty: expected a header lon,lat,u,v")
-        names = [cell.strip().lower() for cell in header]
-        index = _csv_columns(path, names)
-        values: list[list[float]] = [[] for _ in index]
-        for row in rows:
-            if not any(cell.strip() for cell in row):
-                continue
-            line = rows.line_num
-            if len(row) != len(names):
-                raise UnreadableFlowFile(
-                    f"{path.name!r} line {line} has {len(row)} fields but the header has "
-                    f"{len(names)}"
-                )
-            for out, (name, k) in zip(values, index.items(), strict=True):
-                out.append(_csv_number(path, line, name, row[k]))
-    except csv.Error as exc:
-        raise UnreadableFlowFile(f"{path.name!r} is not valid CSV: {exc}") from None
-    return {name: np.array(column) for name, column in zip(index, values, strict=True)}
+    with path.open("r", encoding="utf-8-sig", newline="") as f:
+        rows = csv.reader(f)
+        try:
+            header = next((row for row in rows if any(cell.strip() for cell in row)), None)
+            if header is None:
+                raise UnreadableFlowFile(f"{path.name!r} is empty: expected a header lon,lat,u,v")
+            names = [cell.strip().lower() for cell in header]
+            index = _csv_columns(path, names)
+            values = [array("d") for _ in index]
+            points = 0
+            for row in rows:
+                if not any(cell.strip() for cell in row):
+                    continue
+                line = rows.line_num
+                if len(row) != len(names):
+                    raise UnreadableFlowFile(
+                        f"{path.name!r} line {line} has {len(row)} fields but the header has "
+                        f"{len(names)}"
+                    )
+                points += 1
+                if points > MAX_CSV_POINTS:
+                    raise FlowFileTooLarge(
+                        f"{path.name!r} has more than {MAX_CSV_POINTS:,} points (line {line}); "
+                        "thin it out or crop it to the mission area"
+                    )
+                for out, (name, k) in zip(values, index.items(), strict=True):
+                    out.append(_csv_number(path, line, name, row[k]))
+        except UnicodeDecodeError:
+            raise UnreadableFlowFile(
+                f"{path.name!r} is not UTF-8 text (after line {rows.line_num})"
+            ) from None
+        except csv.Error as exc:
+            raise UnreadableFlowFile(f"{path.name!r} is not valid CSV: {exc}") from None
+    return {
+        name: np.array(column, dtype=np.float64) for name, column in zip(index, values, strict=True)
+    }
 
 
 def _csv_columns(path: Path, names: list[str]) -> dict[str, int]:
