@@ -572,6 +572,34 @@ class SimulationIn(_In):
         True, strict=True, description="False: motors never on (passive drift)."
     )
     compare_passive: bool = Field(False, strict=True, description="Also run the passive baseline.")
+    # Stress options (app.core.simulate): the simulated world need not be the design one.
+    wind_speed_m_s: float | None = Field(
+        None, strict=True, ge=0, le=5, allow_inf_nan=False,
+        description="Magnitude of the simulated disturbance, m/s, for every model (default: "
+        "the mission's design b̄).",
+    )  # fmt: skip
+    current_error: float = Field(
+        0.0, strict=True, ge=0, le=1, allow_inf_nan=False,
+        description="F: the simulated current is (1 ± F)·w plus a seeded divergence-free "
+        "perturbation of relative RMS F that does not cross the banks.",
+    )  # fmt: skip
+    gps_sigma_m: float = Field(
+        2.0, strict=True, ge=0, le=1000, allow_inf_nan=False,
+        description="GPS error per axis, m.",
+    )  # fmt: skip
+    control_period_s: float = Field(
+        2.0, strict=True, ge=0.5, le=600, allow_inf_nan=False,
+        description="Seconds between fixes and controller runs.",
+    )  # fmt: skip
+    actuator_response_s: float = Field(
+        0.0, strict=True, ge=0, le=3600, allow_inf_nan=False,
+        description="First-order response time of heading and thrust, s (0: at once).",
+    )  # fmt: skip
+    robustness_margin: bool = Field(
+        False, strict=True,
+        description="Also bisect the worst-case wind speed for the robustness margin (about 8 "
+        "more rollouts).",
+    )  # fmt: skip
 
 
 class ServedPolicy(BaseModel):
@@ -620,6 +648,20 @@ class SimulationOut(BaseModel):
     trajectories: Tracks
     metrics: dict[str, Any]
     passive_metrics: dict[str, Any] | None
+    wind_speed_m_s: float = Field(description="The simulated disturbance's magnitude, m/s.")
+    design_b_max_m_s: float = Field(description="The mission's design b̄, m/s.")
+    current_error: float
+    gps_sigma_m: float
+    control_period_s: float
+    actuator_response_s: float
+    robustness_margin_m_s: float | None = Field(
+        description="Largest worst-case wind speed at which no simulated drifter beaches with "
+        "these settings and seeds (bisection to robustness.tolerance_m_s); null unless asked."
+    )
+    robustness: dict[str, Any] | None = Field(
+        description="The bisection: margin_m_s, beached_above_m_s, tolerance_m_s, upper_m_s, "
+        "capped, beached_without_wind, rollouts, probes."
+    )
 
 
 class PublicationEntryOut(BaseModel):

@@ -28,6 +28,7 @@ from app.core.planner import (
     fleet_config,
     fleet_geojson,
     flow_arrows,
+    mission_margin,
     point_readout,
     simulate_mission,
 )
@@ -185,6 +186,12 @@ class SimulationInputs:
     controlled: bool
     compare_passive: bool
     max_cells: int
+    wind_speed: float | None = None
+    current_error: float = 0.0
+    gps_sigma: float = 2.0
+    control_period: float = 2.0
+    actuator_response: float = 0.0
+    margin: bool = False
 
 
 def prepare_simulation(
@@ -232,6 +239,11 @@ def prepare_simulation(
     if duration > max_duration_s:
         raise InvalidInput(
             f"duration_s: {duration:g} s is longer than the limit of {max_duration_s:g} s"
+        )
+    period = float(request.get("control_period_s", 2.0))
+    if period > duration:
+        raise InvalidInput(
+            f"control_period_s: {period:g} s is longer than the simulated {duration:g} s"
         )
     files, served, missing = {}, [], []
     for choice_name, n in counts.items():
@@ -281,6 +293,12 @@ def prepare_simulation(
         controlled=bool(request.get("controlled", True)),
         compare_passive=bool(request.get("compare_passive", False)),
         max_cells=max_cells,
+        wind_speed=request.get("wind_speed_m_s"),
+        current_error=float(request.get("current_error", 0.0)),
+        gps_sigma=float(request.get("gps_sigma_m", 2.0)),
+        control_period=period,
+        actuator_response=float(request.get("actuator_response_s", 0.0)),
+        margin=bool(request.get("robustness_margin", False)),
     )
 
 
@@ -297,6 +315,9 @@ def run_simulation(prepared: SimulationInputs) -> dict[str, Any]:
         config = fleet_config(
             mission, line, prepared.counts, seed=prepared.seed,
             duration_s=prepared.duration_s, disturbance=prepared.disturbance,
+            wind_speed=prepared.wind_speed, current_error=prepared.current_error,
+            gps_sigma=prepared.gps_sigma, control_period=prepared.control_period,
+            actuator_response=prepared.actuator_response,
         )  # fmt: skip
         result = simulate_mission(
             mission, window, prepared.files, config, controlled=prepared.controlled
@@ -306,6 +327,9 @@ def run_simulation(prepared: SimulationInputs) -> dict[str, Any]:
             passive = simulate_mission(
                 mission, window, prepared.files, config, controlled=False
             ).metrics()
+        margin = (
+            mission_margin(mission, window, prepared.files, config) if prepared.margin else None
+        )
     finally:
         _SIMULATIONS.release()
     return {
@@ -319,4 +343,12 @@ def run_simulation(prepared: SimulationInputs) -> dict[str, Any]:
         **fleet_geojson(result, mission.grid),
         "metrics": result.metrics(),
         "passive_metrics": passive,
+        "wind_speed_m_s": config.b_max,
+        "design_b_max_m_s": mission.b_max,
+        "current_error": config.current_error,
+        "gps_sigma_m": config.gps_sigma,
+        "control_period_s": config.fix_interval,
+        "actuator_response_s": config.actuator_response,
+        "robustness_margin_m_s": None if margin is None else margin.margin_m_s,
+        "robustness": None if margin is None else margin.to_dict(),
     }

@@ -402,6 +402,84 @@ def test_simulation_input_is_checked(solved_demo):
     assert r.status_code == 413
 
 
+def test_a_stressed_simulation_echoes_its_options_and_finds_its_margin(solved_demo):
+    """The stress options of issue 12 reach the simulator: the answer says what ran, a
+    margin is bisected only when asked, and it is a bracket: the same request at the margin's
+    wind beaches nobody (the worst case is what the margin is about)."""
+    mission_id = demo_mission_id(solved_demo)
+    plain = simulate(solved_demo, mission_id, duration_s=600)
+    assert plain.status_code == 200, plain.text
+    out = plain.json()
+    assert (out["wind_speed_m_s"], out["design_b_max_m_s"]) == (0.1, 0.1)
+    assert (out["current_error"], out["gps_sigma_m"], out["control_period_s"]) == (0, 2, 2)
+    assert out["actuator_response_s"] == 0
+    assert out["robustness_margin_m_s"] is None and out["robustness"] is None
+    stress = {
+        "disturbance": "worst", "current_error": 0.2, "gps_sigma_m": 5,
+        "control_period_s": 10, "actuator_response_s": 5, "seed": 3, "duration_s": 3600,
+        "counts": {"main": 2, "side": 2},
+    }  # fmt: skip
+    r = simulate(solved_demo, mission_id, wind_speed_m_s=0.15, robustness_margin=True, **stress)
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert out["wind_speed_m_s"] == 0.15 and out["design_b_max_m_s"] == 0.1
+    assert (out["current_error"], out["gps_sigma_m"], out["control_period_s"]) == (0.2, 5, 10)
+    assert out["actuator_response_s"] == 5 and out["disturbance"] == "worst"
+    assert out["metrics"]["drifters"] == 4
+    margin, robustness = out["robustness_margin_m_s"], out["robustness"]
+    assert robustness["margin_m_s"] == margin and robustness["tolerance_m_s"] == 0.005
+    assert robustness["rollouts"] == len(robustness["probes"]) >= 2
+    if not robustness["capped"]:
+        assert 0 < robustness["beached_above_m_s"] - margin <= 0.005
+    at = simulate(solved_demo, mission_id, wind_speed_m_s=margin, **stress)
+    assert at.status_code == 200, at.text
+    assert at.json()["metrics"]["beached"] == 0
+
+
+def test_stress_options_refuse_hostile_values(solved_demo):
+    mission_id = demo_mission_id(solved_demo)
+    fields = ("wind_speed_m_s", "current_error", "gps_sigma_m", "control_period_s",
+              "actuator_response_s")  # fmt: skip
+    hostile = [-1, -1e-9, 1e308, 10**400 // 10**300, "0.1", "NaN", "nan", "Infinity", "",
+               [0.1], {"m": 0.1}, True]  # fmt: skip
+    for name in fields:
+        for value in hostile:
+            r = simulate(solved_demo, mission_id, duration_s=60, **{name: value})
+            assert r.status_code == 422, (name, value, r.status_code, r.text[:300])
+            assert name in r.json()["detail"], (name, value, r.json()["detail"])
+        # NaN and infinity as JSON tokens (Python's parser accepts them).
+        for token in ("NaN", "Infinity", "-Infinity"):
+            body = json.dumps({"window": "ebb", "launch": LAUNCH, "counts": {"main": 1}})
+            body = body[:-1] + f', "{name}": {token}}}'
+            r = solved_demo.as_("planner").post(
+                f"{API}/missions/{mission_id}/simulations", content=body,
+                headers={"content-type": "application/json"},
+            )  # fmt: skip
+            assert r.status_code == 422, (name, token, r.text[:300])
+            assert name in r.json()["detail"]
+    for change, word in [
+        ({"wind_speed_m_s": 5.01}, "wind_speed_m_s"),
+        ({"current_error": 1.01}, "current_error"),
+        ({"gps_sigma_m": 1001}, "gps_sigma_m"),
+        ({"control_period_s": 0.4}, "control_period_s"),
+        ({"control_period_s": 601}, "control_period_s"),
+        ({"control_period_s": 120, "duration_s": 60}, "control_period_s"),
+        ({"actuator_response_s": 3601}, "actuator_response_s"),
+        ({"robustness_margin": "yes"}, "robustness_margin"),
+        ({"robustness_margin": 1}, "robustness_margin"),
+    ]:
+        r = simulate(solved_demo, mission_id, **({"duration_s": 60} | change))
+        assert r.status_code == 422, (change, r.status_code, r.text[:300])
+        assert word in r.json()["detail"], (change, r.json()["detail"])
+    # Whole numbers are numbers; the edges of each range are allowed.
+    r = simulate(
+        solved_demo, mission_id, duration_s=60, wind_speed_m_s=0, current_error=1,
+        gps_sigma_m=0, control_period_s=0.5, actuator_response_s=0,
+    )  # fmt: skip
+    assert r.status_code == 200, r.text
+    assert r.json()["control_period_s"] == 0.5
+
+
 def test_viewers_may_not_simulate(solved_demo):
     r = simulate(solved_demo, demo_mission_id(solved_demo), role="viewer")
     assert r.status_code == 403 and "needs the planner role" in r.json()["detail"]

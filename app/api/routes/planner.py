@@ -93,7 +93,15 @@ async def run_fleet_simulation(
     """Roll a fleet out from a launch line with the policies the manifest serves for the
     window, and return per drifter its track (segments by mode) and outcome, with the
     metrics (and the passive baseline's when ``compare_passive``). Synchronous; bounded by
-    ``max_sim_drifters`` and ``max_sim_duration_s`` (see /config)."""
+    ``max_sim_drifters`` and ``max_sim_duration_s`` (see /config).
+
+    Stress options, each seeded by ``seed``: ``wind_speed_m_s`` (the disturbance's magnitude,
+    default the mission's b̄), ``current_error`` (the simulated current is (1 ± F)·w plus a
+    divergence-free perturbation of relative RMS F that does not cross the banks),
+    ``gps_sigma_m``, ``control_period_s``, ``actuator_response_s``. With
+    ``robustness_margin`` the answer also gives the largest worst-case wind speed at which no
+    drifter beaches with these settings (a bisection to 0.005 m/s: about 8 more rollouts, so
+    several times the time of the simulation itself)."""
     settings = request.app.state.settings
 
     def prepare() -> planner.SimulationInputs:

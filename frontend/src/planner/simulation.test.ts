@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { countsProblem, launchProblem, metricsRows, trackStyle } from "./simulation";
+import { countsProblem, launchProblem, marginText, metricsRows, STRESS_FIELDS, stressOptions, trackStyle } from "./simulation";
 
 describe("trackStyle", () => {
   it("draws actuated segments solid and thicker than dashed drift", () => {
@@ -36,5 +36,46 @@ describe("metricsRows", () => {
   });
   it("leaves the passive column out without a baseline", () => {
     expect(metricsRows(m, null).every((r) => r.passive === null)).toBe(true);
+  });
+});
+
+describe("stress options", () => {
+  it("starts at the API's defaults and leaves the wind speed to the mission's b̄", () => {
+    const { options, errors } = stressOptions({});
+    expect(errors).toEqual({});
+    expect(options).toEqual({ current_error: 0, gps_sigma_m: 2, control_period_s: 2, actuator_response_s: 0 });
+    expect("wind_speed_m_s" in options).toBe(false);
+  });
+  it("passes the issue's stress run through", () => {
+    const { options, errors } = stressOptions({ wind_speed_m_s: "0.15", current_error: "0.2", gps_sigma_m: "5", control_period_s: "10", actuator_response_s: " 3 " }, 3600);
+    expect(errors).toEqual({});
+    expect(options).toEqual({ wind_speed_m_s: 0.15, current_error: 0.2, gps_sigma_m: 5, control_period_s: 10, actuator_response_s: 3 });
+  });
+  it("names each bad field and its range", () => {
+    const { options, errors } = stressOptions({ wind_speed_m_s: "-0.1", current_error: "1.5", gps_sigma_m: "NaN", control_period_s: "0.1", actuator_response_s: "" });
+    expect(Object.keys(options)).toEqual([]);
+    expect(errors.wind_speed_m_s).toMatch(/Wind speed must be between 0 and 5 m\/s/);
+    expect(errors.current_error).toMatch(/between 0 and 1/);
+    expect(errors.gps_sigma_m).toMatch(/GPS sigma must be a number/);
+    expect(errors.control_period_s).toMatch(/between 0.5 and 600/);
+    expect(errors.actuator_response_s).toMatch(/Actuator response is needed/);
+    expect(stressOptions({ control_period_s: "120" }, 60).errors.control_period_s).toMatch(/must not exceed the duration \(60 s\)/);
+    expect(stressOptions({ gps_sigma_m: "Infinity" }).errors.gps_sigma_m).toMatch(/must be a number/);
+  });
+  it("has one field per API option, each with a unit and a range", () => {
+    expect(STRESS_FIELDS.map((f) => f.name)).toEqual(["wind_speed_m_s", "current_error", "gps_sigma_m", "control_period_s", "actuator_response_s"]);
+    for (const f of STRESS_FIELDS) expect(f.min).toBeLessThan(f.max);
+  });
+});
+
+describe("marginText", () => {
+  const base = { margin_m_s: 0.11171875, beached_above_m_s: 0.116015625, tolerance_m_s: 0.005, upper_m_s: 0.55, capped: false, beached_without_wind: false, rollouts: 8 };
+  it("gives the margin and the bracket above it", () => {
+    expect(marginText(base)).toBe("Robustness margin: 0.112 m/s worst-case wind with no drifter beached; one beached at 0.116 m/s (8 rollouts, to 0.005 m/s).");
+  });
+  it("says when a drifter beaches without wind, when none does at the top, and when not asked", () => {
+    expect(marginText({ ...base, margin_m_s: 0, beached_above_m_s: 0, beached_without_wind: true })).toMatch(/0 m\/s — a drifter beaches even without wind/);
+    expect(marginText({ ...base, margin_m_s: 0.55, beached_above_m_s: null, capped: true, rollouts: 1 })).toMatch(/at least 0.550 m\/s .* \(1 rollout\)/);
+    expect(marginText(null)).toMatch(/not computed/);
   });
 });

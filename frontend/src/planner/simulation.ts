@@ -63,3 +63,70 @@ export function metricsRows(m: Metrics, passive: Metrics | null): MetricRow[] {
   }
   return rows;
 }
+
+/** The Simulate step's stress options (issue 12): each seeded by the run's seed, each the
+ * API's field of the same name, with the server's range. An empty wind speed means the
+ * mission's design b̄. */
+export interface StressField {
+  name: "wind_speed_m_s" | "current_error" | "gps_sigma_m" | "control_period_s" | "actuator_response_s";
+  label: string;
+  unit: string;
+  min: number;
+  max: number;
+  /** what the field starts with (the API's default) */
+  initial: string;
+  hint: string;
+}
+
+export const STRESS_FIELDS: readonly StressField[] = [
+  { name: "wind_speed_m_s", label: "Wind speed", unit: "m/s", min: 0, max: 5, initial: "", hint: "disturbance magnitude; empty: the mission's design b̄" },
+  { name: "current_error", label: "Current error", unit: "× w", min: 0, max: 1, initial: "0", hint: "true current (1 ± F)·w plus a perturbation of RMS F" },
+  { name: "gps_sigma_m", label: "GPS sigma", unit: "m", min: 0, max: 1000, initial: "2", hint: "fix error per axis" },
+  { name: "control_period_s", label: "Control period", unit: "s", min: 0.5, max: 600, initial: "2", hint: "seconds between fixes and controller runs" },
+  { name: "actuator_response_s", label: "Actuator response", unit: "s", min: 0, max: 3600, initial: "0", hint: "heading and thrust lag; 0: at once" },
+];
+
+export type StressOptions = Partial<Record<StressField["name"], number>>;
+
+/** Parse the stress fields' texts: numbers in range, else an error per field naming it and
+ * its range. `durationS` bounds the control period. */
+export function stressOptions(values: Partial<Record<StressField["name"], string>>, durationS: number | null = null): { options: StressOptions; errors: Partial<Record<StressField["name"], string>> } {
+  const options: StressOptions = {};
+  const errors: Partial<Record<StressField["name"], string>> = {};
+  for (const f of STRESS_FIELDS) {
+    const text = (values[f.name] ?? f.initial).trim();
+    if (text === "") {
+      if (f.name === "wind_speed_m_s") continue;
+      errors[f.name] = `${f.label} is needed (${f.min} to ${f.max} ${f.unit}).`;
+      continue;
+    }
+    const x = Number(text);
+    if (!Number.isFinite(x)) errors[f.name] = `${f.label} must be a number of ${f.unit}, got ${JSON.stringify(text)}.`;
+    else if (x < f.min || x > f.max) errors[f.name] = `${f.label} must be between ${f.min} and ${f.max} ${f.unit}.`;
+    else if (f.name === "control_period_s" && durationS !== null && x > durationS) errors[f.name] = `${f.label} must not exceed the duration (${durationS} s).`;
+    else options[f.name] = x;
+  }
+  return { options, errors };
+}
+
+export interface Robustness {
+  margin_m_s: number;
+  beached_above_m_s: number | null;
+  tolerance_m_s: number;
+  upper_m_s: number;
+  capped: boolean;
+  beached_without_wind: boolean;
+  rollouts: number;
+}
+
+const ms = (x: number) => `${x.toFixed(3)} m/s`;
+
+/** The robustness margin in words, or why there is none. */
+export function marginText(robustness: Robustness | null | undefined): string {
+  if (!robustness) return "Robustness margin not computed (tick “Find the robustness margin”).";
+  const r = robustness;
+  if (r.beached_without_wind) return "Robustness margin: 0 m/s — a drifter beaches even without wind.";
+  if (r.capped) return `Robustness margin: at least ${ms(r.upper_m_s)} — no drifter beached at the strongest worst-case wind tried (${r.rollouts} rollout${r.rollouts === 1 ? "" : "s"}).`;
+  const above = r.beached_above_m_s === null ? "" : `; one beached at ${ms(r.beached_above_m_s)}`;
+  return `Robustness margin: ${ms(r.margin_m_s)} worst-case wind with no drifter beached${above} (${r.rollouts} rollouts, to ${r.tolerance_m_s} m/s).`;
+}

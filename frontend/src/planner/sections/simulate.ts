@@ -6,7 +6,7 @@ import { COLORS, L, OVERLAY } from "../../map";
 import type { Position } from "../../map/geo";
 import { clear, field, h, numberInput, statusLine, textNode } from "../../ui/dom";
 import type { Section, SectionEnv } from "../section";
-import { countsProblem, launchProblem, metricsRows, OUTCOME_COLORS, trackStyle, type TrackMode } from "../simulation";
+import { countsProblem, launchProblem, marginText, metricsRows, OUTCOME_COLORS, STRESS_FIELDS, stressOptions, trackStyle, type Robustness, type TrackMode } from "../simulation";
 
 export function simulateSection(env: SectionEnv): Section {
   const { ctx, data, map } = env;
@@ -24,6 +24,13 @@ export function simulateSection(env: SectionEnv): Section {
   const disturbance = h("select", { id: "dn-sim-dist" }, h("option", { value: "constant" }, "constant wind"), h("option", { value: "gusty" }, "gusty wind"), h("option", { value: "worst" }, "worst case (towards the bank)"));
   const fSeed = field("Seed", numberInput(0, { min: 0, step: 1 }), { name: "seed" });
   const passive = h("input", { type: "checkbox", id: "dn-sim-passive", checked: true });
+  // Stress options: the simulated world need not be the one the policies were solved for.
+  const stress = STRESS_FIELDS.map((f) => ({
+    spec: f,
+    field: field(f.label, numberInput(f.initial, { min: f.min, max: f.max, step: "any", ...(f.name === "wind_speed_m_s" ? { placeholder: `design b̄ ${ctx.mission.b_max}` } : {}) }), { unit: f.unit, name: f.name, hint: f.hint }),
+  }));
+  const findMargin = h("input", { type: "checkbox", id: "dn-sim-margin" });
+  const marginLine = h("p", { class: "dn-hint", "data-testid": "robustness-margin" });
   const launchText = h("p", { class: "dn-hint", "data-testid": "launch-line" }, "No launch line yet.");
   const pickBtn = h("button", { type: "button", class: "dn-button", onclick: () => startPick() }, "Pick launch line on the map");
   const run = h("button", { type: "button", class: "dn-button dn-button--primary", onclick: () => void simulate() }, "Run simulation");
@@ -85,8 +92,11 @@ export function simulateSection(env: SectionEnv): Section {
     const maxDur = ctx.config.max_sim_duration_s;
     const durErr = !(duration > 0) ? "Must be above 0 s." : maxDur && duration > maxDur ? `At most ${maxDur} s.` : null;
     fDuration.setError(durErr);
-    if (launchErr || countErr || durErr) {
-      status.set(launchErr ?? countErr ?? "Fix the duration.", "error");
+    const parsed = stressOptions(Object.fromEntries(stress.map((s) => [s.spec.name, s.field.input.value])), duration > 0 ? duration : null);
+    for (const s of stress) s.field.setError(parsed.errors[s.spec.name] ?? null);
+    const stressErr = Object.values(parsed.errors)[0] ?? null;
+    if (launchErr || countErr || durErr || stressErr) {
+      status.set(launchErr ?? countErr ?? (durErr ? "Fix the duration." : stressErr!), "error");
       return;
     }
     const body = {
@@ -98,11 +108,17 @@ export function simulateSection(env: SectionEnv): Section {
       disturbance: disturbance.value as "constant" | "gusty" | "worst",
       controlled: true,
       compare_passive: passive.checked,
+      wind_speed_m_s: parsed.options.wind_speed_m_s ?? null,
+      current_error: parsed.options.current_error!,
+      gps_sigma_m: parsed.options.gps_sigma_m!,
+      control_period_s: parsed.options.control_period_s!,
+      actuator_response_s: parsed.options.actuator_response_s!,
+      robustness_margin: findMargin.checked,
     };
     run.disabled = true;
-    status.set(`Simulating ${Object.values(body.counts).reduce((a, b) => a + b, 0)} drifters for ${duration} s…`, "busy");
+    status.set(`Simulating ${Object.values(body.counts).reduce((a, b) => a + b, 0)} drifters for ${duration} s${findMargin.checked ? ", then bisecting the worst-case wind for the margin" : ""}…`, "busy");
     try {
-      const r = await unwrap(ctx.api.POST("/api/v1/missions/{mission_id}/simulations", { params: { path: { mission_id: ctx.missionId } }, body }), ["launch", "counts", "duration_s", "window"]);
+      const r = await unwrap(ctx.api.POST("/api/v1/missions/{mission_id}/simulations", { params: { path: { mission_id: ctx.missionId } }, body }), ["launch", "counts", "duration_s", "window", ...STRESS_FIELDS.map((f) => f.name)]);
       tracks?.remove();
       const group = L.layerGroup([], { pane: "tracks" });
       // drift first so actuated segments are drawn on top
@@ -131,11 +147,15 @@ export function simulateSection(env: SectionEnv): Section {
         h("table", { class: "dn-table", "aria-label": "Simulation metrics" },
           h("thead", null, h("tr", null, h("th", { scope: "col" }, ""), h("th", { scope: "col" }, "with policy"), withPassive ? h("th", { scope: "col" }, "passive drift") : null)),
           h("tbody", null, ...rows.map((row) => h("tr", null, h("th", { scope: "row" }, row.label), h("td", { class: "num" }, row.controlled), withPassive ? h("td", { class: "num" }, row.passive ?? "—") : null)))),
-        h("p", { class: "dn-hint" }, `Policies: ${r.policies.map((p) => `${p.path_choice} #${p.policy_id}${p.current ? "" : " (stale: inputs changed since)"}`).join(", ")}; ${r.disturbance} disturbance, seed ${r.seed}.`));
+        h("p", { class: "dn-hint" }, `Policies: ${r.policies.map((p) => `${p.path_choice} #${p.policy_id}${p.current ? "" : " (stale: inputs changed since)"}`).join(", ")}; ${r.disturbance} disturbance, seed ${r.seed}.`),
+        h("p", { class: "dn-hint", "data-testid": "simulation-settings" }, `Wind ${r.wind_speed_m_s} m/s (design b̄ ${r.design_b_max_m_s}), current error ${r.current_error}, GPS sigma ${r.gps_sigma_m} m, control period ${r.control_period_s} s, actuator response ${r.actuator_response_s} s.`),
+        marginLine);
+      marginLine.textContent = marginText((r.robustness ?? null) as Robustness | null);
       status.set(`${r.drifters.length} drifters simulated; ${r.trajectories.features.length} track segments.`, "ok");
     } catch (err) {
       const p = problemOf(err);
       if (p.fields.duration_s) fDuration.setError(p.fields.duration_s);
+      for (const s of stress) if (p.fields[s.spec.name]) s.field.setError(p.fields[s.spec.name]!);
       status.set(p.message, "error");
     } finally {
       run.disabled = false;
@@ -149,11 +169,14 @@ export function simulateSection(env: SectionEnv): Section {
     h("div", { class: "dn-actions" }, pickBtn), launchText,
     h("fieldset", null, h("legend", null, "Drifters per path choice"), counts),
     h("details", null, h("summary", null, "Options"),
-      h("div", { class: "dn-grid2" }, fDuration.wrap, fSeed.wrap, h("div", { class: "dn-field" }, h("label", { for: "dn-sim-dist" }, "Disturbance"), disturbance))),
+      h("div", { class: "dn-grid2" }, fDuration.wrap, fSeed.wrap, h("div", { class: "dn-field" }, h("label", { for: "dn-sim-dist" }, "Disturbance"), disturbance)),
+      h("fieldset", null, h("legend", null, "Stress (seeded)"), h("div", { class: "dn-grid2" }, ...stress.map((s) => s.field.wrap)))),
     h("label", { class: "dn-check" }, passive, "Compare with passive drift (motors never on)"),
+    h("label", { class: "dn-check" }, findMargin, "Find the robustness margin (bisects the worst-case wind: about 8 more rollouts, slower)"),
     h("div", { class: "dn-actions" }, run, status.el),
     metrics);
-  const offs = [data.watch("windows", renderForm), data.watch("choices", renderForm)];
+  const windInput = stress.find((s) => s.spec.name === "wind_speed_m_s")!.field.input as HTMLInputElement;
+  const offs = [data.watch("windows", renderForm), data.watch("choices", renderForm), data.watch("mission", (m) => { windInput.placeholder = `design b̄ ${m.b_max}`; })];
   lmap.on("click", onPick);
   return {
     title: "Simulate",
