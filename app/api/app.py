@@ -40,6 +40,7 @@ __all__ = ["API_PREFIX", "create_app", "server_options"]
 
 API_PREFIX = "/api/v1"
 UPLOAD_PATHS = ("/regions/kml", "/flow-files")
+GRACEFUL_SHUTDOWN_S = 5
 
 log = logging.getLogger("driftnav")
 
@@ -61,6 +62,9 @@ def server_options(settings: Settings) -> dict:
         "log_level": "info",
         "proxy_headers": bool(proxies),
         "forwarded_allow_ips": proxies or None,
+        # On SIGTERM/SIGINT open connections (a dashboard's event stream never ends by
+        # itself) get this long before the app shuts down and stops its worker pool.
+        "timeout_graceful_shutdown": GRACEFUL_SHUTDOWN_S,
     }
 
 

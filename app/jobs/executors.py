@@ -25,6 +25,7 @@ import multiprocessing
 import os
 import queue
 import socket
+import threading
 import time
 from collections.abc import Mapping
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -90,9 +91,27 @@ def _worker_name() -> str:
 _events: Any = None  # the pool's event queue, set in each worker process
 
 
-def _init_embedded(events: Any) -> None:
+PARENT_POLL_S = 0.5
+"""How often an embedded worker checks that the API process that started it is alive."""
+
+
+def _init_embedded(events: Any, parent: int) -> None:
     global _events
     _events = events
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
+
+
+def _exit_with_parent(parent: int) -> None:
+    """Ends this worker once its parent is gone (killed with SIGKILL, or crashed before it
+    could stop the pool): the worker is then re-parented, and ``os.getppid()`` changes.
+
+    A watchdog thread rather than ``prctl(PR_SET_PDEATHSIG)``: that signal fires when the
+    parent *thread* that spawned the worker ends (the pool spawns from whichever thread
+    submits), not only when the process dies, and it is Linux-only. The solver's kernels
+    release the GIL (numba ``nogil``), so the check runs during a solve too."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
 
 
 def _run_embedded(job_id: int, spec: Mapping[str, Any], flow_files: Mapping[str, bytes]):
@@ -100,8 +119,13 @@ def _run_embedded(job_id: int, spec: Mapping[str, Any], flow_files: Mapping[str,
     return run_solve(spec, flow_files, _Reporter(job_id, _events.put))
 
 
+CLOSE_TIMEOUT_S = 5.0
+"""Longest wait for the embedded workers to end on SIGTERM before they are killed."""
+
+
 class EmbeddedExecutor:
-    """A pool of ``workers`` solver processes on this machine."""
+    """A pool of ``workers`` solver processes on this machine; each ends by itself when the
+    API process dies (:func:`_exit_with_parent`)."""
 
     name = "embedded"
 
@@ -116,7 +140,7 @@ class EmbeddedExecutor:
             self.workers,
             mp_context=self._context,
             initializer=_init_embedded,
-            initargs=(self._events,),
+            initargs=(self._events, os.getpid()),
         )
 
     def capacity(self) -> int:
@@ -136,8 +160,21 @@ class EmbeddedExecutor:
     def events(self) -> list[Event]:
         return _drain(self._events)
 
-    def close(self) -> None:
+    def close(self, timeout: float = CLOSE_TIMEOUT_S) -> None:
+        """Stop the pool within ``timeout`` seconds: queued solves are cancelled and running
+        ones abandoned (SIGTERM, then SIGKILL); their jobs' leases lapse and another process
+        (or this one's next start) runs them again."""
+        processes = list((self._pool._processes or {}).values())
         self._pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            if process.is_alive():
+                process.terminate()
+        deadline = time.monotonic() + timeout
+        for process in processes:
+            process.join(max(0.0, deadline - time.monotonic()))
+            if process.is_alive():
+                process.kill()
+                process.join(1.0)
         self._events.close()
 
 

@@ -3,7 +3,13 @@ and (further down) stopping it with SIGTERM, SIGINT or SIGKILL leaves none of it
 
 from __future__ import annotations
 
+import contextlib
+import os
+import signal
+import time
+
 import httpx
+import psutil
 import pytest
 from serverproc import API, Server
 
@@ -45,3 +51,53 @@ def test_forwarded_addresses_count_only_from_configured_proxies(tmp_path, proxie
         assert set(codes) == {401}, codes
     else:
         assert codes[:5] == [401] * 5 and set(codes[5:]) == {429}, codes
+
+
+def _wait(condition, timeout: float, what: str):
+    """Poll ``condition`` until it returns something truthy; fail naming ``what``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(0.1)
+    raise AssertionError(f"not within {timeout:.0f} s: {what}")
+
+
+def _alive(processes: list[psutil.Process]) -> list[str]:
+    left = []
+    for process in processes:
+        try:
+            if process.status() != psutil.STATUS_ZOMBIE:
+                left.append(f"{process.pid} {' '.join(process.cmdline())[:120]}")
+        except psutil.NoSuchProcess:
+            pass
+    return left
+
+
+@pytest.mark.parametrize("stop", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
+def test_no_process_outlives_a_stopped_server(tmp_path, stop):
+    """``driftnav serve`` busy solving the demo (its embedded worker and the multiprocessing
+    resource tracker running) is stopped with ``stop``, sent to the server process alone: on
+    SIGTERM/SIGINT it stops its pool, on SIGKILL the worker notices its parent is gone and
+    the tracker its last client; none of its child processes is left."""
+    server = Server(tmp_path / "data", env={"DRIFTNAV_SEED_DEMO": "true"})
+    server.start()
+    try:
+        serve = psutil.Process(server.proc.pid)
+
+        def solving():
+            running = [j for j in server.get("/jobs") if j["status"] == "running"]
+            children = serve.children(recursive=True)
+            workers = [c for c in children if "spawn_main" in " ".join(c.cmdline())]
+            return running and len(workers) >= 1 and len(children) >= 2 and children
+
+        children = _wait(solving, 120, "a solve running in an embedded worker")
+        os.kill(serve.pid, stop)
+        _wait(lambda: server.proc.poll() is not None, 60, f"the server ending on {stop.name}")
+        _wait(lambda: not _alive(children), 30, f"its children ending: {_alive(children)}")
+    finally:  # whatever a failing run left, so that it does not leak into the next test
+        server.kill()
+        for child in locals().get("children") or []:
+            with contextlib.suppress(psutil.NoSuchProcess):
+                child.kill()
