@@ -656,8 +656,25 @@ def test_simulate_a_fleet_from_a_launch_line(ui_server, page, demo_id, artifacts
     for other in page.get_by_label("Drifters on").all():
         if other.get_attribute("name") not in ("counts.main", "counts.side"):
             other.fill("0")
+    # Stress options (issue 12): a malformed one is named before anything is sent, then a
+    # longer control period and more GPS noise, with the robustness margin bisected.
+    panel.locator("summary", has_text="Options").click()
+    period = panel.get_by_label("Control period")
+    period.fill("0.1")
     page.get_by_role("button", name="Run simulation").click()
-    page.get_by_text("7 drifters simulated").wait_for(timeout=120_000)
+    expect(period).to_have_attribute("aria-invalid", "true")
+    expect(
+        panel.get_by_role("alert").filter(has_text="Control period must be between 0.5")
+    ).to_have_count(2)  # the field's and the status line
+    period.fill("10")
+    panel.get_by_label("GPS sigma").fill("5")
+    panel.get_by_label("Find the robustness margin").check()
+    page.get_by_role("button", name="Run simulation").click()
+    page.get_by_text("7 drifters simulated").wait_for(timeout=300_000)
+    settings = page.get_by_test_id("simulation-settings").inner_text()
+    assert "GPS sigma 5 m, control period 10 s" in settings and "design b̄ 0.1" in settings
+    assert page.get_by_test_id("robustness-margin").inner_text().startswith("Robustness margin: ")
+    assert "m/s" in page.get_by_test_id("robustness-margin").inner_text()
 
     drift = page.locator("path.dn-track--drift")
     assert drift.count() > 0
