@@ -62,6 +62,8 @@ def _short(value: Any) -> Any:
         return value if len(value) <= _MAX_ECHO else value[:_MAX_ECHO] + "…"
     if isinstance(value, bool | int | float) or value is None:
         return value
+    if hasattr(value, "__len__") and len(value) > _MAX_ECHO // 2:  # no repr of 50,000 keys
+        return f"<{type(value).__name__} of {len(value):,} items>"
     text = repr(value)
     if len(text) <= _MAX_ECHO:
         return value

@@ -173,15 +173,15 @@ class _In(BaseModel):
     @model_validator(mode="before")
     @classmethod
     def _few_unknown_fields(cls, data: Any) -> Any:
-        if isinstance(data, dict) and len(data) > len(cls.model_fields) + MAX_UNKNOWN_FIELDS:
-            unknown = [key for key in data if key not in cls.model_fields]
+        fields = cls.model_fields
+        if isinstance(data, dict) and len(data) > len(fields) + MAX_UNKNOWN_FIELDS:
+            unknown = [key for key in data if key not in fields]
             if len(unknown) > MAX_UNKNOWN_FIELDS:
                 first = ", ".join(repr(str(key)[:40]) for key in unknown[:3])
                 raise PydanticCustomError(
                     "extra_forbidden",
                     "{count} unknown fields (the first: {first}); the fields are {fields}",
-                    {"count": f"{len(unknown):,}", "first": first,
-                     "fields": ", ".join(cls.model_fields)},
+                    {"count": f"{len(unknown):,}", "first": first, "fields": ", ".join(fields)},
                 )  # fmt: skip
         return data
 
