@@ -364,8 +364,10 @@ def test_robustness_margin_brackets_the_first_beaching(channel, channel_files):
     """On the channel: full rollouts (not stopped at the first beaching) confirm the bracket —
     none beached at the margin, one at least at the bracket's top (within the tolerance above
     it) — and the outcome is monotone at a coarser scale: none at half the margin, some at
-    1.25 times it. (Not at every scale: this 6-drifter fleet beaches one at 0.375 m/s, none from
-    0.38 to 0.395 m/s; see README, Known limits.)"""
+    1.25 times it. (Not at every scale: with the policies of commit 56a3fc2 this 6-drifter
+    fleet beached one at 0.375 m/s and none from 0.38 to 0.395 m/s; see README, Known limits.)
+    The margin may lie just above ā here: the banks are straight and the current carries the
+    drifters out before a wind barely stronger than the motors pushes them across."""
     window = channel.windows[0]
     base = config(channel, disturbance="constant", max_time=1800.0)
     margin = robustness_margin(
@@ -374,7 +376,7 @@ def test_robustness_margin_brackets_the_first_beaching(channel, channel_files):
     )  # fmt: skip
     assert not margin.capped and not margin.beached_without_wind
     assert margin.upper_m_s == pytest.approx(channel.a_max + channel.b_max)
-    assert channel.b_max <= margin.margin_m_s < channel.a_max
+    assert channel.b_max <= margin.margin_m_s < margin.upper_m_s
     assert 0 < margin.beached_above_m_s - margin.margin_m_s <= MARGIN_TOLERANCE
     passed = [w for w, n in margin.probes if n == 0]
     failed = [w for w, n in margin.probes if n > 0]
