@@ -163,6 +163,11 @@ Padding = number(METRES, ge=0, le=100_000, description="Margin around the reach,
 AMax = number(SPEED, gt=0, le=MAX_SPEED, description="Propulsion speed ā, m/s.")
 BMax = number(SPEED, ge=0, le=MAX_SPEED, description="Disturbance speed b̄, m/s (below ā).")
 APush = number(SPEED, gt=0, le=MAX_SPEED, description="Worst-case push towards the bank, m/s.")
+ModelError = number(
+    SPEED, ge=0, le=MAX_SPEED,
+    description="Bound of |true current − modelled current|, m/s, folded into the solves "
+    "(b̄ + model_error < ā).",
+)  # fmt: skip
 CenterS = number(SECONDS, gt=0, le=MAX_THRESHOLD_S, description="Target region threshold, s.")
 ShoreS = number(SECONDS, gt=0, le=MAX_THRESHOLD_S, description="Danger region threshold, s.")
 
@@ -198,6 +203,7 @@ class MissionIn(_In):
     a_max: AMax
     b_max: BMax
     a_push: APush
+    model_error: ModelError = 0.0
     center_s: CenterS = 8.0
     shore_s: ShoreS = 300.0
     water: GeoJSON = Field(description="River outline: GeoJSON Polygon/Feature(Collection).")
@@ -213,6 +219,7 @@ class MissionPatch(_In):
     a_max: AMax | None = None
     b_max: BMax | None = None
     a_push: APush | None = None
+    model_error: ModelError | None = None
     center_s: CenterS | None = None
     shore_s: ShoreS | None = None
     water: GeoJSON | None = None
@@ -237,6 +244,7 @@ class MissionOut(_Out):
     a_max: float
     b_max: float
     a_push: float
+    model_error: float
     center_s: float
     shore_s: float
     epsg: int

@@ -87,6 +87,8 @@ class Certificate:
         the controller would not have switched the motors on.
     strategies : int
         Strategies integrated from each cell.
+    push_m_s : float
+        Push speed of the strategies, m/s: ``ā_push`` plus the mission's model error.
     seconds : float
         Wall time of the integration.
     """
@@ -97,6 +99,7 @@ class Certificate:
     worst_excess_s: float
     beachable_outside_danger: int
     strategies: int
+    push_m_s: float
     seconds: float
 
     @property
@@ -113,6 +116,7 @@ class Certificate:
             "worst_excess_s": self.worst_excess_s,
             "beachable_outside_danger": self.beachable_outside_danger,
             "strategies": self.strategies,
+            "push_m_s": self.push_m_s,
             "slack": {"relative": SLACK[0], "seconds": SLACK[1]},
             "seconds": self.seconds,
         }

@@ -119,7 +119,13 @@ def synthetic_flow(
 
 @dataclass(frozen=True, eq=False)
 class Mission:
-    """Everything a policy build needs, in metres on the mission grid."""
+    """Everything a policy build needs, in metres on the mission grid.
+
+    Speeds are m/s: ``a_max`` the drifter's thrust, ``b_max`` the bound of the wind, ``a_push``
+    the worst push toward a bank, ``model_error`` the bound of ``|w_true − w|`` between the real
+    current and the modelled one, which the solves fold into the game
+    (:func:`app.core.policy.build_policy`).
+    """
 
     name: str
     geometry: MissionGeometry
@@ -132,6 +138,7 @@ class Mission:
     a_push: float
     center_s: float
     shore_s: float
+    model_error: float = 0.0
     branches: Mapping[str, Any] = field(default_factory=dict)
     launch: tuple[tuple[float, float], tuple[float, float]] | None = None
 

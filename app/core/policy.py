@@ -1,13 +1,14 @@
 """Policy assembly for one (tidal window, path choice), as in section III.B of the paper.
 
-- ``V_shore``: minimum time for the current plus a worst-case push of speed ``ā_push`` to
-  carry the drifter into ``T_shore`` (``b̄ = 0``). It measures danger, so it must never
+- ``V_shore``: minimum time for the current plus a worst-case push of speed ``ā_push + δ`` to
+  carry the drifter into ``T_shore`` (``b̄ = 0``; ``δ`` the mission's model error, see
+  ``docs/architecture.md``, *Model error*). It measures danger, so it must never
   over-estimate: the solver's measured error is taken off (see :data:`SHORE_MARGIN`), and the
   safety certificate (:mod:`app.core.certificate`) integrates push strategies in the current
   from every safe cell and lowers any value an achieved beaching time beats (repair). Policy
   files carry only the certified values.
-- ``V_center``: minimum time to reach ``T_center`` at speed ``ā − b̄`` (the differential game
-  against ``|b| ≤ b̄`` reduces to that), never entering ``T_shore``.
+- ``V_center``: minimum time to reach ``T_center`` at speed ``ā − b̄ − δ`` (the differential
+  game against ``|b| ≤ b̄ + δ`` reduces to that), never entering ``T_shore``.
 - ``L*``: unit vector of ``−∇V_center`` (eq. 8). Where ``V_center`` is infinite the fallback
   is to steer away from the nearest bank (up the gradient of the distance to ``T_shore``).
 - ``L = {V_center ≤ center_s} ∩ C`` and ``D = {V_shore ≤ shore_s} \\ L``.
@@ -48,13 +49,17 @@ __all__ = [
     "shore_lower_bound",
 ]
 
-SHORE_MARGIN = (0.01, 2.0)
-"""``(relative, cells)`` taken off ``V_shore``: ``V·(1 − relative) − cells·h/(max|w| + ā_push)``,
-``h`` the larger cell size: the level-set solver's measured error, not an assumption. On the
-demo at 4 m (six policies, horizon 600 s) its raw values exceed the certificate's achieved
-beaching times on ~330–450 cells per policy, by up to 7 s (1.5–2 cells crossed at the fastest
-speed; near the junction, where the current turns sharply); after ``(0.01, 0.5)`` 38 cells
-still violate, ``(0.01, 1)`` 7, ``(0.01, 2)`` none (``bench/policy.py`` prints the count). The
+SHORE_MARGIN = (0.01, 4.0)
+"""``(relative, cells)`` taken off ``V_shore``: ``V·(1 − relative) − cells·h/(|w(x)| + ā_push)``,
+``h`` the larger cell size: the level-set solver's measured error, not an assumption. The
+solver misplaces its front by a distance of the order of a cell, which costs the time to cross
+that distance *where the cell is*, hence the local speed ``|w(x)| + ā_push`` (a bound of the
+front's speed there) rather than the fastest anywhere. Measured against the certificate's
+achieved beaching times with ``relative`` alone (horizon 600 s, 4 m cells): the raw values
+exceed them by at most 0.6–1.4 cells crossed at the local speed on the six demo policies and
+3.6 on the ``oxbow`` river (its pier and bend corners, where paths graze a corner of the bank);
+4 cells leave no violation on either, where 2 cells at the *fastest* speed (the earlier rule)
+left 11–78 per oxbow policy. It moves ``D``'s edge out by 3–6 % of its area on the demo. The
 certificate repairs whatever a strategy still beats."""
 
 _FOUR = ndimage.generate_binary_structure(2, 1)
@@ -227,19 +232,23 @@ def build_policy(
     timings["targets_s"] = time.perf_counter() - clock
 
     horizon = HORIZON_FACTOR * mission.shore_s
+    # The model's error folds into the game (docs/architecture.md, *Model error*): the river
+    # may push ``model_error`` harder toward a bank, and the drifter must outrun it too.
+    push = mission.a_push + mission.model_error
+    center_speed = mission.a_max - mission.b_max - mission.model_error
     clock = time.perf_counter()
     V_shore = min_time_to_reach(
-        targets.shore_sdf, window.u, window.v, mission.a_push, grid.spacing,
+        targets.shore_sdf, window.u, window.v, push, grid.spacing,
         horizon=horizon, method=method, progress=lambda f: report(0.4 * f),
     )  # fmt: skip
-    fastest = float(np.hypot(window.u, window.v).max()) + mission.a_push
+    local_speed = np.hypot(window.u, window.v) + push
     # "Not within the horizon" is a solver claim too: the margin applies to it as well.
-    V_shore = shore_lower_bound(np.minimum(V_shore, horizon), max(grid.dx, grid.dy), fastest)
+    V_shore = shore_lower_bound(np.minimum(V_shore, horizon), max(grid.dx, grid.dy), local_speed)
     timings["v_shore_s"] = time.perf_counter() - clock
 
     clock = time.perf_counter()
     V_center = min_time_to_reach(
-        targets.center_sdf, window.u, window.v, mission.a_max - mission.b_max, grid.spacing,
+        targets.center_sdf, window.u, window.v, center_speed, grid.spacing,
         obstacle=targets.shore_sdf, horizon=horizon, method=method,
         progress=lambda f: report(0.4 + 0.4 * f),
     )  # fmt: skip
@@ -249,10 +258,12 @@ def build_policy(
     in_reach = safe & ~mission.beyond_reach()
     target_region = (V_center <= mission.center_s) & safe
     achieved, seconds = achieved_beaching_times(
-        V_shore, targets.shore_sdf, window.u, window.v, mission.a_push, grid.spacing,
+        V_shore, targets.shore_sdf, window.u, window.v, push, grid.spacing,
         horizon=horizon, exited=mission.beyond_reach(),
     )  # fmt: skip
-    certificate = _certificate(V_shore, achieved, in_reach, target_region, mission.shore_s, seconds)
+    certificate = _certificate(
+        V_shore, achieved, in_reach, target_region, mission.shore_s, push, seconds
+    )
     V_shore = np.minimum(V_shore, achieved)  # the repair: every achieved time is an upper bound
     timings["certificate_s"] = seconds
     report(0.9)
@@ -278,6 +289,7 @@ def _certificate(
     in_reach: np.ndarray,
     target: np.ndarray,
     shore_s: float,
+    push: float,
     seconds: float,
 ) -> Certificate:
     """Count what the achieved beaching times say about the solver's ``V_shore``."""
@@ -293,17 +305,19 @@ def _certificate(
         worst_excess_s=float(excess.max()) if beaten.any() else 0.0,
         beachable_outside_danger=int(np.count_nonzero(missed)),
         strategies=STRATEGIES,
+        push_m_s=push,
         seconds=seconds,
     )
 
 
-def shore_lower_bound(V: np.ndarray, cell_size: float, fastest: float) -> np.ndarray:
+def shore_lower_bound(V: np.ndarray, cell_size: float, local_speed: np.ndarray) -> np.ndarray:
     """The solver's ``V_shore`` less :data:`SHORE_MARGIN`, seconds.
 
-    ``cell_size`` is the larger grid spacing (m), ``fastest`` is ``max|w| + ā_push`` (m/s).
+    ``cell_size`` is the larger grid spacing (m), ``local_speed`` is ``|w| + ā_push`` (m/s) per
+    cell, like ``V``.
     """
     relative, cells = SHORE_MARGIN
-    margin = cells * cell_size / fastest
+    margin = cells * cell_size / local_speed
     return np.where(V > 0, np.maximum(V * (1 - relative) - margin, 0.0), 0.0)
 
 

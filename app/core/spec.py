@@ -8,6 +8,7 @@ process or a Dask worker. Both speak this JSON form, and :func:`build_mission` t
         "name": "demo", "water": <GeoJSON>, "reach": <GeoJSON polygon or None>,
         "regions": <FeatureCollection>, "resolution_m": 4.0, "padding_m": 0.0,
         "a_max": 0.45, "b_max": 0.1, "a_push": 0.1, "center_s": 8.0, "shore_s": 300.0,
+        "model_error": 0.0,   # optional, m/s: bound of |true current − modelled current|
     }
     choice = {"name": "main", "shore": ["R1", "R4"], "center": ["R6", "R3"]}
     window = {
@@ -47,6 +48,7 @@ __all__ = [
     "FLOW_FORMATS",
     "SPEC_VERSION",
     "build_mission",
+    "check_model_error",
     "check_name",
     "check_path_name",
     "inputs_hash",
@@ -55,10 +57,11 @@ __all__ = [
     "scenario_spec",
 ]
 
-SPEC_VERSION = 2
+SPEC_VERSION = 3
 """Bumped whenever the meaning of a spec or the solver's output for it changes, so stored
 policies built by older code are not reused. 2: certified ``V_shore`` (margin from measured
-error, repair), horizon ``2·shore_s``, the feasibility report's entry cells and places."""
+error, repair), horizon ``2·shore_s``, the feasibility report's entry cells and places.
+3: the ``V_shore`` margin counts cells crossed at the local speed."""
 
 FLOW_FORMATS = ("csv", "netcdf")
 
@@ -149,7 +152,10 @@ def mission_grid(
     unusable speeds or thresholds.
     """
     check_name(mission.get("name"), "mission")
-    check_speeds(mission.get("a_max"), mission.get("b_max"), mission.get("a_push"))
+    a_max, b_max, _ = check_speeds(
+        mission.get("a_max"), mission.get("b_max"), mission.get("a_push")
+    )
+    check_model_error(mission.get("model_error", 0.0), a_max, b_max)
     for key in ("center_s", "shore_s"):
         value = mission.get(key)
         if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
@@ -261,7 +267,23 @@ def build_mission(
         a_push=float(mission["a_push"]),
         center_s=float(mission["center_s"]),
         shore_s=float(mission["shore_s"]),
+        model_error=float(mission.get("model_error", 0.0)),
     )
+
+
+def check_model_error(model_error: Any, a_max: float, b_max: float) -> float:
+    """The model error bound (m/s), checked: finite, ``≥ 0``, and small enough that the
+    drifter still outruns wind plus model error (``b̄ + δ < ā``)."""
+    if isinstance(model_error, bool) or not isinstance(model_error, int | float):
+        raise InvalidInput(f"model_error must be a speed in m/s, got {model_error!r}")
+    if not (np.isfinite(model_error) and model_error >= 0.0):
+        raise InvalidInput(f"model_error must be a finite speed ≥ 0 m/s, got {model_error!r}")
+    if not b_max + model_error < a_max:
+        raise InvalidInput(
+            f"b_max + model_error ({b_max} + {model_error} m/s) must be below a_max ({a_max} "
+            "m/s): the drifter must outrun the wind and the model's error to reach the centre"
+        )
+    return float(model_error)
 
 
 def scenario_spec(scenario: Any) -> dict[str, Any]:
@@ -280,6 +302,7 @@ def scenario_spec(scenario: Any) -> dict[str, Any]:
             "a_max": scenario.a_max,
             "b_max": scenario.b_max,
             "a_push": scenario.a_push,
+            "model_error": scenario.model_error,
             "center_s": scenario.center_threshold,
             "shore_s": scenario.shore_threshold,
         },

@@ -114,6 +114,7 @@ class Mission(Base):
     a_max: Mapped[float] = mapped_column(Float)
     b_max: Mapped[float] = mapped_column(Float)
     a_push: Mapped[float] = mapped_column(Float)
+    model_error: Mapped[float] = mapped_column(Float, default=0.0)
     center_s: Mapped[float] = mapped_column(Float, default=8.0)
     shore_s: Mapped[float] = mapped_column(Float, default=300.0)
     epsg: Mapped[int] = mapped_column(Integer)

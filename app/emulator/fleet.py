@@ -50,7 +50,7 @@ Line = tuple[tuple[float, float], tuple[float, float]]
 
 SPEC_FIELDS = (
     "name", "water", "reach", "resolution_m", "padding_m",
-    "a_max", "b_max", "a_push", "center_s", "shore_s",
+    "a_max", "b_max", "a_push", "model_error", "center_s", "shore_s",
 )  # fmt: skip
 """The fields of ``GET /missions/{id}`` that make a mission spec (with its regions)."""
 

@@ -44,8 +44,8 @@ __all__ = [
 ]
 
 MISSION_FIELDS = (
-    "name", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "center_s", "shore_s",
-    "water", "reach",
+    "name", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "model_error", "center_s",
+    "shore_s", "water", "reach",
 )  # fmt: skip
 
 

@@ -21,7 +21,7 @@ from app.core.certificate import SLACK, achieved_beaching_times, is_violation
 from app.core.mission import Mission
 from app.core.policy import HORIZON_FACTOR, build_policy, shore_lower_bound
 from app.core.reach import min_time_to_reach
-from app.core.scenarios import DEMO
+from app.core.scenarios import DEMO, get_scenario
 
 NOW = dt.datetime(2026, 12, 20, tzinfo=dt.UTC)
 A_PUSH = 0.1
@@ -175,6 +175,19 @@ def test_every_demo_policy_is_certified_before_repair(demo, window, choice):
     _check_independently(demo, demo.window(window), demo.path_choices[choice], policy)
 
 
+def test_the_oxbow_is_certified_before_repair():
+    """Our own river: paths that graze the pier and the bend's corners in a current up to 17×
+    the push. Its worst policy (ebb, north) over-estimated on 78 cells with a margin of two
+    cells crossed at the fastest speed; the margin at the local speed leaves none."""
+    oxbow = Mission.from_scenario(get_scenario("oxbow"))
+    window, choice = oxbow.window("ebb"), oxbow.path_choices["north"]
+    policy = build_policy(oxbow, window, choice, created=NOW)
+    assert policy.certificate.cells_checked > 10_000
+    assert policy.certificate.violations == 0
+    assert policy.certificate.beachable_outside_danger == 0
+    _check_independently(oxbow, window, choice, policy)
+
+
 def test_the_demo_at_2_m_is_certified_before_repair():
     fine = Mission.from_scenario(DEMO, resolution=2.0)
     policy = build_policy(fine, fine.window("ebb"), fine.path_choices["side"], created=NOW)
@@ -189,7 +202,8 @@ def test_the_fast_solver_is_caught_and_repaired(demo):
     window, choice = demo.window("ebb"), demo.path_choices["side"]
     policy = build_policy(demo, window, choice, created=NOW, method="fast")
     cert = policy.certificate
-    assert cert.violations > 1000 and cert.worst_excess_s > 100.0
+    # 528 cells by up to 203 s with the local-speed margin (2,700–3,200 with the earlier one)
+    assert cert.violations > 100 and cert.worst_excess_s > 100.0
     assert not cert.ok
     _check_independently(demo, window, choice, policy)
 
@@ -278,8 +292,7 @@ def test_certified_values_stand_on_random_rivers(river):
         return
     horizon = 600.0
     raw = min_time_to_reach(sdf, u, v, A_PUSH, h, horizon=horizon)
-    fastest = float(np.hypot(u, v).max()) + A_PUSH
-    V = shore_lower_bound(np.minimum(raw, horizon), h, fastest)
+    V = shore_lower_bound(np.minimum(raw, horizon), h, np.hypot(u, v) + A_PUSH)
     achieved, _ = achieved_beaching_times(
         V, sdf, u, v, A_PUSH, (h, h), horizon=horizon, exited=np.zeros(land.shape, bool)
     )

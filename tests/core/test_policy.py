@@ -1,5 +1,6 @@
 """Policy assembly (paper III.B) on a straight channel where the answers are known."""
 
+import dataclasses
 import datetime as dt
 import json
 
@@ -37,6 +38,39 @@ def test_v_shore_is_a_lower_bound_of_the_exact_push_time(channel, policy):
     assert np.all(V[lands_inside] <= exact[lands_inside] + 1e-6), "V_shore over-estimates"
     # ... and not by much: at most 3 % plus two cells of push time below.
     assert np.all(V[lands_inside] >= 0.97 * exact[lands_inside] - 2 * 4.0 / 0.1)
+
+
+def test_model_error_is_folded_into_both_games(channel, policy):
+    """With a model error δ the true current may differ from the modelled one by any
+    ``|e| ≤ δ``. Across the channel the worst ``e`` is uniform: toward the nearer bank it beaches
+    the drifter in exactly ``d/(ā_push + δ)``, and against the drifter's crossing it leaves
+    ``ā − b̄ − δ`` to reach the centre strip (|x| ≤ 10 m): both exact while the current, along
+    the banks, only carries the drifter downstream meanwhile."""
+    delta = 0.05
+    robust = dataclasses.replace(channel, model_error=delta)
+    built = build_policy(robust, robust.windows[0], robust.path_choices["only"], created=NOW)
+    x, y = local_xy(channel)
+    shore_exact = (54.0 - np.abs(x)) / (channel.a_push + delta)
+    beached_inside = (y - 0.6 * shore_exact > 20.0) & (np.abs(x) < 52.0) & (y < 980.0)
+    V = built.data.V_shore[beached_inside]
+    assert np.all(V <= shore_exact[beached_inside] + 1e-6), "V_shore over-estimates"
+    # ... and not by much more than the margin, 4 cells crossed at the local speed (10 %: near
+    # the outflow end the current is no longer straight down the channel).
+    w = robust.windows[0]
+    local = (np.hypot(w.u, w.v) + channel.a_push + delta)[beached_inside]
+    assert np.all(V >= 0.9 * shore_exact[beached_inside] - 4 * 4.0 / local)
+    # Without folding it in, that true current beaches the drifter sooner than the policy says.
+    unfolded = policy.data.V_shore[beached_inside]
+    assert np.count_nonzero(unfolded > shore_exact[beached_inside] + 1.0) > 1000
+
+    center_exact = (np.abs(x) - 10.0) / (channel.a_max - channel.b_max - delta)
+    crossing = (np.abs(x) > 14.0) & (np.abs(x) < 45.0) & (y - 0.6 * center_exact > 40.0)
+    crossing &= y < 960.0
+    np.testing.assert_allclose(
+        built.data.V_center[crossing], center_exact[crossing], rtol=0.01, atol=1.0
+    )
+    assert built.certificate.push_m_s == pytest.approx(channel.a_push + delta)
+    assert built.certificate.violations == 0
 
 
 def test_regions_follow_the_papers_definitions(policy):

@@ -36,6 +36,28 @@ def test_patch_recomputes_grid_and_checks_speeds(service):
     assert client.get(base).json()["b_max"] == mission["b_max"]
 
 
+def test_model_error_is_stored_and_checked_against_the_speeds(service):
+    """The model error (m/s) defaults to 0, is stored and echoed, and must leave the drifter
+    faster than wind plus model error (b̄ + δ < ā); a refused change leaves the mission as it
+    was."""
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    base = f"{API}/missions/{mission['id']}"
+    assert mission["model_error"] == 0.0
+    r = client.patch(base, json={"model_error": mission["a_max"] - mission["b_max"] + 0.01})
+    assert r.status_code == 422
+    assert "model_error" in r.json()["detail"] and "a_max" in r.json()["detail"]
+    for bad in ("-0.01", "null", "true", "1e999", '"fast"'):
+        body = f'{{"model_error": {bad}}}'
+        r = client.patch(base, content=body, headers={"content-type": "application/json"})
+        assert r.status_code == 422, bad
+        assert "model_error" in str(r.json()["detail"]), bad
+    assert client.get(base).json()["model_error"] == 0.0
+    r = client.patch(base, json={"model_error": 0.05})
+    assert r.status_code == 200 and r.json()["model_error"] == 0.05
+    assert client.get(base).json()["model_error"] == 0.05
+
+
 def test_bad_missions_are_refused_with_reasons(service):
     client = service.as_("planner")
     spec = channel_spec()

@@ -43,6 +43,7 @@ class Scenario:
     a_max: float
     b_max: float
     a_push: float
+    model_error: float = 0.0
     center_threshold: float = 8.0
     shore_threshold: float = 300.0
     assignments: dict[str, int] = field(default_factory=dict)

@@ -4,9 +4,9 @@ import type { Mission } from "../api/client";
 import { field, h, numberInput, statusLine, textInput, type Field } from "../ui/dom";
 import { checkMission, type MissionFields, type MissionValues } from "./validate";
 
-export const MISSION_FIELDS = ["name", "title", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "center_s", "shore_s", "water", "resolution=resolution_m", "outline=water", "named=name"] as const;
+export const MISSION_FIELDS = ["name", "title", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "model_error", "center_s", "shore_s", "water", "resolution=resolution_m", "outline=water", "named=name"] as const;
 
-const DEFAULTS: Record<string, number> = { resolution_m: 4, padding_m: 0, a_max: 0.45, b_max: 0.1, a_push: 0.1, center_s: 8, shore_s: 300 };
+const DEFAULTS: Record<string, number> = { resolution_m: 4, padding_m: 0, a_max: 0.45, b_max: 0.1, a_push: 0.1, model_error: 0, center_s: 8, shore_s: 300 };
 
 export interface MissionForm {
   el: HTMLFormElement;
@@ -25,8 +25,9 @@ export function missionForm(opts: { mission?: Mission; creating: boolean; submit
     resolution_m: field("Grid resolution", numberInput(v("resolution_m"), { min: 0, step: "0.5" }), { unit: "m", name: "resolution_m", hint: "Cell size of the solve grid." }),
     padding_m: field("Padding", numberInput(v("padding_m"), { min: 0 }), { unit: "m", name: "padding_m", hint: "Margin added around the modelled reach." }),
     a_max: field("Propulsion ā", numberInput(v("a_max"), { min: 0, step: "0.01" }), { unit: "m/s", name: "a_max", hint: "Motor speed through water." }),
-    b_max: field("Disturbance b̄", numberInput(v("b_max"), { min: 0, step: "0.01" }), { unit: "m/s", name: "b_max", hint: "Wind, model error; below ā." }),
+    b_max: field("Disturbance b̄", numberInput(v("b_max"), { min: 0, step: "0.01" }), { unit: "m/s", name: "b_max", hint: "Wind; below ā." }),
     a_push: field("Bank push ā_push", numberInput(v("a_push"), { min: 0, step: "0.01" }), { unit: "m/s", name: "a_push", hint: "Worst drift onto the bank." }),
+    model_error: field("Model error δ", numberInput(v("model_error"), { min: 0, step: "0.01" }), { unit: "m/s", name: "model_error", hint: "Most the real current may differ from the modelled one; b̄ + δ below ā." }),
     center_s: field("Target threshold", numberInput(v("center_s"), { min: 0 }), { unit: "s", name: "center_s", hint: "V_center below it: in the centre (green line)." }),
     shore_s: field("Danger threshold", numberInput(v("shore_s"), { min: 0 }), { unit: "s", name: "shore_s", hint: "V_shore below it: motor on (red line)." }),
   };
@@ -34,7 +35,7 @@ export function missionForm(opts: { mission?: Mission; creating: boolean; submit
   const submit = h("button", { type: "submit", class: "dn-button dn-button--primary" }, opts.submitLabel);
   const read = (): MissionFields => {
     const o: Record<string, string> = {};
-    for (const k of ["name", "title", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "center_s", "shore_s"]) o[k] = fields[k]!.input.value;
+    for (const k of ["name", "title", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "model_error", "center_s", "shore_s"]) o[k] = fields[k]!.input.value;
     return o as unknown as MissionFields;
   };
   const form: MissionForm = {
@@ -43,7 +44,7 @@ export function missionForm(opts: { mission?: Mission; creating: boolean; submit
       { class: "dn-form", novalidate: true, "aria-label": "Mission parameters" },
       h("div", { class: "dn-grid2" }, fields.name!.wrap, fields.title!.wrap),
       h("fieldset", null, h("legend", null, "Grid"), h("div", { class: "dn-grid2" }, fields.resolution_m!.wrap, fields.padding_m!.wrap)),
-      h("fieldset", null, h("legend", null, "Speeds"), h("div", { class: "dn-grid3" }, fields.a_max!.wrap, fields.b_max!.wrap, fields.a_push!.wrap)),
+      h("fieldset", null, h("legend", null, "Speeds"), h("div", { class: "dn-grid3" }, fields.a_max!.wrap, fields.b_max!.wrap, fields.a_push!.wrap, fields.model_error!.wrap)),
       h("fieldset", null, h("legend", null, "Thresholds"), h("div", { class: "dn-grid2" }, fields.center_s!.wrap, fields.shore_s!.wrap)),
       ...(opts.extra ?? []),
       h("div", { class: "dn-actions" }, submit, status.el),

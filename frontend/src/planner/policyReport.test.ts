@@ -34,6 +34,10 @@ describe("certificateView", () => {
     expect(v.text).toBe("V_shore was checked against 10 push strategies integrated in the current from 17,750 cells: the solver's value was never above an achieved beaching time.");
     expect(facts(v)).toEqual({ "cells-checked": "17,750", violations: "0", "worst-excess": "0.0 s", repaired: "0", beachable: "0" });
   });
+  it("names the push speed it checked with: ā_push plus the mission's model error", () => {
+    const v = certificateView({ ...LEVELSET_MAIN, certificate: { ...LEVELSET_MAIN.certificate, push_m_s: 0.15000000000000002 } });
+    expect(v.text).toMatch(/^V_shore was checked against 10 push strategies pushing at 0\.15 m\/s integrated in the current from 17,750 cells: /);
+  });
   it("counts violations, the worst excess, repairs and beachable cells outside D of a failed one", () => {
     const v = certificateView({ ...LEVELSET_MAIN, certificate: FAST_CERTIFICATE });
     expect(v.state).toBe("failed");

@@ -85,10 +85,13 @@ export function certificateView(report: unknown): CertificateView {
     : repaired
       ? `the solver's value was never above an achieved beaching time by more than the slack; ${plural(repaired, "value", "values")} within it ${repaired === 1 ? "was" : "were"} lowered to the achieved times.`
       : "the solver's value was never above an achieved beaching time.";
+  // Reports stored before the model error was folded in have no push speed.
+  const push = finite(isObject(stored) ? stored.push_m_s : undefined);
+  const pushing = push === null ? "" : ` pushing at ${push.toFixed(2)} m/s`;
   const missed = beachable ? ` ${plural(beachable, "cell", "cells")} could be beached within shore_s but ${beachable === 1 ? "was" : "were"} outside D: the motors would not have switched on there.` : "";
   return {
     state: c.ok ? "passed" : "failed",
-    text: `V_shore was checked against ${plural(c.strategies, "push strategy", "push strategies")} integrated in the current from ${plural(c.cells_checked, "cell", "cells")}: ${found}${missed}`,
+    text: `V_shore was checked against ${plural(c.strategies, "push strategy", "push strategies")}${pushing} integrated in the current from ${plural(c.cells_checked, "cell", "cells")}: ${found}${missed}`,
     facts: [
       { key: "cells-checked", label: "Cells checked", value: cells(c.cells_checked) },
       { key: "violations", label: "Violations before repair", value: cells(violations) },

@@ -1,7 +1,7 @@
 import { describe, expect, it } from "vitest";
 import { checkMission, checkPathChoice, checkSynthetic, estimateCells, formatTimeOfDay, parseNumber, parseTimeOfDay } from "./validate";
 
-const ok = { name: "demo", title: "", resolution_m: "4", padding_m: "0", a_max: "0.45", b_max: "0.1", a_push: "0.1", center_s: "8", shore_s: "300" };
+const ok = { name: "demo", title: "", resolution_m: "4", padding_m: "0", a_max: "0.45", b_max: "0.1", a_push: "0.1", model_error: "0", center_s: "8", shore_s: "300" };
 
 describe("checkMission", () => {
   it("accepts the demo's parameters", () => {
@@ -14,6 +14,14 @@ describe("checkMission", () => {
     expect(r.values).toBeNull();
     expect(Object.keys(r.errors)).toEqual(["b_max"]);
     expect(r.errors.b_max).toMatch(/must be below ā/);
+  });
+  it("requires b̄ + δ below ā, as the server does", () => {
+    expect(checkMission({ ...ok, model_error: "0.3" }).values).toMatchObject({ model_error: 0.3 });
+    const r = checkMission({ ...ok, model_error: "0.36" });
+    expect(r.values).toBeNull();
+    expect(Object.keys(r.errors)).toEqual(["model_error"]);
+    expect(r.errors.model_error).toMatch(/b̄ \+ δ .* must be below ā/);
+    expect(checkMission({ ...ok, model_error: "-0.1" }).errors.model_error).toBe("Cannot be negative.");
   });
   it("names each bad field", () => {
     const r = checkMission({ ...ok, name: " ", resolution_m: "", padding_m: "-1", a_push: "x", shore_s: "0" });

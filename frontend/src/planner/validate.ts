@@ -28,6 +28,7 @@ export interface MissionFields {
   a_max: string;
   b_max: string;
   a_push: string;
+  model_error: string;
   center_s: string;
   shore_s: string;
 }
@@ -40,6 +41,7 @@ export interface MissionValues {
   a_max: number;
   b_max: number;
   a_push: number;
+  model_error: number;
   center_s: number;
   shore_s: number;
 }
@@ -76,6 +78,7 @@ export function checkMission(f: MissionFields, { creating = true, limit = null a
   const a = num("a_max", positive("m/s"));
   const b = num("b_max", (n) => (n >= 0 ? null : "Cannot be negative."));
   const push = num("a_push", positive("m/s"));
+  const delta = num("model_error", (n) => (n >= 0 ? null : "Cannot be negative."));
   const center = num("center_s", positive("s"));
   const shore = num("shore_s", positive("s"));
   if (limit && !errors.resolution_m && !errors.padding_m) {
@@ -87,10 +90,12 @@ export function checkMission(f: MissionFields, { creating = true, limit = null a
   }
   if (!errors.a_max && !errors.b_max && !(b < a)) {
     errors.b_max = `b̄ (${b} m/s) must be below ā (${a} m/s): the drifter must outrun the disturbance to reach the centre.`;
+  } else if (!errors.a_max && !errors.b_max && !errors.model_error && !(b + delta < a)) {
+    errors.model_error = `b̄ + δ (${b} + ${delta} m/s) must be below ā (${a} m/s): the drifter must outrun the wind and the model's error to reach the centre.`;
   }
   if (Object.keys(errors).length) return { values: null, errors };
   return {
-    values: { name: f.name.trim(), title: f.title.trim(), resolution_m: resolution, padding_m: padding, a_max: a, b_max: b, a_push: push, center_s: center, shore_s: shore },
+    values: { name: f.name.trim(), title: f.title.trim(), resolution_m: resolution, padding_m: padding, a_max: a, b_max: b, a_push: push, model_error: delta, center_s: center, shore_s: shore },
     errors,
   };
 }
