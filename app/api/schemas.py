@@ -561,6 +561,13 @@ class FeasibilityOut(BaseModel):
 
 
 Count = Annotated[int, Field(strict=True, ge=0, le=10_000)]
+MAX_SIM_DURATION_S = 7 * 86_400.0
+"""Longest simulated time any request may ask for (a week); the service's
+``sim_max_duration_s`` setting lowers it (4 h by default)."""
+SimDuration = number(
+    SECONDS, gt=0, le=MAX_SIM_DURATION_S,
+    description="Simulated time, s (default 7200, at most the service's limit).",
+)  # fmt: skip
 
 
 class SimulationIn(_In):
@@ -572,9 +579,7 @@ class SimulationIn(_In):
         min_length=1, max_length=100, description="Drifters per path choice."
     )
     seed: int = Field(0, strict=True, ge=0, le=2**31 - 1)
-    duration_s: float | None = Field(
-        None, gt=0, allow_inf_nan=False, description="Simulated time, s (default 7200)."
-    )
+    duration_s: SimDuration | None = None
     disturbance: Literal["constant", "gusty", "worst"] = "constant"
     controlled: bool = Field(
         True, strict=True, description="False: motors never on (passive drift)."

@@ -94,10 +94,16 @@ _events: Any = None  # the pool's event queue, set in each worker process
 PARENT_POLL_S = 0.5
 """How often an embedded worker checks that the API process that started it is alive."""
 
+WORKER_NICENESS = 10
+"""Added to an embedded worker's niceness: a solve uses every core it can get, and on the API's
+machine the requests (telemetry from the water, health checks) come first. At 10 a worker gets
+about a tenth of a core the API process wants, and all of what it leaves idle."""
+
 
 def _init_embedded(events: Any, parent: int) -> None:
     global _events
     _events = events
+    os.nice(WORKER_NICENESS)
     threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
 
 

@@ -13,6 +13,8 @@ import psutil
 import pytest
 from serverproc import API, Server
 
+from app.jobs.executors import WORKER_NICENESS
+
 FORGED = [f"198.51.100.{i}" for i in range(1, 41)]
 
 
@@ -80,7 +82,8 @@ def test_no_process_outlives_a_stopped_server(tmp_path, stop):
     """``driftnav serve`` busy solving the demo (its embedded worker and the multiprocessing
     resource tracker running) is stopped with ``stop``, sent to the server process alone: on
     SIGTERM/SIGINT it stops its pool, on SIGKILL the worker notices its parent is gone and
-    the tracker its last client; none of its child processes is left."""
+    the tracker its last client; none of its child processes is left. While it solves, the
+    worker runs below the API's priority (WORKER_NICENESS), so requests come first."""
     server = Server(tmp_path / "data", env={"DRIFTNAV_SEED_DEMO": "true"})
     server.start()
     try:
@@ -93,6 +96,8 @@ def test_no_process_outlives_a_stopped_server(tmp_path, stop):
             return running and len(workers) >= 1 and len(children) >= 2 and children
 
         children = _wait(solving, 120, "a solve running in an embedded worker")
+        workers = [c for c in children if "spawn_main" in " ".join(c.cmdline())]
+        assert {w.nice() for w in workers} == {min(serve.nice() + WORKER_NICENESS, 19)}
         os.kill(serve.pid, stop)
         _wait(lambda: server.proc.poll() is not None, 60, f"the server ending on {stop.name}")
         _wait(lambda: not _alive(children), 30, f"its children ending: {_alive(children)}")

@@ -153,8 +153,6 @@ def test_window_numbers_are_finite_and_ranged(service):
     assert client.get(f"{base}/windows").json() == before
 
 
-PENDING = {"SimulationIn.duration_s[0]"}  # bounded by the service's setting, see SimulationIn
-
 
 def test_every_number_in_every_request_schema_is_finite_and_bounded(service):
     """Each number property of each request body (nested ones included) and each number
@@ -181,7 +179,7 @@ def test_every_number_in_every_request_schema_is_finite_and_bounded(service):
         if node.get("type") == "number":
             low = "minimum" in node or "exclusiveMinimum" in node
             high = "maximum" in node or "exclusiveMaximum" in node
-            if not (low and high) and where not in PENDING:
+            if not (low and high):
                 unbounded.append(where)
 
     for path, item in schema["paths"].items():
