@@ -153,7 +153,6 @@ def test_window_numbers_are_finite_and_ranged(service):
     assert client.get(f"{base}/windows").json() == before
 
 
-
 def test_every_number_in_every_request_schema_is_finite_and_bounded(service):
     """Each number property of each request body (nested ones included) and each number
     query parameter has a lower and an upper bound in the OpenAPI schema."""
