@@ -161,6 +161,9 @@ def test_a_new_mission_shows_the_servers_refusal_next_to_the_outline(
         assert page.get_by_label("Mission", exact=True).input_value() == str(created["id"])
         assert created["grid"]["cells"] < 20_000
     finally:
+        # Leave the planner first: its requests for the new mission (the publication check)
+        # would otherwise meet a 404 once it is deleted (failed once in a fresh-clone CI).
+        page.goto("about:blank")
         ui_server.client.delete(f"/missions/{created['id']}").raise_for_status()
     # Chromium logs every 4xx response as a console error; these were the point of the test
     refused = [
@@ -607,8 +610,8 @@ def test_results_show_the_certificate_failing_places_and_cut_off_water(ui_server
         f"{cert['worst_excess_s']:.1f} s"
     )
     expect(card.get_by_test_id("certificate-text")).to_contain_text(
-        f"checked against {cert['strategies']} push strategies integrated in the current "
-        f"from {cert['cells_checked']:,} cells"
+        f"checked against {cert['strategies']} push strategies pushing at "
+        f"{cert['push_m_s']:.2f} m/s integrated in the current from {cert['cells_checked']:,} cells"
     )
     expect(panel.get_by_test_id("feasibility-unreachable")).to_have_text(
         re.compile(f"^{report['unreachable_cells']:,} failing cells?$")
