@@ -97,7 +97,9 @@ def test_no_process_outlives_a_stopped_server(tmp_path, stop):
 
         children = _wait(solving, 120, "a solve running in an embedded worker")
         workers = [c for c in children if "spawn_main" in " ".join(c.cmdline())]
-        assert {w.nice() for w in workers} == {min(serve.nice() + WORKER_NICENESS, 19)}
+        # The job counts as running once claimed: the worker may still be starting up.
+        reniced = min(serve.nice() + WORKER_NICENESS, 19)
+        _wait(lambda: {w.nice() for w in workers} == {reniced}, 60, "the worker reniced")
         os.kill(serve.pid, stop)
         _wait(lambda: server.proc.poll() is not None, 60, f"the server ending on {stop.name}")
         _wait(lambda: not _alive(children), 30, f"its children ending: {_alive(children)}")
