@@ -187,6 +187,12 @@ class Grid:
             Of the broadcast shape of ``x`` and ``y``.
         """
         field = self.check_field(field)
+        return self.interpolate_stacked(field[..., None], x, y)[..., 0]
+
+    def interpolate_stacked(self, fields: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """:meth:`interpolate` of ``k`` fields stacked as ``(ny, nx, k)`` at once (one index
+        computation for all; the same arithmetic per field): shape ``broadcast(x, y) + (k,)``.
+        The caller checks the fields (a simulation step stacks both current components)."""
         row, col = self.fractional_index(x, y)
         inside = (
             (row >= -_EDGE_SLACK)
@@ -198,11 +204,11 @@ class Grid:
         col = np.where(inside, col, 0.0)
         j = np.clip(np.floor(row), 0, self.ny - 2).astype(np.intp)
         i = np.clip(np.floor(col), 0, self.nx - 2).astype(np.intp)
-        fy = row - j
-        fx = col - i
-        south = field[j, i] * (1.0 - fx) + field[j, i + 1] * fx
-        north = field[j + 1, i] * (1.0 - fx) + field[j + 1, i + 1] * fx
-        return np.where(inside, south * (1.0 - fy) + north * fy, np.nan)
+        fy = (row - j)[..., None]
+        fx = (col - i)[..., None]
+        south = fields[j, i] * (1.0 - fx) + fields[j, i + 1] * fx
+        north = fields[j + 1, i] * (1.0 - fx) + fields[j + 1, i + 1] * fx
+        return np.where(inside[..., None], south * (1.0 - fy) + north * fy, np.nan)
 
     def check_field(self, field: np.ndarray, name: str = "field") -> np.ndarray:
         """``field`` as float64 after checking it is a real array of shape (ny, nx).

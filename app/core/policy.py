@@ -57,8 +57,9 @@ that distance *where the cell is*, hence the local speed ``|w(x)| + ā_push`` (a
 front's speed there) rather than the fastest anywhere. Measured against the certificate's
 achieved beaching times with ``relative`` alone (horizon 600 s, 4 m cells): the raw values
 exceed them by at most 0.6–1.4 cells crossed at the local speed on the six demo policies and
-3.6 on the ``oxbow`` river (its pier and bend corners, where paths graze a corner of the bank);
-4 cells leave no violation on either, where 2 cells at the *fastest* speed (the earlier rule)
+3.6 on the ``oxbow``'s ebb/north policy, its worst (the pier and bend corners, where paths
+graze a corner of the bank; its other five were not measured this way); 4 cells leave no
+violation on any policy of either river, where 2 cells at the *fastest* speed (the earlier rule)
 left 11–78 per oxbow policy. It moves ``D``'s edge out by 3–6 % of its area on the demo. The
 certificate repairs whatever a strategy still beats."""
 

@@ -738,40 +738,15 @@ class _Disturbance:
             b = self.mean * 0.5 + self.gust
             norm = np.maximum(np.hypot(b[:, 0], b[:, 1]) / self.b_max, 1.0)
             return b / norm[:, None]
-        toward = _bilinear(self.grid, self.toward, pos)
+        toward = self.grid.interpolate_stacked(self.toward, pos[:, 0], pos[:, 1])
         tx, ty = toward[:, 0], toward[:, 1]
         norm = np.hypot(tx, ty)
         with np.errstate(invalid="ignore", divide="ignore"):
             return self.b_max * np.column_stack([tx / norm, ty / norm])
 
 
-_EDGE_SLACK = 1e-9  # as Grid.interpolate: slack, in cells, before a point counts as outside
-
-
-def _bilinear(grid: Grid, fields: np.ndarray, pos: np.ndarray) -> np.ndarray:
-    """:meth:`Grid.interpolate` of ``k`` stacked fields ``(ny, nx, k)`` at once at ``pos``
-    (n, 2): shape (n, k), the same arithmetic per field (so bit-identical to it)."""
-    row = (pos[:, 1] - grid.y0) / grid.dy
-    col = (pos[:, 0] - grid.x0) / grid.dx
-    inside = (
-        (row >= -_EDGE_SLACK)
-        & (row <= grid.ny - 1 + _EDGE_SLACK)
-        & (col >= -_EDGE_SLACK)
-        & (col <= grid.nx - 1 + _EDGE_SLACK)
-    )
-    row = np.where(inside, row, 0.0)
-    col = np.where(inside, col, 0.0)
-    j = np.clip(np.floor(row), 0, grid.ny - 2).astype(np.intp)
-    i = np.clip(np.floor(col), 0, grid.nx - 2).astype(np.intp)
-    fy = (row - j)[:, None]
-    fx = (col - i)[:, None]
-    south = fields[j, i] * (1.0 - fx) + fields[j, i + 1] * fx
-    north = fields[j + 1, i] * (1.0 - fx) + fields[j + 1, i + 1] * fx
-    return np.where(inside[:, None], south * (1.0 - fy) + north * fy, np.nan)
-
-
 def _velocity(grid, flow, pos, thrust, wind, t):
-    return _bilinear(grid, flow, pos) + thrust + wind(pos, t)
+    return grid.interpolate_stacked(flow, pos[:, 0], pos[:, 1]) + thrust + wind(pos, t)
 
 
 def _rk4(grid, flow, pos, thrust, wind, t, dt):
