@@ -99,21 +99,19 @@ def probes(mission: dict) -> list[tuple[str, str, str, dict]]:
     ]  # fmt: skip
 
 
+def first_policy(client: httpx.Client, mission_id: int, timeout: float = 900) -> int:
+    """The id of the mission's first stored policy, waiting for the demo's solves to store one."""
+    deadline = time.monotonic() + timeout
+    while not (listed := client.get(f"/missions/{mission_id}/policies").json()):
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"no policy stored after {timeout} s")
+        time.sleep(0.5)
+    return listed[0]["id"]
+
+
 def main() -> int:
     with Server(None) as server:
-        deadline = time.monotonic() + 120
-        token_file = server.tmp / "data" / "local-admin.token"
-        while True:
-            try:
-                if httpx.get(f"{server.base}{API}/health", timeout=2).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                print(server.tail(), file=sys.stderr)
-                return 1
-            time.sleep(0.2)
-        token = token_file.read_text().strip()
+        token = server.wait_ready(120)
         auth = {"Authorization": f"Bearer {token}"}
         with httpx.Client(base_url=server.base + API, headers=auth, timeout=300) as client:
             mission = client.get("/missions").json()[0]
@@ -133,8 +131,7 @@ def main() -> int:
                 bad += bool(flag)
                 print(f"{name:36} {r.status_code:>6} {elapsed:>7.2f} {len(r.content):>9,} "
                       f"{worst:>12.3f}{'  <-- over target' if flag else ''}")  # fmt: skip
-            listed = client.get(f"/missions/{mission['id']}/policies").json()
-            r = client.get(f"/policies/{listed[0]['id']}",
+            r = client.get(f"/policies/{first_policy(client, mission['id'])}",
                            headers={"Host": "evil.example"})  # fmt: skip
             print(f"policy url with Host: evil.example -> {r.json().get('url')!r}")
             poller.stopped.set()
