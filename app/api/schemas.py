@@ -26,6 +26,7 @@ __all__ = [
     "BankPoint",
     "CheckedEntryOut",
     "ConfigOut",
+    "DepthModel",
     "DeviceToken",
     "DrifterCreated",
     "DrifterIn",
@@ -291,6 +292,22 @@ DISCHARGE, MAX_DISCHARGE = "cubic metres per second", 1e6  # the Amazon carries 
 Discharge = number(DISCHARGE, ge=-MAX_DISCHARGE, le=MAX_DISCHARGE)
 
 
+class DepthModel(_In):
+    """Channel depth model (``app.core.flow.ChannelDepth``): a parabolic cross-section from
+    ``bank_depth`` at the banks to the flow's ``depth`` at the thalweg, which moves toward the
+    outer bank of bends by ``bend_shift`` times width over radius of curvature."""
+
+    kind: Literal["channel"]
+    bank_depth: number(
+        METRES, gt=0, le=11_000,
+        description="Depth at the banks, m (at most the flow's depth, the thalweg's).",
+    )  # fmt: skip
+    bend_shift: number(
+        "(dimensionless)", ge=0, le=10,
+        description="Thalweg shift toward the outer bank per unit width/radius (0: symmetric).",
+    ) = 1.0  # fmt: skip
+
+
 class SyntheticFlow(_In):
     kind: Literal["synthetic"]
     discharge: Discharge = Field(description="Mean river discharge, m³/s.")
@@ -298,8 +315,14 @@ class SyntheticFlow(_In):
         DISCHARGE, ge=0, le=MAX_DISCHARGE, description="M2 discharge amplitude, m³/s."
     ) = 0.0
     phase: number("cycles", ge=0, lt=1, description="M2 phase in cycles.") = 0.0
-    depth: number(METRES, gt=0, le=11_000, description="Uniform depth, m.")
+    depth: number(
+        METRES, gt=0, le=11_000,
+        description="Uniform depth, m; with depth_model, the thalweg (deepest) depth.",
+    )  # fmt: skip
     banks: list[BankPoint] = Field(min_length=1, max_length=64)
+    depth_model: DepthModel | None = Field(
+        None, description="Depth varying across the channel; omitted or null: uniform depth."
+    )
 
 
 class FileFlow(_In):

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from app.core.errors import InvalidFlow
-from app.core.flow import StreamFlow, stream_function_flow
+from app.core.flow import ChannelDepth, StreamFlow, stream_function_flow
 from app.core.geometry import (
     MissionGeometry,
     PathChoice,
@@ -84,11 +84,14 @@ def synthetic_flow(
     discharge: float,
     depth: float,
     banks: Sequence[BankPoint],
+    depth_model: ChannelDepth | None = None,
 ) -> StreamFlow:
     """Stream-function current of the mission's water on ``grid`` (zero on land).
 
     The solve runs on the cells of the modelled rectangle ``reach`` (metres): the water enters
-    and leaves where it crosses that rectangle's edges, and nowhere else.
+    and leaves where it crosses that rectangle's edges, and nowhere else. Without
+    ``depth_model`` the depth is uniform ``depth`` (potential flow); with one, the depth per
+    cell comes from the model (:class:`~app.core.flow.ChannelDepth`) on the reach's water.
     """
     inside = reach_cells(grid, reach)
     water = rasterize(geometry.water, grid) & inside
@@ -107,14 +110,24 @@ def synthetic_flow(
                 "on the land next to the water"
             )
         seeds[(row - r0, col - c0)] = bank.fraction
-    block = stream_function_flow(water[r0:r1, c0:c1], grid.spacing, discharge, depth, seeds)
+    block = stream_function_flow(
+        water[r0:r1, c0:c1],
+        grid.spacing,
+        discharge,
+        depth if depth_model is None else depth_model,
+        seeds,
+    )
     u = np.zeros(grid.shape)
     v = np.zeros(grid.shape)
     u[r0:r1, c0:c1] = block.u
     v[r0:r1, c0:c1] = block.v
     psi = np.full((grid.ny + 1, grid.nx + 1), np.nan)
     psi[r0 : r1 + 1, c0 : c1 + 1] = block.psi
-    return StreamFlow(psi, u, v, grid.dx, grid.dy)
+    cells = None
+    if block.depth is not None:
+        cells = np.full(grid.shape, np.nan)
+        cells[r0:r1, c0:c1] = block.depth
+    return StreamFlow(psi, u, v, grid.dx, grid.dy, cells, block.reference_depth)
 
 
 @dataclass(frozen=True, eq=False)

@@ -15,10 +15,15 @@ process or a Dask worker. Both speak this JSON form, and :func:`build_mission` t
         "name": "ebb", "validity": {"kind": "time_of_day", "start": 0.0, "end": 28800.0},
         "flow": {"kind": "synthetic", "discharge": 360.0, "tidal_amplitude": 120.0,
                  "phase": 0.0, "depth": 4.0,
-                 "banks": [{"position": [lon, lat], "fraction": 0.0}, ...]}
+                 "banks": [{"position": [lon, lat], "fraction": 0.0}, ...],
+                 "depth_model": {"kind": "channel", "bank_depth": 1.0, "bend_shift": 1.0}?}
              or {"kind": "file", "format": "csv" | "netcdf", "sha256": <hex>, "time": <ISO>?,
                  "filename": <as uploaded>?},
     }
+
+A synthetic flow without ``depth_model`` has the uniform depth ``depth`` (potential flow); with
+one, ``depth`` is the thalweg's and the banks' is ``bank_depth`` (:class:`~app.core.flow.
+ChannelDepth`). A spec without the key means, and hashes, what it did before the key existed.
 
 ``reach`` is the modelled rectangle whose edges are the open ends of the channel; without one
 it is the water outline's bounding box. Flow files travel as bytes keyed by their SHA-256.
@@ -38,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from app.core.errors import InvalidFlow, InvalidInput
-from app.core.flow import TidalDischarge, read_csv_flow, read_netcdf_flow
+from app.core.flow import ChannelDepth, TidalDischarge, read_csv_flow, read_netcdf_flow
 from app.core.geometry import MissionGeometry, PathChoice, parse_outline, project, rasterize
 from app.core.grid import Grid
 from app.core.mission import BankPoint, Mission, TidalWindow, reach_cells, synthetic_flow
@@ -51,6 +56,7 @@ __all__ = [
     "check_model_error",
     "check_name",
     "check_path_name",
+    "depth_model",
     "inputs_hash",
     "mission_grid",
     "read_flow_file",
@@ -215,11 +221,18 @@ def _window(
     flow = spec["flow"]
     if flow["kind"] == "synthetic":
         banks = [BankPoint(*b["position"], b["fraction"]) for b in flow["banks"]]
+        model = depth_model(flow, f"window {name!r}")
         # The solve is linear in the discharge: one unit solve serves every window alike.
-        key = json.dumps([flow["depth"], flow["banks"]], sort_keys=True)
+        key = json.dumps([flow["depth"], flow["banks"], flow.get("depth_model")], sort_keys=True)
         if key not in unit_flows:
             unit_flows[key] = synthetic_flow(
-                geometry, grid, reach, discharge=1.0, depth=flow["depth"], banks=banks
+                geometry,
+                grid,
+                reach,
+                discharge=1.0,
+                depth=flow["depth"],
+                banks=banks,
+                depth_model=model,
             )
         tide = TidalDischarge(flow["discharge"], flow["tidal_amplitude"])
         current = unit_flows[key].scaled(tide.at_phase(flow["phase"]))
@@ -234,6 +247,37 @@ def _window(
         )
         return TidalWindow(name, validity, u, v)
     raise InvalidFlow(f"window {name!r}: flow kind must be 'synthetic' or 'file'")
+
+
+DEPTH_MODEL_KINDS = ("channel",)
+
+
+def depth_model(flow: Mapping[str, Any], where: str = "flow") -> ChannelDepth | None:
+    """The :class:`ChannelDepth` of a synthetic flow spec's optional ``depth_model`` (its
+    ``depth`` is the thalweg depth), or None for uniform depth (key absent or null)."""
+    spec = flow.get("depth_model")
+    if spec is None:
+        return None
+    if not isinstance(spec, Mapping) or spec.get("kind") not in DEPTH_MODEL_KINDS:
+        raise InvalidFlow(
+            f"{where}: depth_model must be an object with kind one of {DEPTH_MODEL_KINDS}, got "
+            f"{str(spec)[:60]}"
+        )
+    unknown = sorted(set(spec) - {"kind", "bank_depth", "bend_shift"})
+    if unknown:
+        raise InvalidFlow(f"{where}: depth_model has unknown field(s) {unknown[:5]}")
+    if "bank_depth" not in spec:
+        raise InvalidFlow(f"{where}: depth_model needs bank_depth (m, the depth at the banks)")
+    for key in ("bank_depth", "bend_shift"):
+        value = spec.get(key, 1.0)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InvalidFlow(f"{where}: depth_model.{key} must be a number, got {value!r}")
+    try:
+        return ChannelDepth(
+            flow["depth"], spec["bank_depth"], spec.get("bend_shift", 1.0)
+        ).checked()
+    except InvalidFlow as error:
+        raise InvalidFlow(f"{where}: depth_model: {error}") from None
 
 
 def build_mission(

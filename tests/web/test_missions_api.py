@@ -168,3 +168,37 @@ def test_delete_mission_cascades(service):
     mission = create_channel_mission(client)
     assert client.delete(f"{API}/missions/{mission['id']}").status_code == 204
     assert client.get(f"{API}/missions/{mission['id']}").status_code == 404
+
+
+def test_window_depth_model_is_optional_stored_and_checked(service):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    base = f"{API}/missions/{mission['id']}"
+    (plain,) = client.get(f"{base}/windows").json()
+    assert "depth_model" not in plain["flow"]  # uniform depth: stored (and hashed) as before
+    window = window_body(channel_spec()["windows"][0])
+    window["name"] = "null"
+    window["flow"]["depth_model"] = None
+    r = client.post(f"{base}/windows", json=window)
+    assert r.status_code == 201 and "depth_model" not in r.json()["flow"], r.text
+    window["name"] = "deep"
+    window["flow"]["depth_model"] = {"kind": "channel", "bank_depth": 0.5}
+    r = client.post(f"{base}/windows", json=window)
+    assert r.status_code == 201, r.text
+    assert r.json()["flow"]["depth_model"] == {"kind": "channel", "bank_depth": 0.5,
+                                                "bend_shift": 1.0}  # fmt: skip
+    cases = [
+        ({"kind": "channel", "bank_depth": 99.0}, "depth_model: bank_depth must be > 0 m and at most"),
+        ({"kind": "channel", "bank_depth": 0.0}, "flow.synthetic.depth_model.bank_depth must be"),
+        ({"kind": "channel", "bank_depth": 1, "bend_shift": 1e9},
+         "flow.synthetic.depth_model.bend_shift must be a finite number"),
+        ({"kind": "bathymetry", "bank_depth": 1.0}, "depth_model.kind"),
+        ({"kind": "channel", "bank_depth": 1.0, "points": []}, "points"),
+    ]  # fmt: skip
+    for model, words in cases:
+        window["name"] = "bad"
+        window["flow"]["depth_model"] = model
+        r = client.post(f"{base}/windows", json=window)
+        assert r.status_code == 422 and words in r.json()["detail"], (model, r.text)
+    names = [w["name"] for w in client.get(f"{base}/windows").json()]
+    assert sorted(names) == ["all-day", "deep", "null"]

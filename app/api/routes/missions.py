@@ -322,6 +322,8 @@ def _apply_window(request, session, mission: Mission, body: WindowIn, window: Ti
     if flow["kind"] == "synthetic":
         flow["banks"] = [{"position": list(b["position"]), "fraction": b["fraction"]}
                          for b in flow["banks"]]  # fmt: skip
+        if flow["depth_model"] is None:  # uniform depth: stored (and hashed) as before the key
+            del flow["depth_model"]
     flow_file = flow_file_of(session, mission, flow)
     window.name = body.name
     window.validity_kind = body.validity.kind
