@@ -19,6 +19,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from app.core.errors import InvalidInput
+from app.core.flow.tide import EPOCH_ZERO, format_epoch, parse_epoch
 from app.core.reach import DEFAULT_METHOD
 from app.core.spec import check_path_name
 
@@ -61,6 +62,7 @@ __all__ = [
     "SolveRequest",
     "SolveResponse",
     "SyntheticFlow",
+    "TidalReference",
     "TokenCreated",
     "TokenIn",
     "TokenOut",
@@ -170,6 +172,28 @@ ModelError = number(
     "(b̄ + model_error < ā).",
 )  # fmt: skip
 CenterS = number(SECONDS, gt=0, le=MAX_THRESHOLD_S, description="Target region threshold, s.")
+
+
+def _epoch(value: str) -> str:
+    try:
+        return format_epoch(parse_epoch(value))
+    except (InvalidInput, OverflowError, OSError, ValueError) as error:
+        message = (
+            str(error) if isinstance(error, InvalidInput) else f"tidal_epoch {value!r}: {error}"
+        )
+        raise PydanticCustomError("tidal_epoch", message) from None
+
+
+TidalEpoch = Annotated[
+    str,
+    Field(
+        min_length=1, max_length=40, pattern=NO_CONTROL, examples=["2026-12-01T00:00:00Z"],
+        description="The mission's tidal reference: the ISO-8601 UTC instant of M2 phase 0° "
+        "(peak ebb discharge); phase advances 360° per 12.42 h (T_M2). Given back in the "
+        "Z form. Drifters select tidal_phase policies from it.",
+    ),
+    AfterValidator(_epoch),
+]  # fmt: skip
 ShoreS = number(SECONDS, gt=0, le=MAX_THRESHOLD_S, description="Danger region threshold, s.")
 
 
@@ -205,6 +229,7 @@ class MissionIn(_In):
     b_max: BMax
     a_push: APush
     model_error: ModelError = 0.0
+    tidal_epoch: TidalEpoch = EPOCH_ZERO
     center_s: CenterS = 8.0
     shore_s: ShoreS = 300.0
     water: GeoJSON = Field(description="River outline: GeoJSON Polygon/Feature(Collection).")
@@ -221,6 +246,7 @@ class MissionPatch(_In):
     b_max: BMax | None = None
     a_push: APush | None = None
     model_error: ModelError | None = None
+    tidal_epoch: TidalEpoch | None = None
     center_s: CenterS | None = None
     shore_s: ShoreS | None = None
     water: GeoJSON | None = None
@@ -246,6 +272,7 @@ class MissionOut(_Out):
     b_max: float
     a_push: float
     model_error: float
+    tidal_epoch: str = Field(description="ISO-8601 UTC instant of tidal phase 0° (peak ebb).")
     center_s: float
     shore_s: float
     epsg: int
@@ -314,7 +341,11 @@ class SyntheticFlow(_In):
     tidal_amplitude: number(
         DISCHARGE, ge=0, le=MAX_DISCHARGE, description="M2 discharge amplitude, m³/s."
     ) = 0.0
-    phase: number("cycles", ge=0, lt=1, description="M2 phase in cycles.") = 0.0
+    phase: number(
+        "degrees", ge=0, lt=360,
+        description="M2 phase the current is solved for, degrees in [0, 360): 0 peak ebb "
+        "(mean + amplitude), 180 peak flood (mean − amplitude).",
+    ) = 0.0  # fmt: skip
     depth: number(
         METRES, gt=0, le=11_000,
         description="Uniform depth, m; with depth_model, the thalweg (deepest) depth.",
@@ -454,10 +485,21 @@ class ManifestEntry(BaseModel):
     )
 
 
+class TidalReference(BaseModel):
+    """How a drifter computes the tidal phase of its UTC clock: ``phase = 360° · frac((t −
+    epoch) / period_s)``, to select among ``tidal_phase`` policies."""
+
+    epoch: str = Field(description="ISO-8601 UTC instant of phase 0° (peak ebb discharge).")
+    epoch_unix_s: float = Field(description="The epoch as UNIX time, s.")
+    period_s: float = Field(description="M2 period, s (12.42 h).")
+    constituent: Literal["M2"] = "M2"
+
+
 class Manifest(BaseModel):
     drifter: str
     mission: str
     path_choice: str
+    tidal_reference: TidalReference
     policies: list[ManifestEntry]
     missing: list[str] = Field(description="Windows with no policy yet for this path choice.")
     publication_id: int | None = Field(

@@ -16,6 +16,7 @@ import numpy as np
 
 from app.core.errors import InvalidFlow
 from app.core.flow import ChannelDepth, StreamFlow, stream_function_flow
+from app.core.flow.tide import tidal_phase
 from app.core.geometry import (
     MissionGeometry,
     PathChoice,
@@ -137,7 +138,8 @@ class Mission:
     Speeds are m/s: ``a_max`` the drifter's thrust, ``b_max`` the bound of the wind, ``a_push``
     the worst push toward a bank, ``model_error`` the bound of ``|w_true − w|`` between the real
     current and the modelled one, which the solves fold into the game
-    (:func:`app.core.policy.build_policy`).
+    (:func:`app.core.policy.build_policy`). ``tidal_epoch`` is the UNIX time (s) of tidal
+    phase 0° (peak ebb discharge): :meth:`tidal_phase` of a clock time.
     """
 
     name: str
@@ -153,6 +155,7 @@ class Mission:
     shore_s: float
     model_error: float = 0.0
     branches: Mapping[str, Any] = field(default_factory=dict)
+    tidal_epoch: float = 0.0
     launch: tuple[tuple[float, float], tuple[float, float]] | None = None
 
     @cached_property
@@ -230,6 +233,10 @@ class Mission:
             },
             launch=_launch_line(scenario.launch, mission.grid),
         )
+
+    def tidal_phase(self, unix_time: float) -> float:
+        """Tidal phase, degrees in ``[0, 360)``, at UNIX time ``unix_time`` (s)."""
+        return tidal_phase(unix_time, self.tidal_epoch)
 
     def window(self, name: str) -> TidalWindow:
         for window in self.windows:

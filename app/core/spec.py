@@ -9,12 +9,13 @@ process or a Dask worker. Both speak this JSON form, and :func:`build_mission` t
         "regions": <FeatureCollection>, "resolution_m": 4.0, "padding_m": 0.0,
         "a_max": 0.45, "b_max": 0.1, "a_push": 0.1, "center_s": 8.0, "shore_s": 300.0,
         "model_error": 0.0,   # optional, m/s: bound of |true current − modelled current|
+        "tidal_epoch": "2026-12-01T00:00:00Z",  # optional: UTC instant of tidal phase 0°
     }
     choice = {"name": "main", "shore": ["R1", "R4"], "center": ["R6", "R3"]}
     window = {
         "name": "ebb", "validity": {"kind": "time_of_day", "start": 0.0, "end": 28800.0},
         "flow": {"kind": "synthetic", "discharge": 360.0, "tidal_amplitude": 120.0,
-                 "phase": 0.0, "depth": 4.0,
+                 "phase": 0.0, "depth": 4.0,   # phase: degrees of the M2 cycle, [0, 360)
                  "banks": [{"position": [lon, lat], "fraction": 0.0}, ...],
                  "depth_model": {"kind": "channel", "bank_depth": 1.0, "bend_shift": 1.0}?}
              or {"kind": "file", "format": "csv" | "netcdf", "sha256": <hex>, "time": <ISO>?,
@@ -27,6 +28,11 @@ ChannelDepth`). A spec without the key means, and hashes, what it did before the
 
 ``reach`` is the modelled rectangle whose edges are the open ends of the channel; without one
 it is the water outline's bounding box. Flow files travel as bytes keyed by their SHA-256.
+
+``tidal_epoch`` (absent: :data:`~app.core.flow.tide.EPOCH_ZERO`) is the mission's harmonic
+reference, the instant of phase 0° of its M2 tide (:func:`~app.core.flow.tide.tidal_phase`):
+it says when a ``tidal_phase`` window is in force, not what its policy is, so
+:func:`inputs_hash` leaves it out and changing it re-solves nothing.
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ import numpy as np
 
 from app.core.errors import InvalidFlow, InvalidInput
 from app.core.flow import ChannelDepth, TidalDischarge, read_csv_flow, read_netcdf_flow
+from app.core.flow.tide import EPOCH_ZERO, parse_epoch
 from app.core.geometry import MissionGeometry, PathChoice, parse_outline, project, rasterize
 from app.core.grid import Grid
 from app.core.mission import BankPoint, Mission, TidalWindow, reach_cells, synthetic_flow
@@ -131,7 +138,7 @@ def inputs_hash(
         "spec": SPEC_VERSION,
         "format": VERSION,
         "method": method,
-        "mission": mission,
+        "mission": {k: v for k, v in mission.items() if k != "tidal_epoch"},
         "choice": choice,
         "window": window,
     }
@@ -162,6 +169,7 @@ def mission_grid(
         mission.get("a_max"), mission.get("b_max"), mission.get("a_push")
     )
     check_model_error(mission.get("model_error", 0.0), a_max, b_max)
+    parse_epoch(mission.get("tidal_epoch", EPOCH_ZERO))
     for key in ("center_s", "shore_s"):
         value = mission.get(key)
         if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
@@ -233,6 +241,11 @@ def _window(
                 depth=flow["depth"],
                 banks=banks,
                 depth_model=model,
+            )
+        phase = flow["phase"]
+        if isinstance(phase, bool) or not isinstance(phase, int | float) or not 0 <= phase < 360:
+            raise InvalidFlow(
+                f"window {name!r}: phase must be degrees of the M2 cycle in [0, 360), got {phase!r}"
             )
         tide = TidalDischarge(flow["discharge"], flow["tidal_amplitude"])
         current = unit_flows[key].scaled(tide.at_phase(flow["phase"]))
@@ -312,6 +325,7 @@ def build_mission(
         center_s=float(mission["center_s"]),
         shore_s=float(mission["shore_s"]),
         model_error=float(mission.get("model_error", 0.0)),
+        tidal_epoch=parse_epoch(mission.get("tidal_epoch", EPOCH_ZERO)),
     )
 
 
@@ -349,6 +363,7 @@ def scenario_spec(scenario: Any) -> dict[str, Any]:
             "model_error": scenario.model_error,
             "center_s": scenario.center_threshold,
             "shore_s": scenario.shore_threshold,
+            "tidal_epoch": scenario.tidal_epoch,
         },
         "choices": [
             {"name": name, "shore": list(c["shore"]), "center": list(c["center"])}
@@ -357,7 +372,8 @@ def scenario_spec(scenario: Any) -> dict[str, Any]:
         "windows": [
             {
                 "name": w["name"],
-                "validity": {"kind": "time_of_day", "start": w["start_s"], "end": w["end_s"]},
+                "validity": w.get("validity")
+                or {"kind": "time_of_day", "start": w["start_s"], "end": w["end_s"]},
                 "flow": {
                     "kind": "synthetic",
                     "discharge": flow["discharge"],

@@ -115,6 +115,7 @@ class Mission(Base):
     b_max: Mapped[float] = mapped_column(Float)
     a_push: Mapped[float] = mapped_column(Float)
     model_error: Mapped[float] = mapped_column(Float, default=0.0)
+    tidal_epoch: Mapped[str] = mapped_column(String(40), default="1970-01-01T00:00:00Z")
     center_s: Mapped[float] = mapped_column(Float, default=8.0)
     shore_s: Mapped[float] = mapped_column(Float, default=300.0)
     epsg: Mapped[int] = mapped_column(Integer)

@@ -8,7 +8,8 @@ policy heading while actuating, beached in the hazard cells, gone past the open 
 two differences that make it a stand-in for firmware rather than a Monte Carlo tool:
 
 - each drifter's controller runs on the policy files *it* downloaded, the one in force picked
-  by the UTC time of day of the fix (:func:`~app.core.onboard.select_policy`);
+  from the UTC time of the fix (:func:`~app.core.onboard.select_at`): its time of day, or its
+  tidal phase from the mission's ``tidal_epoch`` (the manifest's tidal reference);
 - it reads its position as firmware does: the reported lon/lat (rounded to the microdegree of
   the DN1 line), projected with the on-board UTM code and averaged with the previous fix.
 
@@ -25,8 +26,9 @@ from typing import Any
 import numpy as np
 
 from app.core.fixes import Fix
+from app.core.flow.tide import EPOCH_ZERO
 from app.core.mission import Mission, TidalWindow, reach_cells
-from app.core.onboard import Controller, Mode, OnboardPolicy, seconds_of_day, select_policy
+from app.core.onboard import Controller, Mode, OnboardPolicy, select_at
 from app.core.onboard.utm import utm_forward
 from app.core.scenarios import get_scenario
 from app.core.simulate import FleetConfig, disturbance, in_mask, interleave_paths, rk4_step
@@ -52,7 +54,8 @@ SPEC_FIELDS = (
     "name", "water", "reach", "resolution_m", "padding_m",
     "a_max", "b_max", "a_push", "model_error", "center_s", "shore_s",
 )  # fmt: skip
-"""The fields of ``GET /missions/{id}`` that make a mission spec (with its regions)."""
+"""The fields of ``GET /missions/{id}`` that make a mission spec (with its regions), besides
+``tidal_epoch`` (the UNIX epoch from a server that serves none)."""
 
 SHA_PREFIX = 12
 """Hex digits of the policy's SHA-256 each fix reports."""
@@ -82,7 +85,7 @@ def mission_from_api(
     ------
     EmulatorError
         No tidal window, a window whose current is a flow file (only synthetic currents are
-        rebuilt here), or a window valid by tidal phase (the emulator keeps UTC time).
+        rebuilt here), or windows of both validity kinds (a clock selects on one cycle).
     """
     name = mission.get("name")
     if not windows:
@@ -94,12 +97,16 @@ def mission_from_api(
                 f"tidal window {window['name']!r} of mission {name!r} takes its current from a "
                 f"{kind!r} flow; the emulator supports synthetic currents only"
             )
-        if window["validity"]["kind"] != "time_of_day":
-            raise EmulatorError(
-                f"tidal window {window['name']!r} of mission {name!r} is valid by "
-                f"{window['validity']['kind']!r}; the emulator selects windows by UTC time of day"
-            )
-    spec = {key: mission[key] for key in SPEC_FIELDS} | {"regions": regions}
+    kinds = {w["validity"]["kind"] for w in windows}
+    if len(kinds) > 1:
+        raise EmulatorError(
+            f"the tidal windows of mission {name!r} are valid by {sorted(kinds)}; the emulator "
+            "selects them from one clock, so all must be time_of_day or all tidal_phase"
+        )
+    spec = {key: mission[key] for key in SPEC_FIELDS} | {
+        "regions": regions,
+        "tidal_epoch": mission.get("tidal_epoch", EPOCH_ZERO),
+    }
     return build_mission(
         spec,
         [{"name": c["name"], "shore": c["shore"], "center": c["center"]} for c in choices],
@@ -118,13 +125,15 @@ class _InForce:
 
 
 class Tide:
-    """The current in force at a UNIX time: the mission's window for that UTC time of day."""
+    """The current in force at a UNIX time: the mission's window for that UTC time (of day,
+    or tidal phase from the mission's epoch)."""
 
     def __init__(self, mission: Mission) -> None:
         self._windows = [_InForce(w) for w in mission.windows]
+        self.tidal_epoch = mission.tidal_epoch
 
     def at(self, unix_time: float) -> TidalWindow:
-        return select_policy(self._windows, seconds_of_day(unix_time)).meta
+        return select_at(self._windows, unix_time, self.tidal_epoch).meta
 
 
 def _free_water(mission: Mission) -> np.ndarray:
@@ -242,6 +251,7 @@ class Fleet:
     def __init__(self, mission: Mission, config: FleetConfig) -> None:
         self.config = config
         self.grid = mission.grid
+        self.tidal_epoch = mission.tidal_epoch
         self.paths = interleave_paths(config.assignments)
         n = len(self.paths)
         rng = np.random.default_rng(config.seed)
@@ -290,7 +300,6 @@ class Fleet:
         gps = self.pos + self.noise.normal(0.0, self.config.gps_sigma, self.pos.shape)
         lon, lat = self.grid.to_lonlat(gps[:, 0], gps[:, 1])
         when = datetime.fromtimestamp(unix_time, UTC)
-        of_day = seconds_of_day(unix_time)
         lanes = {name: in_mask(self.grid, lane, gps) for name, lane in self.lanes.items()}
         fixes: list[Fix | None] = []
         for d in range(len(self.paths)):
@@ -299,7 +308,7 @@ class Fleet:
                 continue
             self.branch[d] = next((n for n, hit in lanes.items() if hit[d]), self.branch[d])
             here = (round(float(lon[d]) * _MICRO) / _MICRO, round(float(lat[d]) * _MICRO) / _MICRO)
-            policy = select_policy(policies[d], of_day)
+            policy = select_at(policies[d], unix_time, self.tidal_epoch)
             epsg = policy.meta.grid.epsg
             x, y = utm_forward(*here, epsg)
             if self._previous[d] is not None:  # the paper's 2-element moving average

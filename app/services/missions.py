@@ -45,7 +45,7 @@ __all__ = [
 
 MISSION_FIELDS = (
     "name", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "model_error", "center_s",
-    "shore_s", "water", "reach",
+    "shore_s", "water", "reach", "tidal_epoch",
 )  # fmt: skip
 
 

@@ -26,6 +26,7 @@ from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
 from app.core.fixes import Fix, Rejected
+from app.core.flow.tide import parse_epoch
 from app.core.geometry import parse_regions
 from app.core.mission import own_labels
 from app.core.onboard import OnboardPolicy
@@ -287,6 +288,8 @@ class PolicyContext:
     policies: list[OnboardPolicy]
     wrong_branch: Any
     digest: bytes
+    tidal_epoch: float = 0.0
+    """The mission's tidal reference (UNIX s of phase 0°), for ``tidal_phase`` policies."""
 
 
 def policy_context(
@@ -296,11 +299,13 @@ def policy_context(
     _, wrong = branch_regions(mission)
     served_sha = {name: p.sha256 for name, (_, p) in served.items()}
     wrong_branch = wrong.get(choice.name)
+    tidal_epoch = parse_epoch(mission.tidal_epoch)
     return PolicyContext(
         served_sha=served_sha,
         policies=[decoded_policy(store, p.sha256) for _, p in served.values()],
         wrong_branch=wrong_branch,
-        digest=_digest(served_sha, {"wrong": wrong_branch}),
+        digest=_digest({**served_sha, "tidal_epoch": repr(tidal_epoch)}, {"wrong": wrong_branch}),
+        tidal_epoch=tidal_epoch,
     )
 
 
@@ -360,6 +365,7 @@ def derive_events(
             now=now,
             stale_after_s=stale_after_s,
             since=since,
+            tidal_epoch=context.tidal_epoch,
         )
     wanted = {(e.kind, e.t): e for e in replay.events}
     compared = select(FleetEvent).where(FleetEvent.drifter_id == drifter.id)

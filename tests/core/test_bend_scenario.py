@@ -269,9 +269,10 @@ def test_the_current_outruns_the_motors_over_most_of_the_channel(coarse):
         q = flux(coarse, window, approach)  # flowing south: from the walker's left to right
         assert q == pytest.approx(discharge(window.name), rel=0.03)
         means.append(q / OXBOW.flow["depth"] / (section.length * math.cos(math.radians(10))))
-    assert means == sorted(means, reverse=True)  # ebb, mid-ebb, low
-    assert 0.65 < means[-1] < means[0] < 1.0
-    assert means[-1] > OXBOW.a_max + 0.2
+    ebb, falling, low, rising = means  # tidal phase 0°, 90°, 180°, 270°
+    assert ebb > falling > low and rising == pytest.approx(falling)
+    assert 0.65 < low < ebb < 1.0
+    assert low > OXBOW.a_max + 0.2
 
 
 def test_the_current_follows_the_bend_and_splits_round_the_island(coarse):

@@ -164,7 +164,7 @@ def demo():
     return Mission.from_scenario(DEMO, resolution=4.0)
 
 
-@pytest.mark.parametrize("window", ["ebb", "mid-ebb", "low"])
+@pytest.mark.parametrize("window", ["ebb", "falling", "low"])  # rising: falling's discharge
 @pytest.mark.parametrize("choice", ["main", "side"])
 def test_every_demo_policy_is_certified_before_repair(demo, window, choice):
     policy = build_policy(demo, demo.window(window), demo.path_choices[choice], created=NOW)

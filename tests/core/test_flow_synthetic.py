@@ -7,6 +7,7 @@ import pytest
 
 from app.core import errors
 from app.core.flow import T_M2, TidalDischarge, stream_function_flow, uniform_flow
+from app.core.flow.tide import format_epoch, parse_epoch, tidal_phase
 
 DX = 10.0
 Q, DEPTH = 300.0, 3.0  # m³/s, m → 100 m²/s per metre of depth
@@ -205,12 +206,36 @@ def test_tidal_discharge_follows_the_m2_cosine():
     assert tide.at(1000.0 + T_M2 / 2) == pytest.approx(-300.0)  # flood reverses the river
     assert tide.at(1000.0 + T_M2 / 4) == pytest.approx(500.0)
     assert tide.at(1000.0 + 3 * T_M2 + 123.0) == pytest.approx(tide.at(1123.0))
-    assert tide.at_phase(0.5) == pytest.approx(tide.at(1000.0 + T_M2 / 2))
+    assert tide.at_phase(180.0) == pytest.approx(tide.at(1000.0 + T_M2 / 2))  # degrees
+    assert tide.at_phase(90.0) == pytest.approx(tide.at(1000.0 + T_M2 / 4))
+    assert tide.at_phase(0.0) == 1300.0
     t = np.linspace(5000.0, 9000.0, 40001)
     values = np.array([tide.at(s) for s in t])
     quadrature = float(np.sum(0.5 * (values[1:] + values[:-1]) * np.diff(t))) / 4000.0
     assert tide.window_mean(5000.0, 9000.0) == pytest.approx(quadrature, rel=1e-8)
     assert tide.window_mean(0.0, T_M2) == pytest.approx(500.0)
+
+
+def test_tidal_phase_of_a_unix_time_from_the_epoch():
+    epoch = parse_epoch("2026-12-01T00:00:00Z")
+    assert epoch == 1796083200.0
+    assert parse_epoch("2026-12-01T01:00:00+01:00") == epoch
+    assert format_epoch(epoch) == "2026-12-01T00:00:00Z"
+    assert tidal_phase(epoch, epoch) == 0.0
+    assert tidal_phase(epoch + T_M2 / 4, epoch) == pytest.approx(90.0)
+    assert tidal_phase(epoch - T_M2 / 4, epoch) == pytest.approx(270.0)
+    assert tidal_phase(epoch + 7 * T_M2 + T_M2 / 2, epoch) == pytest.approx(180.0)
+    assert 0.0 <= tidal_phase(epoch - 1e-9, epoch) < 360.0
+    assert tidal_phase(T_M2 / 8) == pytest.approx(45.0)  # default epoch: the UNIX epoch
+    for bad, message in (
+        ("2026-12-01T00:00:00", "no UTC offset"),
+        ("noon", "ISO-8601"),
+        (12.0, "ISO-8601"),
+    ):
+        with pytest.raises(errors.InvalidInput, match=message):
+            parse_epoch(bad)
+    with pytest.raises(errors.InvalidInput, match="unix_time"):
+        tidal_phase(float("nan"))
 
 
 @pytest.mark.parametrize(

@@ -25,6 +25,7 @@ from shapely.geometry import box
 
 from app.core.errors import InvalidInput
 from app.core.fixes import Fix
+from app.core.flow import T_M2
 from app.core.grid import lonlat_to_xy, xy_to_lonlat
 from app.core.onboard import OnboardPolicy, Validity
 from app.core.policy import build_policy
@@ -640,11 +641,34 @@ def test_bad_event_arguments_are_refused(policy, kwargs, message):
         detect_events(RESCUE, **args)
 
 
-def test_policies_without_a_time_of_day_validity_are_refused(built):
-    meta = dataclasses.replace(built.data.meta, validity=Validity("tidal_phase", 0.0, 180.0))
-    tidal = OnboardPolicy.decode(encode(dataclasses.replace(built.data, meta=meta)))
-    with pytest.raises(InvalidInput, match="time_of_day"):
-        detect_events(RESCUE, policies=[tidal], now=LATER)
+def _tidal(built, window, start, end):
+    meta = dataclasses.replace(
+        built.data.meta, window=window, validity=Validity("tidal_phase", start, end)
+    )
+    return OnboardPolicy.decode(encode(dataclasses.replace(built.data, meta=meta)))
+
+
+def test_the_policy_in_force_follows_the_tidal_phase_from_the_epoch(built):
+    """Tidal-phase policies are chosen by the phase of each fix's UTC time from the mission's
+    epoch (phase 0°): with phase 180° at noon, the 180°–0° policy is in force from noon on."""
+    rising, falling = _tidal(built, "rising", 0.0, 180.0), _tidal(built, "falling", 180.0, 0.0)
+    noon_unix = datetime(2026, 5, 1, 12, tzinfo=UTC).timestamp()
+    epoch = noon_unix - T_M2 / 2
+    noon = (datetime(2026, 5, 1, 12, tzinfo=UTC) - T0).total_seconds()
+    fixes = track([0] * 5, modes_of("ddddd"), start=noon - 4, shas=[rising.id[:8]] * 5)
+    events = detect_events(fixes, policies=[falling, rising], now=fixes[-1].t, tidal_epoch=epoch)
+    assert summary(events) == [("policy_mismatch", 2)]
+    assert events[0].detail["window"] == "falling" and events[0].detail["served"] == falling.id
+    # With phase 0° 100 s before noon, every fix is in the 0°–180° half: nothing to report.
+    later = detect_events(
+        fixes, policies=[falling, rising], now=fixes[-1].t, tidal_epoch=noon_unix - 100.0
+    )
+    assert summary(later) == []
+
+
+def test_policies_of_mixed_validity_kinds_are_refused(built, am_pm):
+    with pytest.raises(InvalidInput, match="one kind"):
+        detect_events(RESCUE, policies=[am_pm[0], _tidal(built, "t", 0.0, 0.0)], now=LATER)
 
 
 def test_events_are_hashable_by_key():

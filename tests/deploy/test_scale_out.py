@@ -161,11 +161,11 @@ def test_three_api_processes_behind_nginx_share_one_fleet(tmp_path):
         engine = create_engine(cluster.database_url)
         try:
             # Started together: the migrations ran once (each waited for the lock, then found
-            # the schema at head) and the demo was seeded once, its six solves queued once.
+            # the schema at head) and the demo was seeded once, its eight solves queued once.
             with engine.connect() as c:
                 assert c.scalar(text("SELECT count(*) FROM alembic_version")) == 1
                 assert c.scalar(select(func.count()).select_from(Mission)) == 1
-                assert c.scalar(select(func.count()).select_from(Job)) == 6
+                assert c.scalar(select(func.count()).select_from(Job)) == 8
 
             planner, viewer = cluster.token("planner"), cluster.token("viewer")
             operator = httpx.Client(
@@ -184,7 +184,7 @@ def test_three_api_processes_behind_nginx_share_one_fleet(tmp_path):
             assert set(named) & workers, (named, workers)
             with engine.connect() as c:
                 policies = c.execute(select(Policy.id, Policy.inputs_hash)).all()
-            assert len(policies) == 6 == len({h for _, h in policies})
+            assert len(policies) == 8 == len({h for _, h in policies})
             assert sorted(j["policy_id"] for j in jobs) == sorted(p for p, _ in policies)
 
             subscriber = Subscriber(cluster.base, viewer)

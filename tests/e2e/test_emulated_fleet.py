@@ -13,16 +13,18 @@ derives from it is too. The first tests check the emulator's own rules without a
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import time
-from datetime import UTC, datetime, timedelta
+from datetime import UTC, datetime
 
 import numpy as np
 import pytest
 from serverproc import BackgroundFleet, Server
 
 from app.cli import main
+from app.core.flow.tide import T_M2, parse_epoch
 from app.core.grid import Grid
 from app.core.scenarios import DEMO
 from app.core.simulate import FleetConfig, disturbance, in_mask, rk4_step
@@ -59,9 +61,12 @@ def test_a_flow_file_window_is_refused_naming_it(demo_spec):
     filed = [{**windows[0], "flow": {"kind": "file", "format": "csv", "sha256": "ab" * 32}}]
     with pytest.raises(EmulatorError, match=r"'ebb'.*synthetic currents only"):
         mission_from_api(mission, regions, choices, filed)
-    phased = [{**windows[0], "validity": {"kind": "tidal_phase", "start": 0.0, "end": 90.0}}]
-    with pytest.raises(EmulatorError, match="UTC time of day"):
-        mission_from_api(mission, regions, choices, phased)
+    mixed = [
+        {**windows[0], "validity": {"kind": "tidal_phase", "start": 0.0, "end": 90.0}},
+        {**windows[1], "validity": {"kind": "time_of_day", "start": 0.0, "end": 0.0}},
+    ]
+    with pytest.raises(EmulatorError, match="all must be time_of_day or all tidal_phase"):
+        mission_from_api(mission, regions, choices, mixed)
 
 
 def test_launch_lines_scenario_and_upstream(demo_spec):
@@ -165,8 +170,11 @@ def _derived(server: Server, mission_id: int, prefix: str, deadline_s: float = 2
 
 
 def test_thirty_drifters_take_the_branches_they_were_assigned(server):
-    # 02:00 UTC: the ebb window all the way down (deterministic; any day in the past).
-    start = datetime.now(UTC).replace(hour=2, minute=0, second=0, microsecond=0) - timedelta(days=1)
+    # At tidal phase 330° of the demo's reference (a cycle or two in the past): the ebb window
+    # (315°–45°, 3.1 h) all the way down; deterministic but for the cycle.
+    epoch = parse_epoch(DEMO.tidal_epoch)
+    cycles = math.floor((time.time() - epoch) / T_M2) - 1
+    start = datetime.fromtimestamp(epoch + (cycles - 30 / 360) * T_M2, UTC)
     options = EmulatorOptions(
         url=server.url, token=server.token, mission="demo", assignments={"main": 20, "side": 10},
         speedup=300.0, fix_interval=2.0, seed=0, prefix="e2e-", start=start, sync_interval=1200.0,
@@ -182,8 +190,8 @@ def test_thirty_drifters_take_the_branches_they_were_assigned(server):
     fixes = summary["fixes"]
     assert fixes["rejected"] == fixes["unsent"] == 0
     assert fixes["acknowledged"] == fixes["recorded"] > 30 * 1000
-    assert summary["downloads"] == 30 * 3  # each drifter fetched its three windows' files once
-    assert summary["not_modified"] >= 30 * 3  # and re-synced them with If-None-Match: 304
+    assert summary["downloads"] == 30 * 4  # each drifter fetched its four windows' files once
+    assert summary["not_modified"] >= 30 * 4  # and re-synced them with If-None-Match: 304
 
     fleet = _derived(server, _demo_id(server), "e2e-")
     outcome = {d.name: d for d in report.drifters}

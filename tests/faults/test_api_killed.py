@@ -249,8 +249,8 @@ def test_a_server_killed_while_policies_are_written_serves_only_whole_files(tmp_
             assert time.monotonic() < deadline, [(j["status"], j["attempts"]) for j in jobs]
             time.sleep(0.2)
         policies = _check_served(client, mission["id"])
-        assert len(policies) == 6
-        assert len({(p["window"], p["path_choice"]) for p in policies}) == 6
+        assert len(policies) == 8  # the demo's 4 windows × 2 path choices
+        assert len({(p["window"], p["path_choice"]) for p in policies}) == 8
         assert {j["policy_id"] for j in jobs} == {p["id"] for p in policies}
         assert sum(j["attempts"] for j in jobs) > 6  # some kill landed on a running solve
         assert all(j["attempts"] <= kills + 1 for j in jobs)

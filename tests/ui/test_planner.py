@@ -337,10 +337,10 @@ def test_add_a_tidal_window_and_preview_its_flow(ui_server, page, demo_id):
     panel.get_by_label("Window name").fill("dusk")
     panel.get_by_label("Valid from").fill("20:00")
     panel.get_by_label("Valid until").fill("22:30")
-    panel.get_by_label("Tidal phase", exact=True).fill("1.2")
+    panel.get_by_label("Tidal phase", exact=True).fill("360")
     panel.get_by_role("button", name="Add window").click()
-    assert "at least 0, below 1" in field_error(page, "Tidal phase")
-    panel.get_by_label("Tidal phase", exact=True).fill("0.6")
+    assert "at least 0, below 360" in field_error(page, "Tidal phase")
+    panel.get_by_label("Tidal phase", exact=True).fill("216")
     panel.get_by_role("button", name="Add window").click()
     try:
         panel.get_by_text("Window dusk saved.").wait_for()
@@ -349,7 +349,7 @@ def test_add_a_tidal_window_and_preview_its_flow(ui_server, page, demo_id):
         windows = ui_server.client.get(f"/missions/{demo_id}/windows").raise_for_status().json()
         dusk = next(w for w in windows if w["name"] == "dusk")
         assert dusk["validity"] == {"kind": "time_of_day", "start": 72000.0, "end": 81000.0}
-        assert dusk["flow"]["kind"] == "synthetic" and dusk["flow"]["phase"] == 0.6
+        assert dusk["flow"]["kind"] == "synthetic" and dusk["flow"]["phase"] == 216.0
         assert len(dusk["flow"]["banks"]) == 3  # copied from the first synthetic window
     finally:
         ui_server.client.delete(f"/missions/{demo_id}/windows/dusk")
@@ -720,7 +720,7 @@ def test_publish_the_policy_set_and_assign_a_drifter(ui_server, page, demo_id):
     check = check.json()
     assert not check["blocked"], check["refusal"]
     if check["ready"]:
-        panel.get_by_text("All 6 policies are ready").wait_for()
+        panel.get_by_text("All 8 policies are ready").wait_for()
     else:
         problems = panel.get_by_role("list", name="Publication problems").get_by_role("listitem")
         problems.first.wait_for()
@@ -731,7 +731,7 @@ def test_publish_the_policy_set_and_assign_a_drifter(ui_server, page, demo_id):
     panel.get_by_text("Published #").wait_for()
     pubs = ui_server.client.get(f"/missions/{demo_id}/publications").raise_for_status().json()
     newest = max(pubs, key=lambda p: p["id"])
-    assert len(newest["entries"]) == 6
+    assert len(newest["entries"]) == 8
     assert f"Publication #{newest['id']}" in panel.get_by_test_id("publication").inner_text()
 
     panel.get_by_label("New drifter", exact=True).fill("ui-planner-1")

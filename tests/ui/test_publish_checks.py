@@ -32,7 +32,8 @@ def ebb(ui_server, demo_id):
 
 
 def job_row(page, title: str):
-    """The Solve step's row of exactly this window × path choice (not mid-ebb for ebb)."""
+    """The Solve step's row of exactly this window × path choice (not a longer name that
+    holds it)."""
     exact = page.locator(".dn-job-title", has_text=re.compile(f"^{re.escape(title)}$"))
     return page.locator("li.dn-job").filter(has=exact)
 
@@ -55,7 +56,7 @@ def test_an_edited_window_is_marked_outdated_and_publishes_only_with_an_override
     for choice in ("main", "side"):
         flag = job_row(page, f"ebb × {choice}").locator("[data-flag=outdated]")
         expect(flag).to_have_text(OUTDATED)
-    expect(job_row(page, "mid-ebb × main").locator("[data-flag=outdated]")).to_have_count(0)
+    expect(job_row(page, "falling × main").locator("[data-flag=outdated]")).to_have_count(0)
 
     # Results: the mark is on the ebb policy, not on another window's.
     page.get_by_role("tab", name="Results").click()
@@ -91,7 +92,7 @@ def test_an_edited_window_is_marked_outdated_and_publishes_only_with_an_override
     screenshot(page, artifacts_dir, "planner-publish-override")
     before = ui_server.client.get(f"/missions/{demo_id}/publications").raise_for_status().json()
     publish.click()
-    panel.get_by_text(re.compile(r"Published #\d+: 6 policies under an override")).wait_for()
+    panel.get_by_text(re.compile(r"Published #\d+: 8 policies under an override")).wait_for()
 
     pubs = ui_server.client.get(f"/missions/{demo_id}/publications").raise_for_status().json()
     newest = max(pubs, key=lambda p: p["id"])

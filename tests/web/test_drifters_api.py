@@ -118,9 +118,15 @@ def test_manifest_follows_the_solves(service):
 
     viewer = service.as_("viewer")
     manifest = viewer.get(f"{API}/drifters/{ids['d-only']}/manifest").json()
+    reference = {
+        "epoch": "2026-12-01T00:00:00Z",
+        "epoch_unix_s": 1796083200.0,
+        "period_s": 44712.0,
+        "constituent": "M2",
+    }
     assert manifest == {"drifter": "d-only", "mission": "channel", "path_choice": "only",
-                        "policies": [], "missing": ["all-day", "ebb"],
-                        "publication_id": None}  # fmt: skip
+                        "tidal_reference": reference, "policies": [],
+                        "missing": ["all-day", "ebb"], "publication_id": None}  # fmt: skip
 
     # Solve one window only: the other stays missing.
     client = service.as_("planner")

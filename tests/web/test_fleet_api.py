@@ -320,14 +320,14 @@ def test_derivation_is_once_per_event_and_a_failing_drifter_holds_up_no_other(se
     # The service's own deriver would derive (and publish to its broker) some of these events
     # first: only the two derivers below may run.
     service.client.app.state.deriver.stop()
-    # A mission whose only window is valid by tidal phase: the event replay (which selects
-    # policies by time of day) refuses its drifters.
+    # A mission with a time-of-day window and a tidal-phase one: the event replay (which
+    # selects policies from one clock) refuses its drifters.
     client = service.as_("planner")
     tidal = create_channel_mission(client, name="tidal")
     window = window_body(channel_spec()["windows"][0])
-    window["validity"] = {"kind": "tidal_phase", "start": 0.0, "end": 0.0}
-    r = client.put(f"{API}/missions/{tidal['id']}/windows/all-day", json=window)
-    assert r.status_code == 200, r.text
+    window["name"], window["validity"] = "tide", {"kind": "tidal_phase", "start": 0.0, "end": 0.0}
+    r = client.post(f"{API}/missions/{tidal['id']}/windows", json=window)
+    assert r.status_code == 201, r.text
     solve(service, tidal["id"])
     first = register(service, tidal["id"], "tidal")  # derived first: the lowest id
     channel = create_channel_mission(service.as_("planner"), name="channel")

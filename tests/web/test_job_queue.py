@@ -118,7 +118,7 @@ def test_demo_is_seeded_once_and_solved(service_factory):
     again = service_factory(seed_demo=True)
     with again.client.app.state.sessions() as s:
         assert s.scalar(select(func.count()).select_from(Mission)) == 1
-        assert s.scalar(select(func.count()).select_from(Job)) == 6
+        assert s.scalar(select(func.count()).select_from(Job)) == 8
 
 
 @pytest.fixture

@@ -1,10 +1,12 @@
 """The Alembic migrations build exactly the schema the models describe, on both databases."""
 
+import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.config import Config
@@ -99,3 +101,46 @@ def test_publication_overrides_migrate_down_and_up(service):
         ).all()
     engine.dispose()
     assert [tuple(row) for row in rows] == [(None, None), (None, None)]
+
+
+def test_window_phases_turn_from_cycles_to_degrees_and_missions_gain_an_epoch(service):
+    """0007: a synthetic window's ``phase`` is in degrees (it was in cycles: ×360 up, ÷360
+    down), and ``missions.tidal_epoch`` is added with the UNIX epoch for earlier missions."""
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    r = client.patch(
+        f"/api/v1/missions/{mission['id']}", json={"tidal_epoch": "2026-12-01T06:00+01:00"}
+    )
+    assert r.status_code == 200, r.text
+    assert r.json()["tidal_epoch"] == "2026-12-01T05:00:00Z"
+    window = client.get(f"/api/v1/missions/{mission['id']}/windows").json()[0]
+    window["flow"]["phase"] = 72.0
+    body = {k: window[k] for k in ("name", "validity", "flow")}
+    r = client.put(f"/api/v1/missions/{mission['id']}/windows/{window['name']}", json=body)
+    assert r.status_code == 200, r.text
+    service.stop()
+    url = service.settings.url
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
+
+    def stored() -> tuple[float, set[str]]:
+        engine = create_engine(url)
+        with engine.connect() as connection:
+            (flow,) = connection.execute(text("SELECT flow FROM tidal_windows")).one()
+        columns = {c["name"] for c in inspect(engine).get_columns("missions")}
+        engine.dispose()
+        flow = json.loads(flow) if isinstance(flow, str) else flow
+        return flow["phase"], columns
+
+    command.downgrade(config, "0006")
+    phase, columns = stored()
+    assert phase == pytest.approx(0.2) and "tidal_epoch" not in columns
+    upgrade(url, MIGRATIONS_DIR)
+    phase, columns = stored()
+    assert phase == pytest.approx(72.0) and "tidal_epoch" in columns
+    engine = create_engine(url)
+    with engine.connect() as connection:
+        epoch = connection.execute(text("SELECT tidal_epoch FROM missions")).scalar()
+    engine.dispose()
+    assert epoch == "1970-01-01T00:00:00Z"  # dropped by the downgrade: the default comes back

@@ -202,3 +202,45 @@ def test_window_depth_model_is_optional_stored_and_checked(service):
         assert r.status_code == 422 and words in r.json()["detail"], (model, r.text)
     names = [w["name"] for w in client.get(f"{base}/windows").json()]
     assert sorted(names) == ["all-day", "deep", "null"]
+
+
+def test_tidal_epoch_is_an_iso_utc_instant_stored_in_z_form(service):
+    """The mission's tidal reference (instant of M2 phase 0°) defaults to the UNIX epoch, is
+    given back in the Z form, and a time without an offset or no time at all is refused."""
+    client = service.as_("planner")
+    spec = channel_spec()
+    body = {k: v for k, v in mission_body(spec).items() if k != "tidal_epoch"}
+    r = client.post(f"{API}/missions", json=body)
+    assert r.status_code == 201, r.text
+    base = f"{API}/missions/{r.json()['id']}"
+    assert r.json()["tidal_epoch"] == "1970-01-01T00:00:00Z"
+    r = client.patch(base, json={"tidal_epoch": "2026-12-01T03:30:00-02:00"})
+    assert r.status_code == 200 and r.json()["tidal_epoch"] == "2026-12-01T05:30:00Z"
+    for bad, words in (
+        ("2026-12-01T03:30:00", "no UTC offset"),
+        ("high water", "ISO-8601"),
+        ("x" * 41, "40"),
+        (12.0, "string"),
+    ):
+        r = client.patch(base, json={"tidal_epoch": bad})
+        assert r.status_code == 422, bad
+        assert "tidal_epoch" in str(r.json()["detail"]) and words in str(r.json()["detail"]), bad
+    assert client.get(base).json()["tidal_epoch"] == "2026-12-01T05:30:00Z"
+
+
+def test_window_phase_is_in_degrees(service):
+    """A synthetic flow's phase is degrees of the M2 cycle in [0, 360): 180 is accepted (a
+    fraction of a cycle would have refused it) and 360 is not."""
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    base = f"{API}/missions/{mission['id']}/windows"
+    window = window_body(channel_spec()["windows"][0])
+    window["flow"]["phase"] = 180.0
+    r = client.put(f"{base}/{window['name']}", json=window)
+    assert r.status_code == 200, r.text
+    assert r.json()["flow"]["phase"] == 180.0
+    for bad in (360.0, -1.0):
+        window["flow"]["phase"] = bad
+        r = client.put(f"{base}/{window['name']}", json=window)
+        assert r.status_code == 422, bad
+        assert "phase" in str(r.json()["detail"]) and "degrees" in str(r.json()["detail"]), bad

@@ -85,6 +85,6 @@ def test_serve_seeds_solves_demo_and_keeps_the_local_token(data_dir):
     try:
         _wait_healthy(base, process)
         jobs = httpx.get(f"{base}/api/v1/jobs", headers=auth).json()
-        assert len(jobs) == 6
+        assert len(jobs) == 8  # the demo's 4 windows × 2 path choices
     finally:
         _stop(process)

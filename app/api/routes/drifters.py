@@ -19,6 +19,7 @@ from app.api.schemas import (
     ManifestEntry,
     PathId,
 )
+from app.core.flow.tide import T_M2, parse_epoch
 from app.db.models import Drifter, Mission, PathChoice
 from app.services.errors import Conflict, Forbidden, NotFound
 from app.services.manifest import latest_publication, manifest_policies, policy_state
@@ -153,6 +154,11 @@ def get_drifter_manifest(
         drifter=drifter.name,
         mission=mission.name,
         path_choice=choice.name,
+        tidal_reference={
+            "epoch": mission.tidal_epoch,
+            "epoch_unix_s": parse_epoch(mission.tidal_epoch),
+            "period_s": T_M2,
+        },
         policies=entries,
         missing=missing,
         publication_id=publication.id if publication is not None else None,

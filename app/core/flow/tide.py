@@ -4,19 +4,55 @@ A tidal window is solved as a steady current; its discharge follows
 ``Q(t) = Q_mean + Q_tide · cos(2π (t − t0) / T_M2)`` with the principal lunar semi-diurnal period
 ``T_M2 = 12.42 h``. When ``Q_tide > Q_mean`` the discharge turns negative around low phase: the
 flood reverses the river.
+
+Tidal phase is in degrees in ``[0, 360)`` everywhere (window flows, policy validity, the API):
+0° is the largest (peak ebb) discharge, 180° the smallest (peak flood). A mission states its
+harmonic reference as an *epoch*, the UTC instant of phase 0°; :func:`tidal_phase` gives the
+phase of any UNIX time from it, which is how a drifter picks a ``tidal_phase`` policy from its
+GPS clock.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from datetime import UTC, datetime
 
 from app.core.errors import InvalidInput
 
-__all__ = ["T_M2", "TidalDischarge"]
+# The phase of a clock time is computed on board too (a drifter selects its policy with it):
+# the one definition lives in the standard-library-only on-board package.
+from app.core.onboard.selection import T_M2, tidal_phase
 
-T_M2 = 44712.0
-"""Period of the M2 tidal constituent, s (12.42 h)."""
+__all__ = ["EPOCH_ZERO", "T_M2", "TidalDischarge", "format_epoch", "parse_epoch", "tidal_phase"]
+
+EPOCH_ZERO = "1970-01-01T00:00:00Z"
+"""The tidal epoch of a mission that states none (the UNIX epoch)."""
+
+
+def parse_epoch(value: object, what: str = "tidal_epoch") -> float:
+    """UNIX time (s) of an ISO-8601 instant with a UTC offset (``2026-12-01T00:00:00Z``);
+    InvalidInput naming ``what`` for anything else (a naive time has no instant)."""
+    if isinstance(value, datetime):
+        instant = value
+    elif isinstance(value, str):
+        try:
+            instant = datetime.fromisoformat(value.strip())
+        except ValueError:
+            raise InvalidInput(
+                f"{what} must be an ISO-8601 UTC instant such as {EPOCH_ZERO}, got {value[:40]!r}"
+            ) from None
+    else:
+        raise InvalidInput(f"{what} must be an ISO-8601 UTC instant string, got {value!r}")
+    if instant.utcoffset() is None:
+        raise InvalidInput(f"{what} {str(value)[:40]!r} has no UTC offset: end it with Z or +00:00")
+    return instant.timestamp()
+
+
+def format_epoch(unix_time: float) -> str:
+    """The ISO-8601 UTC form (``…Z``, to the microsecond if needed) of a UNIX time."""
+    text = datetime.fromtimestamp(unix_time, UTC).isoformat()
+    return text.replace("+00:00", "Z")
 
 
 @dataclass(frozen=True)
@@ -60,8 +96,9 @@ class TidalDischarge:
         return self.mean + self.amplitude * math.cos(2.0 * math.pi * (t - self.t0) / self.period)
 
     def at_phase(self, phase: float) -> float:
-        """Discharge at ``phase`` cycles after ``t0`` (0 = peak ebb, 0.5 = peak flood), m³/s."""
-        return self.at(self.t0 + phase * self.period)
+        """Discharge at tidal ``phase`` degrees after ``t0`` (0° = peak ebb, 180° = peak
+        flood), m³/s."""
+        return self.mean + self.amplitude * math.cos(math.radians(phase))
 
     def window_mean(self, start: float, end: float) -> float:
         """Mean discharge over the window ``[start, end]`` (s), m³/s, by the exact integral."""

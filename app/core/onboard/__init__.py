@@ -9,7 +9,13 @@ conformance tests in ``tests/core/test_onboard.py`` pin its behaviour to the num
 from app.core.onboard.controller import DEFAULT_HOLD_S, MAX_HOLD_S, Bearing, Controller, Mode
 from app.core.onboard.format import GridRef, PolicyMeta, Validity, policy_id
 from app.core.onboard.policy import OnboardPolicy
-from app.core.onboard.selection import seconds_of_day, select_policy
+from app.core.onboard.selection import (
+    clock_kind,
+    clock_value,
+    seconds_of_day,
+    select_at,
+    select_policy,
+)
 from app.core.onboard.utm import grid_to_true_bearing, meridian_convergence, utm_forward
 
 __all__ = [
@@ -22,10 +28,13 @@ __all__ = [
     "OnboardPolicy",
     "PolicyMeta",
     "Validity",
+    "clock_kind",
+    "clock_value",
     "grid_to_true_bearing",
     "meridian_convergence",
     "policy_id",
     "seconds_of_day",
+    "select_at",
     "select_policy",
     "utm_forward",
 ]

@@ -15,10 +15,29 @@ from shapely.geometry import Point, mapping
 
 from app.core.grid import utm_epsg_for
 
-__all__ = ["BANK_BAND", "LocalFrame", "Scenario", "tidal_windows"]
+__all__ = [
+    "BANK_BAND",
+    "SCENARIO_EPOCH",
+    "TIDAL_WINDOWS",
+    "LocalFrame",
+    "Scenario",
+    "tidal_windows",
+]
 
 BANK_BAND = 8.0
 """Shallow water along the banks counted as shore, m."""
+
+SCENARIO_EPOCH = "2026-12-01T00:00:00Z"
+"""The shipped scenarios' tidal reference: the UTC instant of phase 0° (peak ebb discharge) of
+their M2 tide (period :data:`~app.core.flow.tide.T_M2`, 12.42 h). A stated, made-up instant:
+the scenarios' rivers are drawn, not gauged."""
+
+TIDAL_WINDOWS = 4
+"""Windows per tidal cycle of the shipped scenarios, each 90° of phase (3.1 h) wide. Each costs
+a policy solve per path choice; within a window the discharge differs from the one at its
+centre, which its current is solved for, by up to 23.6 % on the demo (360 ± 120 m³/s: at the
+edges of the 90° and 270° windows) and 11.8 % on the oxbow (600 ± 100 m³/s); 6 windows would
+still leave 20.0 % and 9.1 %, 12 windows 9.6 % and 4.4 %."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +66,7 @@ class Scenario:
     center_threshold: float = 8.0
     shore_threshold: float = 300.0
     assignments: dict[str, int] = field(default_factory=dict)
+    tidal_epoch: str = SCENARIO_EPOCH
 
 
 @dataclass(frozen=True)
@@ -89,11 +109,27 @@ class LocalFrame:
         }
 
 
-def tidal_windows() -> list[dict[str, Any]]:
-    """The three windows of a day the shipped scenarios are solved for: peak ebb, mid-ebb and
-    towards low water (phases of the M2 cycle, see :class:`~app.core.flow.TidalDischarge`)."""
-    return [
-        {"name": "ebb", "start_s": 0.0, "end_s": 8 * 3600.0, "phase": 0.0},
-        {"name": "mid-ebb", "start_s": 8 * 3600.0, "end_s": 16 * 3600.0, "phase": 0.2},
-        {"name": "low", "start_s": 16 * 3600.0, "end_s": 0.0, "phase": 0.4},
-    ]
+def tidal_windows(count: int = TIDAL_WINDOWS) -> list[dict[str, Any]]:
+    """The windows the shipped scenarios are solved for, keyed to tidal phase (degrees of the
+    M2 cycle from the scenario's ``tidal_epoch``, see :func:`~app.core.flow.tide.tidal_phase`):
+    ``count`` equal ranges covering the whole cycle, the first centred on 0° (peak ebb), each
+    window's current solved for the discharge at its centre phase ``phase``.
+
+    With 4: ``ebb`` 315°–45° (centre 0°, the largest discharge), ``falling`` 45°–135°,
+    ``low`` 135°–225° (centre 180°, the smallest: peak flood), ``rising`` 225°–315°.
+    """
+    names = {4: ("ebb", "falling", "low", "rising")}.get(count)
+    width = 360.0 / count
+    windows = []
+    for k in range(count):
+        centre = k * width
+        windows.append({
+            "name": names[k] if names else f"phase-{centre:g}",
+            "validity": {
+                "kind": "tidal_phase",
+                "start": (centre - width / 2) % 360.0,
+                "end": (centre + width / 2) % 360.0,
+            },
+            "phase": centre,
+        })  # fmt: skip
+    return windows

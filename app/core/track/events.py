@@ -54,7 +54,8 @@ from app.core.onboard import (
     Controller,
     Mode,
     OnboardPolicy,
-    seconds_of_day,
+    clock_kind,
+    clock_value,
     select_policy,
 )
 from app.core.onboard.utm import utm_forward
@@ -173,6 +174,7 @@ def detect_events(
     now: datetime,
     stale_after_s: float = DEFAULT_STALE_AFTER_S,
     smooth: bool = True,
+    tidal_epoch: float = 0.0,
 ) -> list[Event]:
     """Replay one drifter's track and list the events it raises.
 
@@ -181,7 +183,8 @@ def detect_events(
     fixes : iterable of Fix
         One drifter's fixes, any order, repeats allowed (see ``canonical_fixes``).
     policies : sequence of OnboardPolicy
-        The drifter's manifest, one policy per tidal window, with ``time_of_day`` validity.
+        The drifter's manifest, one policy per tidal window, all valid by one kind: the one
+        in force at a fix is chosen from its UTC time (:func:`~app.core.onboard.select_at`).
     wrong_branch : shapely geometry, optional
         WGS84 lon/lat area the drifter must not enter (boundary included).
     served_sha : mapping or callable, optional
@@ -196,6 +199,9 @@ def detect_events(
         Feed the reference controller the 2-element moving average of each fix and the one
         before it (the first fix alone), as the paper's drifters and
         :mod:`app.core.simulate` do; False feeds it the raw fixes.
+    tidal_epoch : float
+        UNIX time (s) of tidal phase 0° of the mission's reference, for ``tidal_phase``
+        policies (the manifest's ``tidal_reference``).
 
     Returns
     -------
@@ -205,13 +211,13 @@ def detect_events(
     Raises
     ------
     InvalidInput
-        A fix is unusable, ``policies`` is empty or holds no time-of-day policy,
+        A fix is unusable, ``policies`` is empty or mixes validity kinds,
         ``served_sha`` misses a window or holds a malformed hash, ``wrong_branch`` is not a
         geometry, ``now`` is naive, or ``stale_after_s`` is not a positive number.
     """
     return replay_events(
         fixes, policies=policies, wrong_branch=wrong_branch, served_sha=served_sha, now=now,
-        stale_after_s=stale_after_s, smooth=smooth,
+        stale_after_s=stale_after_s, smooth=smooth, tidal_epoch=tidal_epoch,
     ).events  # fmt: skip
 
 
@@ -225,6 +231,7 @@ def replay_events(
     stale_after_s: float = DEFAULT_STALE_AFTER_S,
     smooth: bool = True,
     since: ReplayCheckpoint | None = None,
+    tidal_epoch: float = 0.0,
 ) -> EventReplay:
     """:func:`detect_events`, resumable: the events of the fixes replayed and a checkpoint.
 
@@ -275,7 +282,8 @@ def replay_events(
     offset = 0 if since is None else since.count - 1  # ordered[k] is fix k + offset
 
     seconds = (epoch_us(ordered) * 1e-6).tolist()
-    in_force = [select_policy(policies, seconds_of_day(t)) for t in seconds]
+    kind = clock_kind(policies)
+    in_force = [select_policy(policies, clock_value(kind, t, tidal_epoch), kind) for t in seconds]
     positions = {
         epsg: [utm_forward(f.lon, f.lat, epsg) for f in ordered]
         for epsg in {p.meta.grid.epsg for p in in_force}

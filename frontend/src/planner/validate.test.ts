@@ -58,8 +58,9 @@ describe("checkPathChoice", () => {
 
 describe("checkSynthetic", () => {
   it("mirrors the SyntheticFlow schema", () => {
-    expect(checkSynthetic({ discharge: "360", tidal_amplitude: "120", phase: "0.2", depth: "4" }).values).toEqual({ discharge: 360, tidal_amplitude: 120, phase: 0.2, depth: 4 });
-    const bad = checkSynthetic({ discharge: "", tidal_amplitude: "-1", phase: "1", depth: "0" });
+    expect(checkSynthetic({ discharge: "360", tidal_amplitude: "120", phase: "270", depth: "4" }).values).toEqual({ discharge: 360, tidal_amplitude: 120, phase: 270, depth: 4 });
+    expect(checkSynthetic({ discharge: "360", tidal_amplitude: "120", phase: "359.5", depth: "4" }).errors).toEqual({});
+    const bad = checkSynthetic({ discharge: "", tidal_amplitude: "-1", phase: "360", depth: "0" });
     expect(Object.keys(bad.errors).sort()).toEqual(["depth", "discharge", "phase", "tidal_amplitude"]);
   });
 });

@@ -138,7 +138,7 @@ export interface SyntheticFields {
 }
 
 /** The synthetic current's parameters (schema SyntheticFlow): discharge any sign (m³/s),
- * amplitude ≥ 0, phase in [0, 1) cycles, depth > 0. */
+ * amplitude ≥ 0, phase in [0, 360) degrees of the M2 cycle (0 peak ebb), depth > 0. */
 export function checkSynthetic(f: SyntheticFields): { values: { discharge: number; tidal_amplitude: number; phase: number; depth: number } | null; errors: Errors } {
   const errors: Errors = {};
   const get = (k: keyof SyntheticFields) => {
@@ -152,7 +152,7 @@ export function checkSynthetic(f: SyntheticFields): { values: { discharge: numbe
   const phase = get("phase");
   const depth = get("depth");
   if (!errors.tidal_amplitude && amp < 0) errors.tidal_amplitude = "Cannot be negative.";
-  if (!errors.phase && !(phase >= 0 && phase < 1)) errors.phase = "A fraction of the M2 cycle: at least 0, below 1.";
+  if (!errors.phase && !(phase >= 0 && phase < 360)) errors.phase = "Degrees of the M2 cycle (0° peak ebb): at least 0, below 360.";
   if (!errors.depth && !(depth > 0)) errors.depth = "Must be above 0 m.";
   if (Object.keys(errors).length) return { values: null, errors };
   return { values: { discharge, tidal_amplitude: amp, phase, depth }, errors };

@@ -33,7 +33,7 @@ export function windowsSection(env: SectionEnv): Section {
   const fSource = field("Flow source", source, { name: "flow.kind" });
   const fQ = field("Discharge", numberInput(360), { unit: "m³/s", name: "discharge", hint: "mean river flow" });
   const fAmp = field("Tidal amplitude", numberInput(0, { min: 0 }), { unit: "m³/s", name: "tidal_amplitude", hint: "M2 discharge amplitude" });
-  const fPhase = field("Tidal phase", numberInput(0, { min: 0, max: 0.999, step: "0.05" }), { unit: "cycles", name: "phase", hint: "0 ≤ phase < 1" });
+  const fPhase = field("Tidal phase", numberInput(0, { min: 0, max: 359.999, step: "any" }), { unit: "°", name: "phase", hint: "M2 phase solved for: 0° peak ebb, 180° peak flood; 0 ≤ phase < 360" });
   const fDepth = field("Depth", numberInput(4, { min: 0 }), { unit: "m", name: "depth" });
   const bankList = h("ol", { class: "dn-banks" });
   const bankError = h("p", { class: "dn-field-error", role: "alert" });
