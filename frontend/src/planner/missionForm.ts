@@ -2,9 +2,9 @@
  * mirroring the server, and the server's 422 shown next to the field it names. */
 import type { Mission } from "../api/client";
 import { field, h, numberInput, statusLine, textInput, type Field } from "../ui/dom";
-import { checkMission, type MissionFields, type MissionValues } from "./validate";
+import { checkMission, EPOCH_ZERO, type MissionFields, type MissionValues } from "./validate";
 
-export const MISSION_FIELDS = ["name", "title", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "model_error", "center_s", "shore_s", "water", "resolution=resolution_m", "outline=water", "named=name"] as const;
+export const MISSION_FIELDS = ["name", "title", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "model_error", "center_s", "shore_s", "tidal_epoch", "water", "resolution=resolution_m", "outline=water", "named=name"] as const;
 
 const DEFAULTS: Record<string, number> = { resolution_m: 4, padding_m: 0, a_max: 0.45, b_max: 0.1, a_push: 0.1, model_error: 0, center_s: 8, shore_s: 300 };
 
@@ -30,12 +30,13 @@ export function missionForm(opts: { mission?: Mission; creating: boolean; submit
     model_error: field("Model error δ", numberInput(v("model_error"), { min: 0, step: "0.01" }), { unit: "m/s", name: "model_error", hint: "Most the real current may differ from the modelled one; b̄ + δ below ā." }),
     center_s: field("Target threshold", numberInput(v("center_s"), { min: 0 }), { unit: "s", name: "center_s", hint: "V_center below it: in the centre (green line)." }),
     shore_s: field("Danger threshold", numberInput(v("shore_s"), { min: 0 }), { unit: "s", name: "shore_s", hint: "V_shore below it: motor on (red line)." }),
+    tidal_epoch: field("Tidal epoch", textInput(m?.tidal_epoch ?? EPOCH_ZERO, { maxlength: 40 }), { unit: "UTC", name: "tidal_epoch", hint: "ISO-8601 instant of M2 phase 0° (peak ebb); phase advances 360° per 12.42 h." }),
   };
   const status = statusLine();
   const submit = h("button", { type: "submit", class: "dn-button dn-button--primary" }, opts.submitLabel);
   const read = (): MissionFields => {
     const o: Record<string, string> = {};
-    for (const k of ["name", "title", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "model_error", "center_s", "shore_s"]) o[k] = fields[k]!.input.value;
+    for (const k of ["name", "title", "resolution_m", "padding_m", "a_max", "b_max", "a_push", "model_error", "center_s", "shore_s", "tidal_epoch"]) o[k] = fields[k]!.input.value;
     return o as unknown as MissionFields;
   };
   const form: MissionForm = {
@@ -46,6 +47,7 @@ export function missionForm(opts: { mission?: Mission; creating: boolean; submit
       h("fieldset", null, h("legend", null, "Grid"), h("div", { class: "dn-grid2" }, fields.resolution_m!.wrap, fields.padding_m!.wrap)),
       h("fieldset", null, h("legend", null, "Speeds"), h("div", { class: "dn-grid3" }, fields.a_max!.wrap, fields.b_max!.wrap, fields.a_push!.wrap, fields.model_error!.wrap)),
       h("fieldset", null, h("legend", null, "Thresholds"), h("div", { class: "dn-grid2" }, fields.center_s!.wrap, fields.shore_s!.wrap)),
+      h("fieldset", null, h("legend", null, "Tide"), h("div", { class: "dn-grid2" }, fields.tidal_epoch!.wrap)),
       ...(opts.extra ?? []),
       h("div", { class: "dn-actions" }, submit, status.el),
     ),

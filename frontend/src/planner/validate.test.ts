@@ -9,6 +9,15 @@ describe("checkMission", () => {
     expect(r.errors).toEqual({});
     expect(r.values).toMatchObject({ resolution_m: 4, a_max: 0.45, b_max: 0.1 });
   });
+  it("takes the tidal epoch as an ISO-8601 instant with its UTC offset", () => {
+    expect(checkMission(ok).values).toMatchObject({ tidal_epoch: "1970-01-01T00:00:00Z" });
+    expect(checkMission({ ...ok, tidal_epoch: " 2026-12-01T05:30:00+01:00 " }).values).toMatchObject({ tidal_epoch: "2026-12-01T05:30:00+01:00" });
+    for (const bad of ["2026-12-01T05:30:00", "high water", "", "2026-13-01T00:00Z"]) {
+      const r = checkMission({ ...ok, tidal_epoch: bad });
+      expect(r.values, bad).toBeNull();
+      expect(Object.keys(r.errors), bad).toEqual(["tidal_epoch"]);
+    }
+  });
   it("requires b̄ below ā, as the server does", () => {
     const r = checkMission({ ...ok, b_max: "0.45" });
     expect(r.values).toBeNull();

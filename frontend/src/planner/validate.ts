@@ -31,6 +31,8 @@ export interface MissionFields {
   model_error: string;
   center_s: string;
   shore_s: string;
+  /** ISO-8601 UTC instant of tidal phase 0° (peak ebb); absent: the UNIX epoch */
+  tidal_epoch?: string;
 }
 
 export interface MissionValues {
@@ -44,6 +46,20 @@ export interface MissionValues {
   model_error: number;
   center_s: number;
   shore_s: number;
+  tidal_epoch: string;
+}
+
+export const EPOCH_ZERO = "1970-01-01T00:00:00Z";
+const ISO_INSTANT = /^\d{4}-\d{2}-\d{2}T\d{2}:\d{2}(:\d{2}(\.\d+)?)?(Z|[+-]\d{2}:\d{2})$/;
+
+/** The mission's tidal reference (schema TidalEpoch): an ISO-8601 instant with a UTC offset
+ * ("Z" or ±hh:mm), as the server requires; null when it is one. */
+export function checkEpoch(text: string): string | null {
+  const t = text.trim();
+  if (!t) return "Required: the UTC instant of tidal phase 0° (peak ebb), e.g. 2026-12-01T00:00:00Z.";
+  if (t.length > 40) return "At most 40 characters.";
+  if (!ISO_INSTANT.test(t) || Number.isNaN(Date.parse(t))) return "An ISO-8601 instant with its UTC offset, e.g. 2026-12-01T04:30:00Z or 2026-12-01T05:30:00+01:00.";
+  return null;
 }
 
 /** Check a mission form; returns the values when valid, the per-field messages otherwise. */
@@ -62,7 +78,7 @@ export function checkMission(f: MissionFields, { creating = true, limit = null a
   }
   if (f.title.length > 200) errors.title = "At most 200 characters.";
   else if (CONTROL.test(f.title)) errors.title = "No control characters (tabs, line breaks).";
-  const num = (key: keyof MissionFields, rule: (n: number) => string | null): number => {
+  const num = (key: Exclude<keyof MissionFields, "tidal_epoch">, rule: (n: number) => string | null): number => {
     const n = parseNumber(f[key]);
     if (n === null) errors[key] = "Required.";
     else if (Number.isNaN(n)) errors[key] = "Enter a number.";
@@ -81,6 +97,9 @@ export function checkMission(f: MissionFields, { creating = true, limit = null a
   const delta = num("model_error", (n) => (n >= 0 ? null : "Cannot be negative."));
   const center = num("center_s", positive("s"));
   const shore = num("shore_s", positive("s"));
+  const epoch = (f.tidal_epoch ?? EPOCH_ZERO).trim();
+  const epochError = checkEpoch(epoch);
+  if (epochError) errors.tidal_epoch = epochError;
   if (limit && !errors.resolution_m && !errors.padding_m) {
     const cells = estimateCells(limit.widthM, limit.heightM, resolution, padding);
     if (cells > limit.maxCells) {
@@ -95,7 +114,7 @@ export function checkMission(f: MissionFields, { creating = true, limit = null a
   }
   if (Object.keys(errors).length) return { values: null, errors };
   return {
-    values: { name: f.name.trim(), title: f.title.trim(), resolution_m: resolution, padding_m: padding, a_max: a, b_max: b, a_push: push, model_error: delta, center_s: center, shore_s: shore },
+    values: { name: f.name.trim(), title: f.title.trim(), resolution_m: resolution, padding_m: padding, a_max: a, b_max: b, a_push: push, model_error: delta, center_s: center, shore_s: shore, tidal_epoch: epoch },
     errors,
   };
 }
