@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 from playwright.sync_api import expect
-from uitools import ROOT, TABLET, open_app, open_step, poll, screenshot
+from uitools import ROOT, TABLET, open_app, open_step, poll, screenshot, upstream_row
 
 DOCS = ROOT / "docs" / "screenshots"
 WEST = {"name": "west", "shore": ["R1", "R4", "R5"], "center": ["R3", "R6"]}
@@ -54,35 +54,6 @@ def bbox(geometry) -> list[float]:
     flat = json.dumps(geometry["coordinates"]).replace("[", "").replace("]", "").split(",")
     lon, lat = [float(v) for v in flat[0::2]], [float(v) for v in flat[1::2]]
     return [min(lon), min(lat), max(lon), max(lat)]
-
-
-def water_points(page, rows: int = 40, cols: int = 60) -> list[tuple[float, float]]:
-    """Screen points inside the mission's water fill (the SVG path in the water pane), found
-    with the path's own hit test, on a grid over the map."""
-    return page.evaluate(
-        """([rows, cols]) => {
-          const path = document.querySelector('.leaflet-water-pane path');
-          const map = document.querySelector('.dn-map').getBoundingClientRect();
-          const inv = path.getScreenCTM().inverse();
-          const out = [];
-          for (let r = 1; r < rows; r++) for (let c = 1; c < cols; c++) {
-            const x = map.left + (c / cols) * map.width, y = map.top + (r / rows) * map.height;
-            const p = new DOMPoint(x, y).matrixTransform(inv);
-            if (path.isPointInFill(p)) out.push([x, y]);
-          }
-          return out;
-        }""",
-        [rows, cols],
-    )
-
-
-def upstream_row(page) -> tuple[float, list[tuple[float, float]]]:
-    """The water points of the row a little below the top of the water (the upstream
-    channel, above the fork): its y and its points from west to east."""
-    points = water_points(page, rows=80, cols=160)
-    ys = sorted({y for _, y in points})
-    y = ys[len(ys) // 8]
-    return y, sorted(p for p in points if p[1] == y)
 
 
 def field_error(page, label: str, scope: str = "tabpanel") -> str:

@@ -141,3 +141,32 @@ def poll(condition, timeout: float, message: str, interval: float = 0.2):
         if time.monotonic() > deadline:
             raise AssertionError(message)
         time.sleep(interval)
+
+
+def water_points(page, rows: int = 40, cols: int = 60) -> list[tuple[float, float]]:
+    """Screen points inside the mission's water fill (the SVG path in the water pane), found
+    with the path's own hit test, on a grid over the map."""
+    return page.evaluate(
+        """([rows, cols]) => {
+          const path = document.querySelector('.leaflet-water-pane path');
+          const map = document.querySelector('.dn-map').getBoundingClientRect();
+          const inv = path.getScreenCTM().inverse();
+          const out = [];
+          for (let r = 1; r < rows; r++) for (let c = 1; c < cols; c++) {
+            const x = map.left + (c / cols) * map.width, y = map.top + (r / rows) * map.height;
+            const p = new DOMPoint(x, y).matrixTransform(inv);
+            if (path.isPointInFill(p)) out.push([x, y]);
+          }
+          return out;
+        }""",
+        [rows, cols],
+    )
+
+
+def upstream_row(page) -> tuple[float, list[tuple[float, float]]]:
+    """The water points of the row a little below the top of the water (the upstream
+    channel, above the fork): its y and its points from west to east."""
+    points = water_points(page, rows=80, cols=160)
+    ys = sorted({y for _, y in points})
+    y = ys[len(ys) // 8]
+    return y, sorted(p for p in points if p[1] == y)

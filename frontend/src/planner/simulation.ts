@@ -1,4 +1,7 @@
-/** Pure helpers of the Simulate step: launch-line checks, track styles, the metrics table. */
+/** Helpers of the Simulate step: launch-line checks, track styles, the metrics table, and the
+ * one place a simulation request is built and sent (the Simulate step and the Results step's
+ * "Measure margin" both use it). */
+import { unwrap, type Api, type Schemas } from "../api/client";
 import { COLORS } from "../map/colors";
 import { distanceM, type Position } from "../map/geo";
 
@@ -130,3 +133,65 @@ export function marginText(robustness: Robustness | null | undefined): string {
   const above = r.beached_above_m_s === null ? "" : `; one beached at ${ms(r.beached_above_m_s)}`;
   return `Robustness margin: ${ms(r.margin_m_s)} worst-case wind with no drifter beached${above} (${r.rollouts} rollouts, to ${r.tolerance_m_s} m/s).`;
 }
+
+export type SimulationBody = Schemas["SimulationIn"];
+export type Disturbance = SimulationBody["disturbance"];
+
+/** What the Simulate step's form starts with (the launch line has no default: the operator
+ * picks it on the map). */
+export const SIM_DEFAULTS = { durationS: 3600, seed: 0, disturbance: "constant" as Disturbance, comparePassive: true } as const;
+
+/** The Simulate step's default number of drifters on the `index`-th path choice. */
+export const defaultCount = (index: number): number => (index === 0 ? 6 : 4);
+
+/** The default fleet: `defaultCount` drifters on each path choice, in the mission's order. */
+export function defaultCounts(choices: readonly string[]): Record<string, number> {
+  return Object.fromEntries(choices.map((c, i) => [c, defaultCount(i)]));
+}
+
+/** A simulation as the planner asks for it; `launch` has two ends (see `launchProblem`) and
+ * `stress` comes from `stressOptions` (an absent wind speed means the design b̄). */
+export interface FleetRequest {
+  window: string;
+  launch: readonly Position[];
+  counts: Record<string, number>;
+  seed: number;
+  durationS: number;
+  disturbance: Disturbance;
+  comparePassive: boolean;
+  stress: StressOptions;
+  robustnessMargin: boolean;
+}
+
+/** The body of `POST /missions/{id}/simulations`: path choices with no drifter left out, the
+ * seed a whole number ≥ 0, the stress options' defaults where one is missing. */
+export function simulationBody(r: FleetRequest): SimulationBody {
+  const initial = stressOptions({}).options;
+  const stress = { ...initial, ...r.stress };
+  return {
+    window: r.window,
+    launch: [[r.launch[0]![0], r.launch[0]![1]], [r.launch[1]![0], r.launch[1]![1]]],
+    counts: Object.fromEntries(Object.entries(r.counts).filter(([, n]) => n > 0)),
+    seed: Math.max(0, Math.trunc(Number(r.seed) || 0)),
+    duration_s: r.durationS,
+    disturbance: r.disturbance,
+    controlled: true,
+    compare_passive: r.comparePassive,
+    wind_speed_m_s: stress.wind_speed_m_s ?? null,
+    current_error: stress.current_error!,
+    gps_sigma_m: stress.gps_sigma_m!,
+    control_period_s: stress.control_period_s!,
+    actuator_response_s: stress.actuator_response_s!,
+    robustness_margin: r.robustnessMargin,
+  };
+}
+
+/** The request's fields a server sentence may name (its message then lands next to them). */
+export const SIMULATION_FIELDS: readonly string[] = ["launch", "counts", "duration_s", "window", ...STRESS_FIELDS.map((f) => f.name)];
+
+/** Run a simulation on the server; rejects with an ApiError in the server's words. */
+export function postSimulation(api: Api, missionId: number, body: SimulationBody, signal?: AbortSignal) {
+  return unwrap(api.POST("/api/v1/missions/{mission_id}/simulations", { params: { path: { mission_id: missionId } }, body, signal }), SIMULATION_FIELDS);
+}
+
+export type SimulationResult = Awaited<ReturnType<typeof postSimulation>>;

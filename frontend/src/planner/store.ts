@@ -2,6 +2,8 @@
  * to the resources they show and reload them after a change. */
 import { unwrap, type Drifter, type FlowFile, type Job, type Mission, type PathChoice, type Policy, type Schemas, type Window } from "../api/client";
 import type { ViewContext } from "../context";
+import type { Position } from "../map/geo";
+import { MarginStore, marginKey } from "./margins";
 
 export interface RegionFeature {
   type: "Feature";
@@ -33,9 +35,15 @@ export class PlannerData {
   private values: Partial<Resources> = {};
   private listeners: { [K in ResourceName]?: Set<Listener<K>> } = {};
   private pending: Partial<Record<ResourceName, Promise<unknown>>> = {};
+  /** The launch line picked in the Simulate step ([] until it has two ends): the Results
+   * step measures robustness margins from it. Planner state, not the server's. */
+  launch: Position[] = [];
+  /** Robustness margins measured per window, dropped when what they depend on changes. */
+  readonly margins = new MarginStore((w) => marginKey(w, this.get("policies") ?? [], this.get("mission"), this.get("windows")));
 
   constructor(readonly ctx: ViewContext) {
     this.values.mission = ctx.mission;
+    for (const r of ["policies", "mission", "windows"] as const) this.watch(r, () => this.margins.revalidate());
   }
 
   get<K extends ResourceName>(name: K): Resources[K] | undefined {

@@ -15,6 +15,7 @@ import { throttleLatest } from "../../ui/throttle";
 import type { Section, SectionEnv } from "../section";
 import { flagLine, isOutdated, latestPolicies } from "../policySet";
 import { certificateView, feasibilityView, placeShortfall, slackOf, type Fact, type Place } from "../policyReport";
+import { marginsCard } from "../marginsCard";
 
 type Layer = "v_shore" | "v_center" | "heading" | "flow" | "none";
 const LAYER_NAMES: Record<Layer, string> = { v_shore: "V_shore", v_center: "V_center", heading: "Heading", flow: "Current speed", none: "None" };
@@ -336,6 +337,7 @@ export function resultsSection(env: SectionEnv): Section {
   }, 150);
   const onMove = (e: L.LeafletMouseEvent) => sample.call(e.latlng.lat, e.latlng.lng);
 
+  const margins = marginsCard(env); // per window: design and measured robustness margins
   const el = h("section", null,
     h("h2", null, "Results"),
     h("p", { class: "dn-lead" }, "Per window and path choice: the time to be pushed onto the bank (V_shore), the time to reach the centre (V_center), and the lines where the controller switches the motors on (red) and off (green)."),
@@ -347,9 +349,10 @@ export function resultsSection(env: SectionEnv): Section {
       h("div", { class: "dn-checks" }, toggle("Danger and target lines", "contours"), toggle("Heading arrows", "arrows"), toggle("Failing cells", "failing"), toggle("Cut-off water", "cutOff")),
       h("div", { class: "dn-field" }, h("label", { for: "dn-res-opacity" }, "Heatmap opacity"), opacity)),
     status.el,
+    margins.el,
     info,
     failingBox);
-  const offs = [data.watch("policies", refresh), data.watch("windows", refresh), data.watch("choices", refresh), data.watch("readiness", () => renderInfo())];
+  const offs = [margins.destroy, data.watch("policies", refresh), data.watch("windows", refresh), data.watch("choices", refresh), data.watch("readiness", () => renderInfo())];
   return {
     title: "Results",
     el,
@@ -358,6 +361,7 @@ export function resultsSection(env: SectionEnv): Section {
       env.overlay.append(legendCard, readout);
       lmap.on("mousemove", onMove);
       refresh();
+      margins.render(); // the launch line may have been picked in Simulate since
       attach();
     },
     hide() {

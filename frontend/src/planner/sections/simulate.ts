@@ -1,12 +1,12 @@
 /** Step 7: simulate a fleet from the map — a launch line (two clicks), drifters per path
  * choice — and show the trajectories (actuated segments solid orange, drift dashed blue) with
  * the metrics, next to passive drift if asked. */
-import { problemOf, unwrap } from "../../api/client";
+import { problemOf } from "../../api/client";
 import { COLORS, L, OVERLAY } from "../../map";
 import type { Position } from "../../map/geo";
 import { clear, field, h, numberInput, statusLine, textNode } from "../../ui/dom";
 import type { Section, SectionEnv } from "../section";
-import { countsProblem, launchProblem, marginText, metricsRows, OUTCOME_COLORS, STRESS_FIELDS, stressOptions, trackStyle, type Robustness, type TrackMode } from "../simulation";
+import { countsProblem, defaultCount, launchProblem, marginText, metricsRows, OUTCOME_COLORS, postSimulation, SIM_DEFAULTS, simulationBody, STRESS_FIELDS, stressOptions, trackStyle, type Disturbance, type Robustness, type TrackMode } from "../simulation";
 
 export function simulateSection(env: SectionEnv): Section {
   const { ctx, data, map } = env;
@@ -20,9 +20,9 @@ export function simulateSection(env: SectionEnv): Section {
   const winSel = h("select", { id: "dn-sim-window" });
   const counts = h("div", { class: "dn-grid2" });
   const countInputs = new Map<string, HTMLInputElement>();
-  const fDuration = field("Duration", numberInput(3600, { min: 60, step: 60 }), { unit: "s", name: "duration_s", hint: "simulated time" });
+  const fDuration = field("Duration", numberInput(SIM_DEFAULTS.durationS, { min: 60, step: 60 }), { unit: "s", name: "duration_s", hint: "simulated time" });
   const disturbance = h("select", { id: "dn-sim-dist" }, h("option", { value: "constant" }, "constant wind"), h("option", { value: "gusty" }, "gusty wind"), h("option", { value: "worst" }, "worst case (towards the bank)"));
-  const fSeed = field("Seed", numberInput(0, { min: 0, step: 1 }), { name: "seed" });
+  const fSeed = field("Seed", numberInput(SIM_DEFAULTS.seed, { min: 0, step: 1 }), { name: "seed" });
   const passive = h("input", { type: "checkbox", id: "dn-sim-passive", checked: true });
   // Stress options: the simulated world need not be the one the policies were solved for.
   const stress = STRESS_FIELDS.map((f) => ({
@@ -48,6 +48,7 @@ export function simulateSection(env: SectionEnv): Section {
     const ll = launch.map(([lon, lat]) => L.latLng(lat, lon));
     for (const p of ll) launchLayer.addLayer(L.circleMarker(p, { ...OVERLAY, pane: "tracks", radius: 5, color: "#13263b", weight: 2, fillColor: "#ffd166", fillOpacity: 1 } as L.CircleMarkerOptions));
     if (ll.length === 2) launchLayer.addLayer(L.polyline(ll, { ...OVERLAY, pane: "tracks", color: "#13263b", weight: 3, dashArray: "1 6", lineCap: "round" } as L.PolylineOptions));
+    data.launch = launch.length === 2 ? [launch[0]!, launch[1]!] : []; // the Results step measures margins from it
     launchText.textContent = launch.length === 2 ? `Launch line from ${launch[0]![1].toFixed(5)}, ${launch[0]![0].toFixed(5)} to ${launch[1]![1].toFixed(5)}, ${launch[1]![0].toFixed(5)}.` : launch.length === 1 ? "Click the other end of the launch line." : "No launch line yet.";
   };
   const onPick = (e: L.LeafletMouseEvent) => {
@@ -77,7 +78,7 @@ export function simulateSection(env: SectionEnv): Section {
     clear(winSel, ...ws.map((w) => h("option", { value: w, selected: w === cur }, w)));
     const cs = (data.get("choices") ?? []).map((c) => c.name);
     clear(counts, ...cs.map((c, i) => {
-      const input = countInputs.get(c) ?? numberInput(i === 0 ? 6 : 4, { min: 0, step: 1 });
+      const input = countInputs.get(c) ?? numberInput(defaultCount(i), { min: 0, step: 1 });
       countInputs.set(c, input);
       return field(`Drifters on ${c}`, input, { name: `counts.${c}` }).wrap;
     }));
@@ -99,26 +100,21 @@ export function simulateSection(env: SectionEnv): Section {
       status.set(launchErr ?? countErr ?? (durErr ? "Fix the duration." : stressErr!), "error");
       return;
     }
-    const body = {
+    const body = simulationBody({
       window: winSel.value,
-      launch: [launch[0]!, launch[1]!] as [[number, number], [number, number]],
-      counts: Object.fromEntries(Object.entries(c).filter(([, n]) => n > 0)),
-      seed: Math.max(0, Math.trunc(Number(fSeed.input.value) || 0)),
-      duration_s: duration,
-      disturbance: disturbance.value as "constant" | "gusty" | "worst",
-      controlled: true,
-      compare_passive: passive.checked,
-      wind_speed_m_s: parsed.options.wind_speed_m_s ?? null,
-      current_error: parsed.options.current_error!,
-      gps_sigma_m: parsed.options.gps_sigma_m!,
-      control_period_s: parsed.options.control_period_s!,
-      actuator_response_s: parsed.options.actuator_response_s!,
-      robustness_margin: findMargin.checked,
-    };
+      launch,
+      counts: c,
+      seed: Number(fSeed.input.value),
+      durationS: duration,
+      disturbance: disturbance.value as Disturbance,
+      comparePassive: passive.checked,
+      stress: parsed.options,
+      robustnessMargin: findMargin.checked,
+    });
     run.disabled = true;
     status.set(`Simulating ${Object.values(body.counts).reduce((a, b) => a + b, 0)} drifters for ${duration} s${findMargin.checked ? ", then bisecting the worst-case wind for the margin" : ""}…`, "busy");
     try {
-      const r = await unwrap(ctx.api.POST("/api/v1/missions/{mission_id}/simulations", { params: { path: { mission_id: ctx.missionId } }, body }), ["launch", "counts", "duration_s", "window", ...STRESS_FIELDS.map((f) => f.name)]);
+      const r = await postSimulation(ctx.api, ctx.missionId, body);
       tracks?.remove();
       const group = L.layerGroup([], { pane: "tracks" });
       // drift first so actuated segments are drawn on top
