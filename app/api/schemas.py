@@ -21,13 +21,15 @@ from pydantic_core import PydanticCustomError
 from app.core.errors import InvalidInput
 from app.core.flow.tide import EPOCH_ZERO, format_epoch, parse_epoch
 from app.core.reach import DEFAULT_METHOD
-from app.core.spec import check_path_name
+from app.core.spec import MAX_DEPTH_POINTS, check_path_name
 
 __all__ = [
     "BankPoint",
+    "ChannelDepthModel",
     "CheckedEntryOut",
     "ConfigOut",
-    "DepthModel",
+    "DepthPoint",
+    "DepthPointsModel",
     "DeviceToken",
     "DrifterCreated",
     "DrifterIn",
@@ -319,7 +321,7 @@ DISCHARGE, MAX_DISCHARGE = "cubic metres per second", 1e6  # the Amazon carries 
 Discharge = number(DISCHARGE, ge=-MAX_DISCHARGE, le=MAX_DISCHARGE)
 
 
-class DepthModel(_In):
+class ChannelDepthModel(_In):
     """Channel depth model (``app.core.flow.ChannelDepth``): a parabolic cross-section from
     ``bank_depth`` at the banks to the flow's ``depth`` at the thalweg, which moves toward the
     outer bank of bends by ``bend_shift`` times width over radius of curvature."""
@@ -335,6 +337,19 @@ class DepthModel(_In):
     ) = 1.0  # fmt: skip
 
 
+class DepthPoint(_In):
+    position: tuple[Lon, Lat] = Field(description="[lon, lat] inside the modelled reach.")
+    depth: number(METRES, gt=0, le=11_000, description="Measured water depth, m.")
+
+
+class DepthPointsModel(_In):
+    """Depth interpolated from measured points (``app.core.flow.depth_from_points``: inverse
+    distance squared over the nearest 8); the flow's ``depth`` is then not used."""
+
+    kind: Literal["points"]
+    points: list[DepthPoint] = Field(min_length=1, max_length=MAX_DEPTH_POINTS)
+
+
 class SyntheticFlow(_In):
     kind: Literal["synthetic"]
     discharge: Discharge = Field(description="Mean river discharge, m³/s.")
@@ -348,12 +363,12 @@ class SyntheticFlow(_In):
     ) = 0.0  # fmt: skip
     depth: number(
         METRES, gt=0, le=11_000,
-        description="Uniform depth, m; with depth_model, the thalweg (deepest) depth.",
+        description="Uniform depth, m; with a channel depth_model, the thalweg's.",
     )  # fmt: skip
     banks: list[BankPoint] = Field(min_length=1, max_length=64)
-    depth_model: DepthModel | None = Field(
-        None, description="Depth varying across the channel; omitted or null: uniform depth."
-    )
+    depth_model: (
+        Annotated[ChannelDepthModel | DepthPointsModel, Field(discriminator="kind")] | None
+    ) = Field(None, description="Depth varying across the channel; omitted or null: uniform.")
 
 
 class FileFlow(_In):

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from app.core.errors import InvalidFlow
-from app.core.flow import ChannelDepth, StreamFlow, stream_function_flow
+from app.core.flow import ChannelDepth, StreamFlow, depth_from_points, stream_function_flow
 from app.core.flow.tide import tidal_phase
 from app.core.geometry import (
     MissionGeometry,
@@ -32,6 +32,7 @@ from app.core.scenarios import Scenario
 
 __all__ = [
     "BankPoint",
+    "DepthPoint",
     "Mission",
     "TidalWindow",
     "own_labels",
@@ -47,6 +48,15 @@ class BankPoint:
     lon: float
     lat: float
     fraction: float
+
+
+@dataclass(frozen=True)
+class DepthPoint:
+    """A measured water depth (m) at a WGS84 position."""
+
+    lon: float
+    lat: float
+    depth: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,13 +96,16 @@ def synthetic_flow(
     depth: float,
     banks: Sequence[BankPoint],
     depth_model: ChannelDepth | None = None,
+    depth_points: Sequence[DepthPoint] = (),
 ) -> StreamFlow:
     """Stream-function current of the mission's water on ``grid`` (zero on land).
 
     The solve runs on the cells of the modelled rectangle ``reach`` (metres): the water enters
     and leaves where it crosses that rectangle's edges, and nowhere else. Without
     ``depth_model`` the depth is uniform ``depth`` (potential flow); with one, the depth per
-    cell comes from the model (:class:`~app.core.flow.ChannelDepth`) on the reach's water.
+    cell comes from the model (:class:`~app.core.flow.ChannelDepth`) on the reach's water;
+    with ``depth_points`` instead, it is interpolated from them
+    (:func:`~app.core.flow.depth_from_points`) and ``depth`` is not used.
     """
     inside = reach_cells(grid, reach)
     water = rasterize(geometry.water, grid) & inside
@@ -111,13 +124,27 @@ def synthetic_flow(
                 "on the land next to the water"
             )
         seeds[(row - r0, col - c0)] = bank.fraction
-    block = stream_function_flow(
-        water[r0:r1, c0:c1],
-        grid.spacing,
-        discharge,
-        depth if depth_model is None else depth_model,
-        seeds,
-    )
+    cells: float | np.ndarray | ChannelDepth = depth if depth_model is None else depth_model
+    if depth_points:
+        if depth_model is not None:
+            raise InvalidFlow("give a depth model or depth points, not both")
+        x, y = grid.from_lonlat(
+            np.array([p.lon for p in depth_points]), np.array([p.lat for p in depth_points])
+        )
+        rows_, cols_ = grid.fractional_index(x, y)
+        for k, p in enumerate(depth_points):
+            if not (r0 - 0.5 <= rows_[k] <= r1 - 0.5 and c0 - 0.5 <= cols_[k] <= c1 - 0.5):
+                raise InvalidFlow(
+                    f"depth point {k} ({p.lon}, {p.lat}) lies outside the modelled reach"
+                )
+        cells = depth_from_points(
+            water[r0:r1, c0:c1],
+            grid.spacing,
+            rows_ - r0,
+            cols_ - c0,
+            np.array([p.depth for p in depth_points], dtype=float),
+        )
+    block = stream_function_flow(water[r0:r1, c0:c1], grid.spacing, discharge, cells, seeds)
     u = np.zeros(grid.shape)
     v = np.zeros(grid.shape)
     u[r0:r1, c0:c1] = block.u

@@ -17,14 +17,18 @@ process or a Dask worker. Both speak this JSON form, and :func:`build_mission` t
         "flow": {"kind": "synthetic", "discharge": 360.0, "tidal_amplitude": 120.0,
                  "phase": 0.0, "depth": 4.0,   # phase: degrees of the M2 cycle, [0, 360)
                  "banks": [{"position": [lon, lat], "fraction": 0.0}, ...],
-                 "depth_model": {"kind": "channel", "bank_depth": 1.0, "bend_shift": 1.0}?}
+                 "depth_model": {"kind": "channel", "bank_depth": 1.0, "bend_shift": 1.0}
+                             or {"kind": "points", "points": [{"position": [lon, lat],
+                                                               "depth": 3.2}, ...]}?}
              or {"kind": "file", "format": "csv" | "netcdf", "sha256": <hex>, "time": <ISO>?,
                  "filename": <as uploaded>?},
     }
 
 A synthetic flow without ``depth_model`` has the uniform depth ``depth`` (potential flow); with
-one, ``depth`` is the thalweg's and the banks' is ``bank_depth`` (:class:`~app.core.flow.
-ChannelDepth`). A spec without the key means, and hashes, what it did before the key existed.
+a ``channel`` one, ``depth`` is the thalweg's and the banks' is ``bank_depth``
+(:class:`~app.core.flow.ChannelDepth`); with ``points``, the depth is interpolated from measured
+points (:func:`~app.core.flow.depth_from_points`) and ``depth`` is not used. A spec without the
+key means, and hashes, what it did before the key existed.
 
 ``reach`` is the modelled rectangle whose edges are the open ends of the channel; without one
 it is the water outline's bounding box. Flow files travel as bytes keyed by their SHA-256.
@@ -53,7 +57,14 @@ from app.core.flow import ChannelDepth, TidalDischarge, read_csv_flow, read_netc
 from app.core.flow.tide import EPOCH_ZERO, parse_epoch
 from app.core.geometry import MissionGeometry, PathChoice, parse_outline, project, rasterize
 from app.core.grid import Grid
-from app.core.mission import BankPoint, Mission, TidalWindow, reach_cells, synthetic_flow
+from app.core.mission import (
+    BankPoint,
+    DepthPoint,
+    Mission,
+    TidalWindow,
+    reach_cells,
+    synthetic_flow,
+)
 from app.core.onboard.format import NAME_BYTES, VERSION, Validity, check_speeds
 
 __all__ = [
@@ -230,6 +241,7 @@ def _window(
     if flow["kind"] == "synthetic":
         banks = [BankPoint(*b["position"], b["fraction"]) for b in flow["banks"]]
         model = depth_model(flow, f"window {name!r}")
+        points = model if isinstance(model, tuple) else ()
         # The solve is linear in the discharge: one unit solve serves every window alike.
         key = json.dumps([flow["depth"], flow["banks"], flow.get("depth_model")], sort_keys=True)
         if key not in unit_flows:
@@ -240,7 +252,8 @@ def _window(
                 discharge=1.0,
                 depth=flow["depth"],
                 banks=banks,
-                depth_model=model,
+                depth_model=model if isinstance(model, ChannelDepth) else None,
+                depth_points=points,
             )
         phase = flow["phase"]
         if isinstance(phase, bool) or not isinstance(phase, int | float) or not 0 <= phase < 360:
@@ -262,12 +275,22 @@ def _window(
     raise InvalidFlow(f"window {name!r}: flow kind must be 'synthetic' or 'file'")
 
 
-DEPTH_MODEL_KINDS = ("channel",)
+DEPTH_MODEL_KINDS = ("channel", "points")
+MAX_DEPTH_POINTS = 5000
+"""Most measured depth points one synthetic flow may list."""
+_DEPTH_MODEL_FIELDS = {
+    "channel": {"kind", "bank_depth", "bend_shift"},
+    "points": {"kind", "points"},
+}
 
 
-def depth_model(flow: Mapping[str, Any], where: str = "flow") -> ChannelDepth | None:
-    """The :class:`ChannelDepth` of a synthetic flow spec's optional ``depth_model`` (its
-    ``depth`` is the thalweg depth), or None for uniform depth (key absent or null)."""
+def depth_model(
+    flow: Mapping[str, Any], where: str = "flow"
+) -> ChannelDepth | tuple[DepthPoint, ...] | None:
+    """What a synthetic flow spec's optional ``depth_model`` asks for: a
+    :class:`ChannelDepth` (kind ``channel``; the flow's ``depth`` is the thalweg depth), the
+    measured :class:`DepthPoint` s to interpolate (kind ``points``; ``depth`` is not used),
+    or None for uniform depth (key absent or null)."""
     spec = flow.get("depth_model")
     if spec is None:
         return None
@@ -276,9 +299,11 @@ def depth_model(flow: Mapping[str, Any], where: str = "flow") -> ChannelDepth | 
             f"{where}: depth_model must be an object with kind one of {DEPTH_MODEL_KINDS}, got "
             f"{str(spec)[:60]}"
         )
-    unknown = sorted(set(spec) - {"kind", "bank_depth", "bend_shift"})
+    unknown = sorted(set(spec) - _DEPTH_MODEL_FIELDS[spec["kind"]])
     if unknown:
         raise InvalidFlow(f"{where}: depth_model has unknown field(s) {unknown[:5]}")
+    if spec["kind"] == "points":
+        return _depth_points(spec.get("points"), where)
     if "bank_depth" not in spec:
         raise InvalidFlow(f"{where}: depth_model needs bank_depth (m, the depth at the banks)")
     for key in ("bank_depth", "bend_shift"):
@@ -291,6 +316,35 @@ def depth_model(flow: Mapping[str, Any], where: str = "flow") -> ChannelDepth | 
         ).checked()
     except InvalidFlow as error:
         raise InvalidFlow(f"{where}: depth_model: {error}") from None
+
+
+def _depth_points(points: Any, where: str) -> tuple[DepthPoint, ...]:
+    if not isinstance(points, Sequence) or isinstance(points, str) or not points:
+        raise InvalidFlow(f"{where}: depth_model.points must be a non-empty list of points")
+    if len(points) > MAX_DEPTH_POINTS:
+        raise InvalidFlow(
+            f"{where}: depth_model.points lists {len(points):,} points; at most "
+            f"{MAX_DEPTH_POINTS:,}"
+        )
+    out = []
+    for k, point in enumerate(points):
+        name = f"{where}: depth_model.points[{k}]"
+        position = point.get("position") if isinstance(point, Mapping) else None
+        value = point.get("depth") if isinstance(point, Mapping) else None
+        if (
+            not isinstance(position, Sequence)
+            or len(position) != 2
+            or not all(_is_number(c) and np.isfinite(c) for c in position)
+        ):
+            raise InvalidFlow(f"{name}.position must be [lon, lat] in degrees, got {position!r}")
+        if not (_is_number(value) and np.isfinite(value) and value > 0):
+            raise InvalidFlow(f"{name}.depth must be a finite number > 0 m, got {value!r}")
+        out.append(DepthPoint(float(position[0]), float(position[1]), float(value)))
+    return tuple(out)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def build_mission(

@@ -10,7 +10,7 @@ from missions import channel_scenario
 from test_flow_synthetic import branch_rows, fork
 
 from app.core import errors
-from app.core.flow import ChannelDepth, channel_depth, stream_function_flow
+from app.core.flow import ChannelDepth, channel_depth, depth_from_points, stream_function_flow
 from app.core.spec import build_mission, inputs_hash, scenario_spec
 
 Q = 120.0  # m³/s
@@ -278,3 +278,81 @@ def test_spec_without_the_key_is_unchanged_and_with_it_changes_flow_and_hash(spe
 def test_bad_depth_model_in_a_spec_is_named(spec, model, words):
     with pytest.raises(errors.InvalidFlow, match=words):
         build_mission(**_with_model(spec, model))
+
+
+# -- measured depth points -------------------------------------------------------------------
+
+
+def test_depth_points_are_interpolated_and_the_deep_side_is_fast():
+    water = np.zeros((30, 60), dtype=bool)
+    water[5:25] = True
+    rows = np.array([6.0, 6.0, 23.0, 23.0, 14.0])
+    cols = np.array([0.0, 59.0, 0.0, 59.0, 30.0])
+    depths = np.array([6.0, 6.0, 1.0, 1.0, 3.0])
+    field = depth_from_points(water, 2.0, rows, cols, depths)
+    assert field[6, 0] == pytest.approx(6.0, rel=1e-9) and field[14, 30] == pytest.approx(3.0)
+    assert np.all(np.isnan(field[~water]))
+    assert field[water].min() >= 1.0 and field[water].max() <= 6.0
+    flow = stream_function_flow(water, 2.0, Q, field, {(0, 0): 0.0, (29, 0): 1.0})
+    for col in (0, 30, 59):
+        assert float(np.sum(flow.u[5:25, col] * field[5:25, col]) * 2.0) == pytest.approx(Q)
+    assert flow.u[6, 30] > 1.15 * flow.u[23, 30]
+    assert 5 + np.argmax(flow.u[5:25, 30]) < 15  # fastest in the deep (southern) half
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (([30.0], [4.0], [2.0]), r"depth point 0 at \(row 30.0, col 4.0\) is off the 9 × 9 grid"),
+        (([4.0], [-0.6], [2.0]), "is off the"),
+        (([4.0, 4.0], [1.0, 2.0], [2.0, np.nan]), "depth point 1: depth must be a finite"),
+        (([4.0], [1.0], [-2.0]), "depth point 0: depth must be a finite number > 0"),
+        (([], [], []), "at least one"),
+        (([1.0, 2.0], [1.0], [2.0, 3.0]), "as many rows, cols and depths"),
+    ],
+)
+def test_bad_depth_points_are_refused(args, words):
+    water = np.zeros((9, 9), dtype=bool)
+    water[2:7] = True
+    with pytest.raises(errors.InvalidFlow, match=words):
+        depth_from_points(water, 1.0, *args)
+
+
+def _points_at(spec, offsets, depths):
+    """Depth points at (east, north) metre offsets from the channel scenario's water centre."""
+    mission = build_mission(**spec)
+    x0, y0 = mission.grid.meshgrid()[0].mean(), mission.grid.meshgrid()[1].mean()
+    return [
+        {"position": [float(c) for c in mission.grid.to_lonlat(x0 + dx, y0 + dy)], "depth": d}
+        for (dx, dy), d in zip(offsets, depths, strict=True)
+    ]
+
+
+def test_spec_depth_points_give_a_faster_deep_side(spec):
+    base = build_mission(**spec)
+    speed = np.hypot(base.windows[0].u, base.windows[0].v)
+    water = speed > 0
+    cols = np.flatnonzero(water.any(axis=0))
+    west, east = cols[: cols.size // 3], cols[-cols.size // 3 :]
+    points = _points_at(spec, [(-100.0, 0.0), (100.0, 0.0)], [8.0, 1.0])
+    built = build_mission(**_with_model(spec, {"kind": "points", "points": points}))
+    deep = np.hypot(built.windows[0].u, built.windows[0].v)
+    assert deep[:, west][water[:, west]].mean() > 1.1 * deep[:, east][water[:, east]].mean()
+    assert np.abs(deep[water] / speed[water] - 1).max() > 0.2
+
+
+@pytest.mark.parametrize(
+    ("points", "words"),
+    [
+        ([{"position": [0.0, 0.0], "depth": 2.0}], r"depth point 0 \(0.0, 0.0\) lies outside"),
+        ([], "non-empty list"),
+        ("deep", "non-empty list"),
+        ([{"position": [0.0], "depth": 2.0}], r"points\[0\]\.position must be \[lon, lat\]"),
+        ([{"position": [0.0, 0.0], "depth": 0}], r"points\[0\]\.depth must be a finite"),
+        ([{"position": [0.0, 0.0], "depth": True}], r"points\[0\]\.depth must be a finite"),
+        ([{"position": [0.0, 0.0], "depth": 1.0}] * 5001, "lists 5,001 points; at most 5,000"),
+    ],
+)
+def test_bad_depth_points_in_a_spec_are_named(spec, points, words):
+    with pytest.raises(errors.InvalidFlow, match=words):
+        build_mission(**_with_model(spec, {"kind": "points", "points": points}))

@@ -189,10 +189,10 @@ def test_window_depth_model_is_optional_stored_and_checked(service):
                                                 "bend_shift": 1.0}  # fmt: skip
     cases = [
         ({"kind": "channel", "bank_depth": 99.0}, "depth_model: bank_depth must be > 0 m and at most"),
-        ({"kind": "channel", "bank_depth": 0.0}, "flow.synthetic.depth_model.bank_depth must be"),
+        ({"kind": "channel", "bank_depth": 0.0}, "flow.synthetic.depth_model.channel.bank_depth must be"),
         ({"kind": "channel", "bank_depth": 1, "bend_shift": 1e9},
-         "flow.synthetic.depth_model.bend_shift must be a finite number"),
-        ({"kind": "bathymetry", "bank_depth": 1.0}, "depth_model.kind"),
+         "flow.synthetic.depth_model.channel.bend_shift must be a finite number"),
+        ({"kind": "bathymetry", "bank_depth": 1.0}, "depth_model: Input tag 'bathymetry'"),
         ({"kind": "channel", "bank_depth": 1.0, "points": []}, "points"),
     ]  # fmt: skip
     for model, words in cases:
@@ -202,6 +202,38 @@ def test_window_depth_model_is_optional_stored_and_checked(service):
         assert r.status_code == 422 and words in r.json()["detail"], (model, r.text)
     names = [w["name"] for w in client.get(f"{base}/windows").json()]
     assert sorted(names) == ["all-day", "deep", "null"]
+
+
+def test_window_depth_points_are_stored_and_oversized_lists_refused(service):
+    client = service.as_("planner")
+    mission = create_channel_mission(client)
+    base = f"{API}/missions/{mission['id']}"
+    spec = channel_spec()
+    window = window_body(spec["windows"][0])
+    lon, lat = window["flow"]["banks"][0]["position"]
+    ring = spec["mission"]["water"]["geometry"]["coordinates"][0]
+    centre = [sum(c[0] for c in ring[:-1]) / (len(ring) - 1),
+              sum(c[1] for c in ring[:-1]) / (len(ring) - 1)]  # fmt: skip
+    window["name"] = "surveyed"
+    points = [{"position": centre, "depth": 3.5}, {"position": [lon, lat], "depth": 1.5}]
+    window["flow"]["depth_model"] = {"kind": "points", "points": points}
+    r = client.post(f"{base}/windows", json=window)
+    assert r.status_code == 201, r.text
+    assert r.json()["flow"]["depth_model"] == {"kind": "points", "points": points}
+    cases = [
+        ([{"position": centre, "depth": 1.0}] * 5001, "flow.synthetic.depth_model.points"),
+        ([], "flow.synthetic.depth_model.points"),
+        ([{"position": centre, "depth": 0.0}],
+         "flow.synthetic.depth_model.points.points.0.depth must be a finite number of metres"),
+        ([{"position": [0.0, 0.0], "depth": 2.0}], "depth point 0 (0.0, 0.0) lies outside"),
+    ]  # fmt: skip
+    for points, words in cases:
+        window["name"] = "bad"
+        window["flow"]["depth_model"] = {"kind": "points", "points": points}
+        r = client.post(f"{base}/windows", json=window)
+        assert r.status_code == 422 and words in r.json()["detail"], (len(points), r.text[:300])
+    assert sorted(w["name"] for w in client.get(f"{base}/windows").json()) == [
+        "all-day", "surveyed"]  # fmt: skip
 
 
 def test_tidal_epoch_is_an_iso_utc_instant_stored_in_z_form(service):

@@ -324,6 +324,11 @@ def _apply_window(request, session, mission: Mission, body: WindowIn, window: Ti
                          for b in flow["banks"]]  # fmt: skip
         if flow["depth_model"] is None:  # uniform depth: stored (and hashed) as before the key
             del flow["depth_model"]
+        elif flow["depth_model"]["kind"] == "points":
+            flow["depth_model"]["points"] = [
+                {"position": list(p["position"]), "depth": p["depth"]}
+                for p in flow["depth_model"]["points"]
+            ]
     flow_file = flow_file_of(session, mission, flow)
     window.name = body.name
     window.validity_kind = body.validity.kind

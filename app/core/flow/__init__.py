@@ -13,6 +13,7 @@ from app.core.flow.synthetic import (
     ChannelDepth,
     StreamFlow,
     channel_depth,
+    depth_from_points,
     stream_function_flow,
     uniform_flow,
 )
@@ -26,6 +27,7 @@ __all__ = [
     "StreamFlow",
     "TidalDischarge",
     "channel_depth",
+    "depth_from_points",
     "read_csv_flow",
     "read_netcdf_flow",
     "regrid_points",

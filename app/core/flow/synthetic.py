@@ -52,13 +52,24 @@ import numpy as np
 import scipy.sparse as sp
 from scipy import ndimage
 from scipy.sparse.linalg import spsolve
+from scipy.spatial import cKDTree
 
 from app.core.errors import InvalidArray, InvalidFlow, InvalidInput
 from app.core.reach.problem import parse_spacing
 
-__all__ = ["ChannelDepth", "StreamFlow", "channel_depth", "stream_function_flow", "uniform_flow"]
+__all__ = [
+    "DEPTH_POINT_NEIGHBOURS",
+    "ChannelDepth",
+    "StreamFlow",
+    "channel_depth",
+    "depth_from_points",
+    "stream_function_flow",
+    "uniform_flow",
+]
 
 _EIGHT = np.ones((3, 3), dtype=bool)
+DEPTH_POINT_NEIGHBOURS = 8
+"""Measured depth points each cell's depth is interpolated from (inverse distance squared)."""
 
 
 @dataclass(frozen=True)
@@ -370,6 +381,55 @@ def channel_depth(
     profile = 1.0 - ((p - p0) / half) ** 2
     depth = model.bank_depth + (model.max_depth - model.bank_depth) * np.clip(profile, 0, 1)
     return np.where(water, depth, np.nan)
+
+
+def depth_from_points(
+    water: np.ndarray,
+    spacing: float | tuple[float, float],
+    rows: np.ndarray,
+    cols: np.ndarray,
+    depths: np.ndarray,
+    *,
+    neighbours: int = DEPTH_POINT_NEIGHBOURS,
+) -> np.ndarray:
+    """Depth per cell (m, NaN on land) interpolated from measured points.
+
+    Points are at fractional cell indices ``(rows, cols)`` (cell centre ``[j, i]`` is ``(j,
+    i)``), each with a depth > 0 m; a cell takes the inverse-distance-squared mean of its
+    ``neighbours`` nearest points (distances in metres), so the field is the measured depth
+    at a point's own position and stays between the smallest and largest point depth. The
+    distance is straight, over land too: points on one side of an island inform the other.
+    """
+    water = _water_mask(water)
+    dx, dy = parse_spacing(spacing)
+    ny, nx = water.shape
+    rows = np.asarray(rows, dtype=float).ravel()
+    cols = np.asarray(cols, dtype=float).ravel()
+    depths = np.asarray(depths, dtype=float).ravel()
+    if not rows.size or rows.shape != cols.shape or rows.shape != depths.shape:
+        raise InvalidFlow(
+            f"depth points need as many rows, cols and depths, at least one; got {rows.size}, "
+            f"{cols.size} and {depths.size}"
+        )
+    for k in range(rows.size):
+        if not (math.isfinite(depths[k]) and depths[k] > 0):
+            raise InvalidFlow(
+                f"depth point {k}: depth must be a finite number > 0 m, got {depths[k]}"
+            )
+        if not (-0.5 <= rows[k] <= ny - 0.5 and -0.5 <= cols[k] <= nx - 0.5):
+            raise InvalidFlow(
+                f"depth point {k} at (row {rows[k]:.1f}, col {cols[k]:.1f}) is off the "
+                f"{ny} × {nx} grid of the modelled reach"
+            )
+    tree = cKDTree(np.column_stack([rows * dy, cols * dx]))
+    j, i = np.nonzero(water)
+    k = min(int(neighbours), rows.size)
+    dist, index = tree.query(np.column_stack([j * dy, i * dx]), k=k)
+    dist, index = dist.reshape(j.size, k), index.reshape(j.size, k)
+    weight = 1.0 / np.maximum(dist, 1e-9 * min(dx, dy)) ** 2
+    out = np.full(water.shape, np.nan)
+    out[j, i] = np.sum(weight * depths[index], axis=1) / np.sum(weight, axis=1)
+    return out
 
 
 def _bank_distances(
