@@ -32,11 +32,18 @@ import shapely
 from scipy import ndimage
 
 from app.core.certificate import STRATEGIES, Certificate, achieved_beaching_times, is_violation
+from app.core.errors import InvalidInput
 from app.core.geometry import PathChoice, PathTargets, contour_lines, mask_outline
 from app.core.grid import Grid
 from app.core.mission import Mission, TidalWindow
 from app.core.policyfile import GridRef, PolicyData, PolicyMeta, encode
-from app.core.reach import DEFAULT_METHOD, Progress, min_time_to_reach, optimal_heading
+from app.core.reach import (
+    DEFAULT_METHOD,
+    Progress,
+    mask_to_signed_distance,
+    min_time_to_reach,
+    optimal_heading,
+)
 
 __all__ = [
     "HORIZON_FACTOR",
@@ -240,33 +247,33 @@ def build_policy(
     clock = time.perf_counter()
     V_shore = min_time_to_reach(
         targets.shore_sdf, window.u, window.v, push, grid.spacing,
-        horizon=horizon, method=method, progress=lambda f: report(0.4 * f),
+        horizon=horizon, method=method, progress=lambda f: report(0.45 * f),
     )  # fmt: skip
     local_speed = np.hypot(window.u, window.v) + push
     # "Not within the horizon" is a solver claim too: the margin applies to it as well.
     V_shore = shore_lower_bound(np.minimum(V_shore, horizon), max(grid.dx, grid.dy), local_speed)
     timings["v_shore_s"] = time.perf_counter() - clock
 
-    clock = time.perf_counter()
-    V_center = min_time_to_reach(
-        targets.center_sdf, window.u, window.v, center_speed, grid.spacing,
-        obstacle=targets.shore_sdf, horizon=horizon, method=method,
-        progress=lambda f: report(0.4 + 0.4 * f),
-    )  # fmt: skip
-    timings["v_center_s"] = time.perf_counter() - clock
-
     safe = ~targets.shore_mask
     in_reach = safe & ~mission.beyond_reach()
-    target_region = (V_center <= mission.center_s) & safe
     achieved, seconds = achieved_beaching_times(
         V_shore, targets.shore_sdf, window.u, window.v, push, grid.spacing,
         horizon=horizon, exited=mission.beyond_reach(),
     )  # fmt: skip
-    certificate = _certificate(
-        V_shore, achieved, in_reach, target_region, mission.shore_s, push, seconds
-    )
+    certificate = _certificate(V_shore, achieved, in_reach, mission.shore_s, push, seconds)
     V_shore = np.minimum(V_shore, achieved)  # the repair: every achieved time is an upper bound
     timings["certificate_s"] = seconds
+    report(0.5)
+
+    clock = time.perf_counter()
+    center_sdf = _safe_center(targets.center_sdf, V_shore, mission.shore_s, grid)
+    V_center = min_time_to_reach(
+        center_sdf, window.u, window.v, center_speed, grid.spacing,
+        obstacle=targets.shore_sdf, horizon=horizon, method=method,
+        progress=lambda f: report(0.5 + 0.4 * f),
+    )  # fmt: skip
+    timings["v_center_s"] = time.perf_counter() - clock
+    target_region = (V_center <= mission.center_s) & safe
     report(0.9)
 
     clock = time.perf_counter()
@@ -288,17 +295,17 @@ def _certificate(
     V_shore: np.ndarray,
     achieved: np.ndarray,
     in_reach: np.ndarray,
-    target: np.ndarray,
     shore_s: float,
     push: float,
     seconds: float,
 ) -> Certificate:
-    """Count what the achieved beaching times say about the solver's ``V_shore``."""
+    """Count what the achieved beaching times say about the solver's ``V_shore``. Target
+    cells are checked like any other: the motors are off there, so the current must not beach
+    a drifter from one within ``shore_s`` unseen (:func:`_safe_center` keeps them clear)."""
     beaten = np.isfinite(achieved)
     with np.errstate(invalid="ignore"):
         excess = np.where(beaten, V_shore - achieved, 0.0)
-    danger_before = (V_shore <= shore_s) & ~target
-    missed = in_reach & (achieved <= shore_s) & ~danger_before & ~target
+    missed = in_reach & (achieved <= shore_s) & (V_shore > shore_s)
     return Certificate(
         cells_checked=int(np.count_nonzero(in_reach & (V_shore > 0))),
         violations=int(np.count_nonzero(beaten & is_violation(V_shore, achieved))),
@@ -334,6 +341,26 @@ def _heading_with_fallback(
         hx = np.where(fallback, gx / norm, hx)
         hy = np.where(fallback, gy / norm, hy)
     return hx, hy
+
+
+def _safe_center(
+    center_sdf: np.ndarray, V_shore: np.ndarray, shore_s: float, grid: Grid
+) -> np.ndarray:
+    """Signed distance to the part of ``T_center`` outside the danger threshold.
+
+    The target region is where the automaton switches the motors off (it takes precedence
+    over ``D``), so a target drawn near a bank, or a lane that cuts a corner, would let a
+    drifter stop where the current can beach it within ``shore_s``. ``V_center`` is solved to
+    ``T_center ∩ {V_shore > shore_s}`` instead (the max of two signed distances is one of the
+    intersection inside and at its edge)."""
+    clear = V_shore > shore_s
+    if not (clear & (center_sdf <= 0.0)).any():
+        raise InvalidInput(
+            f"no part of the centre target is clear of the danger region: every T_center cell "
+            f"can be beached within shore_s = {shore_s:g} s; move the centre regions away from "
+            "the banks or lower shore_s"
+        )
+    return np.maximum(center_sdf, mask_to_signed_distance(clear, grid.dx, grid.dy))
 
 
 def _feasibility(

@@ -81,11 +81,12 @@ __all__ = [
     "scenario_spec",
 ]
 
-SPEC_VERSION = 3
+SPEC_VERSION = 4
 """Bumped whenever the meaning of a spec or the solver's output for it changes, so stored
 policies built by older code are not reused. 2: certified ``V_shore`` (margin from measured
 error, repair), horizon ``2·shore_s``, the feasibility report's entry cells and places.
-3: the ``V_shore`` margin counts cells crossed at the local speed."""
+3: the ``V_shore`` margin counts cells crossed at the local speed. 4: ``V_center`` is solved to
+the part of ``T_center`` clear of the danger threshold (``V_shore > shore_s``)."""
 
 FLOW_FORMATS = ("csv", "netcdf")
 

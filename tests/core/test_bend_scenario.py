@@ -2,6 +2,7 @@
 the motors. Geometry, current and policies on an 8 m grid (seconds); the fleet on the
 scenario's own 4 m grid with the shipped solver."""
 
+import dataclasses
 import datetime as dt
 import itertools
 import json
@@ -337,7 +338,11 @@ def test_each_path_choice_aims_down_its_own_branch(coarse, method):
             (other,) = set(masks) - {choice.name}
             policy = build_policy(coarse, window, choice, created=NOW, method=method)
             target = policy.target_region
-            assert (target & masks[choice.name]).sum() > 0.2 * masks[choice.name].sum()
+            # L is only the part of the lanes clear of the danger threshold: at 8 m that is 0-12 %
+            # of a 90-100 m branch (D about 30 m wide at 0.15 m/s, plus four 8 m cells of
+            # margin), so what shows the aim is that its own branch leads to a target.
+            own = masks[choice.name] & policy.data.safe
+            assert np.isfinite(policy.data.V_center[own]).mean() > 0.9
             assert not (target & masks[other]).any()
             assert not policy.data.safe[coarse.hazard() & ~beyond].any()
             # The grid ends at the reach's western (outflow) edge: its water cells flowing out
@@ -364,13 +369,26 @@ def ebb_policies():
     return mission, window, files
 
 
-def rollout(ebb_policies, disturbance, *, controlled=True):
+def rollout(ebb_policies, disturbance, *, controlled=True, **stress):
     mission, window, files = ebb_policies
     config = FleetConfig(
         assignments=OXBOW.assignments, launch=mission.launch, a_max=mission.a_max,
         b_max=mission.b_max, disturbance=disturbance, seed=0,
     )  # fmt: skip
+    config = dataclasses.replace(config, **stress)
     return simulate_mission(mission, window, files, config, controlled=controlled).metrics()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_stress_run_passes_on_the_oxbow(ebb_policies, seed):
+    """The demo's stress run (issue 12) on the oxbow, whose current outruns the motors: wind
+    0.15 m/s toward the nearest bank (the design b̄ is 0.1), the true current 20 % off the
+    model, GPS sigma 5 m, a fix and control every 10 s."""
+    result = rollout(
+        ebb_policies, "worst", seed=seed, b_max=0.15, current_error=0.2, gps_sigma=5.0,
+        fix_interval=10.0,
+    )  # fmt: skip
+    assert result["reached_assigned"] >= 29 and result["beached"] == 0
 
 
 @pytest.mark.parametrize("disturbance", ["constant", "worst"])

@@ -59,13 +59,13 @@ def test_controlled_fleet_takes_its_branches_and_passive_does_not(capsys, distur
 
 def test_the_default_fleet_has_a_margin_above_its_design_wind(capsys):
     """With default options (the design conditions) the worst-case wind bisection finds a
-    margin of at least the design b̄ (0.1 m/s: the 30/30 above), below the wind the issue saw
-    beach side-branch drifters (0.12 m/s); a rollout at the reported margin beaches none."""
+    margin of at least what the design folds in, b̄ + δ (0.1 + 0.05 m/s), and below the
+    drifter's own ā (0.45 m/s); a rollout at the reported margin beaches none."""
     result = simulate(capsys, "--disturbance", "worst")
     margin = result["robustness_margin_m_s"]
     robustness = result["robustness"]
     assert robustness["margin_m_s"] == margin
-    assert 0.1 <= margin < 0.12
+    assert 0.15 <= margin < 0.45
     assert 0 < robustness["beached_above_m_s"] - margin <= robustness["tolerance_m_s"] == 0.005
     assert not robustness["capped"] and not robustness["beached_without_wind"]
     assert robustness["rollouts"] == len(robustness["probes"]) <= 9
@@ -73,21 +73,31 @@ def test_the_default_fleet_has_a_margin_above_its_design_wind(capsys):
     assert again["beached"] == 0 and again["options"]["wind_speed_m_s"] == margin
 
 
-def test_a_stress_run_through_the_cli(capsys):
-    """The issue's stress form runs and says what it ran; beaching is allowed (no robust
-    design yet), but every number is in range and the passive baseline shares the settings."""
-    result = simulate(
-        capsys, "--disturbance", "worst", "--wind-speed", "0.15", "--current-error", "0.2",
-        "--gps-sigma", "5", "--control-period", "10", "--seed", "0", "--no-margin",
-    )  # fmt: skip
+STRESS = ("--disturbance", "worst", "--wind-speed", "0.15", "--current-error", "0.2",
+          "--gps-sigma", "5", "--control-period", "10")  # fmt: skip
+
+
+def test_the_issue_s_stress_run_passes_through_the_cli(capsys):
+    """The issue's stress form (wind half again b̄, the true current 20 % off the model, noisy
+    and slow fixes): at least 29 of 30 reach their branch, none beaches, and the margin is
+    reported and covers the wind it ran in. Seeds 1 and 2 are checked below."""
+    result = simulate(capsys, *STRESS, "--seed", "0")
     assert result["options"] == {
         "wind_speed_m_s": 0.15, "design_b_max_m_s": 0.1, "current_error": 0.2,
         "gps_sigma_m": 5.0, "control_period_s": 10.0, "actuator_response_s": 0.0,
     }  # fmt: skip
     assert result["drifters"] == 30
-    assert result["reached_assigned"] + result["beached"] <= 30
+    assert result["reached_assigned"] >= 29 and result["beached"] == 0
+    assert result["details"]["controlled"]["per_path"]["side"]["reached_assigned"] >= 9
     assert 0 < result["motors_off_fraction"] < 1
+    assert result["robustness_margin_m_s"] >= 0.15
     assert result["passive"]["beached"] == 30  # 1.5 b̄ toward the banks, no motors
+
+
+@pytest.mark.parametrize("seed", ["1", "2"])
+def test_the_stress_run_passes_on_other_seeds(capsys, seed):
+    result = simulate(capsys, *STRESS, "--seed", seed, "--no-margin")
+    assert result["reached_assigned"] >= 29 and result["beached"] == 0
 
 
 @pytest.mark.parametrize(

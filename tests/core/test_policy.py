@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from missions import channel_scenario, local_xy
 
+from app.core.errors import InvalidInput
 from app.core.mission import Mission
 from app.core.policy import build_policy
 from app.core.policyfile import decode
@@ -47,7 +48,8 @@ def test_model_error_is_folded_into_both_games(channel, policy):
     ``ā − b̄ − δ`` to reach the centre strip (|x| ≤ 10 m): both exact while the current, along
     the banks, only carries the drifter downstream meanwhile."""
     delta = 0.05
-    robust = dataclasses.replace(channel, model_error=delta)
+    # shore_s 200 s keeps the centre strip clear of the danger threshold (see the next test).
+    robust = dataclasses.replace(channel, model_error=delta, shore_s=200.0)
     built = build_policy(robust, robust.windows[0], robust.path_choices["only"], created=NOW)
     x, y = local_xy(channel)
     shore_exact = (54.0 - np.abs(x)) / (channel.a_push + delta)
@@ -71,6 +73,28 @@ def test_model_error_is_folded_into_both_games(channel, policy):
     )
     assert built.certificate.push_m_s == pytest.approx(channel.a_push + delta)
     assert built.certificate.violations == 0
+
+
+def test_the_target_region_keeps_clear_of_the_danger_threshold(channel):
+    """The automaton switches the motors off in L, so no cell of L may be one the worst push
+    beaches within ``shore_s``. With δ = 0.05 the push is 0.15 m/s, and the exact time from
+    ``|x|`` to the bank band's edge (54 m) is 300 s at ``|x|`` = 9 m: the centre strip
+    (``|x| ≤ 10`` m) is a target only inside that, less the margin."""
+    robust = dataclasses.replace(channel, model_error=0.05)
+    built = build_policy(robust, robust.windows[0], robust.path_choices["only"], created=NOW)
+    x, y = local_xy(channel)
+    exact = (54.0 - np.abs(x)) / (channel.a_push + 0.05)
+    along = (y - 0.6 * exact > 20.0) & (y < 960.0)  # beached before the current carries it out
+    L = built.target_region & along
+    assert L.any(), "the strip's middle stays a target"
+    assert np.all(exact[L] > robust.shore_s), "L holds a cell beached within shore_s"
+    assert (built.targets.center_mask & along & ~L).any(), "the strip's edges were not cut"
+
+
+def test_a_centre_target_wholly_in_danger_is_refused(channel):
+    hurried = dataclasses.replace(channel, shore_s=600.0)  # 54 m at 0.1 m/s is 540 s
+    with pytest.raises(InvalidInput, match="no part of the centre target is clear"):
+        build_policy(hurried, hurried.windows[0], hurried.path_choices["only"], created=NOW)
 
 
 def test_regions_follow_the_papers_definitions(policy):

@@ -206,6 +206,8 @@ def _oxbow() -> Scenario:
         a_max=0.45,
         b_max=0.1,
         a_push=0.1,
+        model_error=0.05,  # the demo's robust design (see app/core/scenarios/demo.py)
+        shore_threshold=200.0,
         assignments={"north": 18, "south": 12},
     )
 

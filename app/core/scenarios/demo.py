@@ -129,6 +129,13 @@ def _demo() -> Scenario:
         a_max=0.45,
         b_max=0.1,
         a_push=0.1,
+        # Robust design (issue 12): the solves fold in a model error of 0.05 m/s, so the push
+        # toward a bank is 0.15 m/s and the drifter outruns 0.15 m/s (a wind half again the
+        # design b̄, or the current that much off). The danger threshold keeps D as wide as the
+        # paper's 300 s at 0.1 m/s (about 30 m): 300 s at 0.15 m/s would make nearly all of
+        # the 110 m side branch danger and leave no centre target clear of it there.
+        model_error=0.05,
+        shore_threshold=200.0,
         assignments={"main": 20, "side": 10},
     )
 
