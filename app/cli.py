@@ -116,11 +116,25 @@ def _fleet(args: argparse.Namespace) -> dict[str, int]:
 def _simulate(args: argparse.Namespace) -> int:
     """Build the policies of one window, roll the fleet out controlled and passive, and
     bisect the worst-case wind speed for its robustness margin (unless ``--no-margin``)."""
-    from app.core.planner import fleet_config, mission_margin, simulate_mission
+    from app.core.errors import InvalidInput
+    from app.core.flow.tide import format_epoch, tidal_phase
+    from app.core.planner import (
+        fleet_config,
+        mission_margin,
+        simulate_mission,
+        through_tide_start,
+        tide_current,
+    )
 
     assignments = _fleet(args)
     mission = _mission(args)
     window = mission.window(args.window) if args.window else mission.windows[0]
+    tide = None
+    if args.through_tide:
+        try:  # refuses flow-file windows and windows that never end, naming them
+            tide = tide_current(mission, through_tide_start(mission, window))
+        except InvalidInput as error:
+            raise SystemExit(f"--through-tide: {error}") from None
     options = {
         "wind_speed_m_s": mission.b_max if args.wind_speed is None else args.wind_speed,
         "design_b_max_m_s": mission.b_max,
@@ -134,16 +148,28 @@ def _simulate(args: argparse.Namespace) -> int:
         disturbance=args.disturbance, wind_speed=options["wind_speed_m_s"],
         current_error=args.current_error, gps_sigma=args.gps_sigma,
         control_period=args.control_period, actuator_response=args.actuator_response,
+        through_tide=args.through_tide,
     )  # fmt: skip
-    policies = _build(mission, window, args.method)
-    files = {name: p.encode() for name, p in policies.items()}
+    if tide is None:
+        policies = _build(mission, window, args.method)
+        files = {name: p.encode() for name, p in policies.items()}
+        feasibility = {name: p.report() for name, p in policies.items()}
+    else:  # every window's policies: each drifter selects among them by its clock
+        built = {w.name: _build(mission, w, args.method) for w in mission.windows}
+        files = {
+            name: [built[w.name][name].encode() for w in mission.windows]
+            for name in mission.path_choices
+        }
+        feasibility = {
+            name: {w: built[w][name].report() for w in built} for name in mission.path_choices
+        }
     runs = {
         controlled: simulate_mission(
-            mission, window, files, config, controlled=controlled
+            mission, window, files, config, controlled=controlled, tide=tide
         ).metrics()
         for controlled in (True, False)
     }
-    margin = None if args.no_margin else mission_margin(mission, window, files, config)
+    margin = None if args.no_margin else mission_margin(mission, window, files, config, tide=tide)
     result = {k: runs[True][k] for k in METRIC_KEYS}
     result["passive"] = {k: runs[False][k] for k in METRIC_KEYS}
     result["robustness_margin_m_s"] = None if margin is None else margin.margin_m_s
@@ -155,7 +181,19 @@ def _simulate(args: argparse.Namespace) -> int:
     result["options"] = options
     result["robustness"] = None if margin is None else margin.to_dict()
     result["details"] = {"controlled": runs[True], "passive": runs[False]}
-    result["feasibility"] = {name: p.report() for name, p in policies.items()}
+    result["feasibility"] = feasibility
+    if tide is not None:
+        switches = runs[True]["policy_switches"]
+        result["through_tide"] = {
+            "start_utc": format_epoch(tide.start),
+            "start_phase_deg": tidal_phase(tide.start, mission.tidal_epoch),
+            "tidal_epoch": format_epoch(mission.tidal_epoch),
+            "start_window": window.name,
+            "windows": [w.name for w in mission.windows],
+            "switches": switches["count"],
+            "switch_times_s": switches["times_s"],
+            "switched": switches["windows"],
+        }
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
@@ -172,6 +210,12 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"{key:<22}" + fmt.format(a) + fmt.format(b))
     for label, run in (("controlled", runs[True]), ("passive", runs[False])):
         print(f"{label} branches: {run['branches']}")
+    if tide is not None:
+        t = result["through_tide"]
+        print(
+            f"through the tide from {t['start_utc']} (phase {t['start_phase_deg']:.1f}°, window "
+            f"{window.name}): {t['switches']} policy switches at {t['switch_times_s']} s"
+        )
     if margin is not None:
         print(_margin_text(margin))
     return 0
@@ -462,6 +506,12 @@ def main(argv: list[str] | None = None) -> int:
     stress.add_argument(
         "--actuator-response", type=float, default=0.0, metavar="S",
         help="first-order response time of heading and thrust, s (default 0: at once)",
+    )  # fmt: skip
+    stress.add_argument(
+        "--through-tide", action="store_true",
+        help="the current follows the tidal discharge through the run (unit flow × Q(t)), "
+        "every window's policies are built and each drifter switches policy when its window's "
+        "tidal-phase range ends; the run starts 10 min before the --window's range ends",
     )  # fmt: skip
     sim.add_argument(
         "--no-margin", action="store_true",

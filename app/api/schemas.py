@@ -693,10 +693,18 @@ class SimulationIn(_In):
         description="Also bisect the worst-case wind speed for the robustness margin (about 8 "
         "more rollouts).",
     )  # fmt: skip
+    through_tide: bool = Field(
+        False, strict=True,
+        description="The current follows the tidal discharge through the run (unit flow × "
+        "Q(t)) and each drifter switches among every window's policy when its window's "
+        "tidal-phase range ends; the run starts 600 s before the window's range ends. Every "
+        "window needs a synthetic flow and a policy for each path choice with drifters.",
+    )  # fmt: skip
 
 
 class ServedPolicy(BaseModel):
     path_choice: str
+    window: str | None = Field(None, description="Its tidal window (through the tide).")
     policy_id: int
     sha256: str
     current: bool = Field(description="Built from the mission's current inputs.")
@@ -754,6 +762,12 @@ class SimulationOut(BaseModel):
     robustness: dict[str, Any] | None = Field(
         description="The bisection: margin_m_s, beached_above_m_s, tolerance_m_s, upper_m_s, "
         "capped, beached_without_wind, rollouts, probes."
+    )
+    through_tide: dict[str, Any] | None = Field(
+        None,
+        description="Through the tide: start_utc, start_phase_deg, tidal_epoch, windows, "
+        "switches (count), switch_times_s, switched ([before, after] window pairs); null "
+        "otherwise.",
     )
 
 

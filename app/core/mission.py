@@ -16,7 +16,7 @@ import numpy as np
 
 from app.core.errors import InvalidFlow
 from app.core.flow import ChannelDepth, StreamFlow, depth_from_points, stream_function_flow
-from app.core.flow.tide import tidal_phase
+from app.core.flow.tide import TidalDischarge, tidal_phase
 from app.core.geometry import (
     MissionGeometry,
     PathChoice,
@@ -35,6 +35,7 @@ __all__ = [
     "DepthPoint",
     "Mission",
     "TidalWindow",
+    "WindowTide",
     "own_labels",
     "reach_cells",
     "synthetic_flow",
@@ -60,13 +61,29 @@ class DepthPoint:
 
 
 @dataclass(frozen=True, eq=False)
+class WindowTide:
+    """How a synthetic window's current was made: ``u = unit_u·Q(phase)`` (m/s), ``Q`` the
+    tidal discharge at the window's ``phase`` (degrees); ``key`` names the unit solve (depth,
+    banks, depth model), so windows of one unit flow and one discharge can be joined through
+    time (``driftnav simulate --through-tide``)."""
+
+    unit_u: np.ndarray
+    unit_v: np.ndarray
+    discharge: TidalDischarge
+    phase: float
+    key: str
+
+
+@dataclass(frozen=True, eq=False)
 class TidalWindow:
-    """A steady current and when it applies."""
+    """A steady current and when it applies; ``tide`` says how a synthetic current was made
+    (None for a current read from a flow file)."""
 
     name: str
     validity: Validity
     u: np.ndarray
     v: np.ndarray
+    tide: WindowTide | None = None
 
 
 def own_labels(choices: Sequence[Any], side: str) -> dict[str, list[str]]:

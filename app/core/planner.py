@@ -18,14 +18,17 @@ import pyproj
 import shapely
 
 from app.core.errors import InvalidInput
+from app.core.flow.tide import TidalDischarge
 from app.core.geometry import parse_outline, project, rasterize
 from app.core.grid import Grid
 from app.core.mission import Mission, TidalWindow, reach_cells
 from app.core.onboard import OnboardPolicy, grid_to_true_bearing, utm_forward
 from app.core.simulate import (
+    THROUGH_TIDE_LEAD_S,
     FleetConfig,
     FleetResult,
     Margin,
+    TideCurrent,
     in_mask,
     robustness_margin,
     simulate_fleet,
@@ -43,6 +46,8 @@ __all__ = [
     "mission_margin",
     "point_readout",
     "simulate_mission",
+    "through_tide_start",
+    "tide_current",
     "water_cells",
 ]
 
@@ -268,32 +273,103 @@ def failing_cells(
 def simulate_mission(
     mission: Mission,
     window: TidalWindow,
-    policies: Mapping[str, bytes],
+    policies: Mapping[str, Any],
     config: FleetConfig,
     *,
     controlled: bool = True,
+    tide: TideCurrent | None = None,
 ) -> FleetResult:
     """:func:`simulate_fleet` on a mission: its hazard cells, the cells past its open ends,
     and its branches — the scenario's branch polygons when it has them (``driftnav simulate``),
     otherwise each path choice's own lane (:meth:`Mission.lane_masks`, what the fleet
-    summary judges ``branch_reached`` by)."""
+    summary judges ``branch_reached`` by). Through the tide (``config.through_tide``),
+    ``policies`` maps each path choice to every window's policy file and ``tide`` is
+    :func:`tide_current`."""
     branches = mission.branch_masks() if mission.branches else mission.lane_masks()
     return simulate_fleet(
         mission.grid, window.u, window.v, policies, mission.hazard(), branches, config,
-        beyond=mission.beyond_reach(), controlled=controlled,
+        beyond=mission.beyond_reach(), controlled=controlled, tide=tide,
     )  # fmt: skip
 
 
 def mission_margin(
-    mission: Mission, window: TidalWindow, policies: Mapping[str, bytes], config: FleetConfig
+    mission: Mission,
+    window: TidalWindow,
+    policies: Mapping[str, Any],
+    config: FleetConfig,
+    *,
+    tide: TideCurrent | None = None,
 ) -> Margin:
     """:func:`~app.core.simulate.robustness_margin` of a fleet on a mission (the hazard,
     open ends and branches :func:`simulate_mission` uses)."""
     branches = mission.branch_masks() if mission.branches else mission.lane_masks()
     return robustness_margin(
         mission.grid, window.u, window.v, policies, mission.hazard(), branches, config,
-        beyond=mission.beyond_reach(),
+        beyond=mission.beyond_reach(), tide=tide,
     )  # fmt: skip
+
+
+def tide_current(mission: Mission, start: float) -> TideCurrent:
+    """The mission's current through the tide from UNIX time ``start``: the one unit flow of
+    its synthetic windows times their tidal discharge, ``Q`` of time from the mission's epoch.
+
+    Raises
+    ------
+    InvalidInput
+        A window's current is read from a flow file (it is not a discharge times a unit
+        flow), or windows differ in unit flow (depth, banks, depth model) or discharge.
+    """
+    first = None
+    for window in mission.windows:
+        if window.tide is None:
+            raise InvalidInput(
+                f"window {window.name!r} takes its current from a flow file: through the tide "
+                "the current must be the synthetic one scaled by the tidal discharge"
+            )
+        first = first or window
+        if window.tide.key != first.tide.key:
+            raise InvalidInput(
+                f"windows {first.name!r} and {window.name!r} have different synthetic flows "
+                "(depth, banks or depth model): through the tide the current must be one unit "
+                "flow scaled by the discharge"
+            )
+        a, b = window.tide.discharge, first.tide.discharge
+        if (a.mean, a.amplitude) != (b.mean, b.amplitude):
+            raise InvalidInput(
+                f"windows {first.name!r} and {window.name!r} have different tidal discharges "
+                f"({b.mean:g} ± {b.amplitude:g} and {a.mean:g} ± {a.amplitude:g} m³/s)"
+            )
+    if first is None:
+        raise InvalidInput(f"mission {mission.name!r} has no tidal window")
+    tide = first.tide.discharge
+    discharge = TidalDischarge(tide.mean, tide.amplitude, t0=mission.tidal_epoch)
+    return TideCurrent(first.tide.unit_u, first.tide.unit_v, discharge, float(start))
+
+
+def through_tide_start(
+    mission: Mission, window: TidalWindow, lead_s: float = THROUGH_TIDE_LEAD_S
+) -> float:
+    """UNIX time to start a through-tide run in ``window``: ``lead_s`` before its tidal-phase
+    range ends (in the first cycle after the mission's epoch), so the drifters switch to the
+    next window's policy ``lead_s`` into the run.
+
+    Raises
+    ------
+    InvalidInput
+        The window is not valid by tidal phase, or over the whole cycle (it never ends).
+    """
+    validity = window.validity
+    if validity.kind != "tidal_phase":
+        raise InvalidInput(
+            f"window {window.name!r} is valid by {validity.kind}: a through-tide run starts from "
+            "a tidal_phase window's end"
+        )
+    if validity.start == validity.end:
+        raise InvalidInput(
+            f"window {window.name!r} is valid over the whole tidal cycle: no policy switch "
+            "would ever happen"
+        )
+    return TideCurrent.start_before_end(validity.end, mission.tidal_epoch, lead_s)
 
 
 def check_launch(
@@ -416,12 +492,13 @@ def fleet_config(
     gps_sigma: float = 2.0,
     control_period: float = 2.0,
     actuator_response: float = 0.0,
+    through_tide: bool = False,
 ) -> FleetConfig:
     """The :class:`FleetConfig` of a planner's request: the mission's thrust, the drifters
     per path choice (choices given 0 are left out), ``duration_s`` of simulated time, and the
     stress options (:mod:`app.core.simulate`): ``wind_speed`` m/s (None: the mission's design
     ``b̄``), ``current_error``, ``gps_sigma`` m, ``control_period`` s (integration steps of at
-    most 1 s) and ``actuator_response`` s."""
+    most 1 s), ``actuator_response`` s and ``through_tide``."""
     return FleetConfig(
         assignments={name: int(n) for name, n in counts.items() if int(n) > 0},
         launch=launch,
@@ -435,4 +512,5 @@ def fleet_config(
         max_time=duration_s,
         current_error=current_error,
         actuator_response=actuator_response,
+        through_tide=through_tide,
     )

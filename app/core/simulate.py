@@ -42,6 +42,18 @@ Each is a field of :class:`FleetConfig`; the defaults reproduce the design condi
     first-order lag ``dā/dt = (a_cmd − ā)/τ``, integrated exactly over each step (so heading
     changes and switching on or off are gradual); τ = 0 is instantaneous.
 
+``through_tide`` — bool (``--through-tide``, API ``through_tide``)
+    The current follows the tidal discharge continuously through the run instead of being
+    one window's steady current: ``w(x, t) = unit(x)·Q(start + t)`` (:class:`TideCurrent`;
+    the synthetic current is linear in the discharge, so at a window's centre phase it is that
+    window's current exactly), and each drifter holds every window's policy and selects the
+    one in force from its clock at each fix (:func:`~app.core.onboard.select_at`: tidal phase
+    from the mission's epoch), swapping its controller's policy when a validity range ends
+    (mode and held bearing carry over). The switches are reported
+    (:attr:`FleetResult.switches`). With ``current_error`` F the simulated current is
+    ``Q(t)·(1 + s·F)·unit + |Q(t)|·δunit``: the same seeded error, relative to the current at
+    each instant.
+
 :func:`robustness_margin` bisects the worst-case wind speed, every other setting and seed kept,
 for the largest at which no simulated drifter beaches (to :data:`MARGIN_TOLERANCE`).
 
@@ -61,17 +73,20 @@ import numpy as np
 from scipy import ndimage
 
 from app.core.errors import InvalidInput
+from app.core.flow.tide import TidalDischarge
 from app.core.grid import Grid
-from app.core.onboard import Controller, Mode, OnboardPolicy
+from app.core.onboard import Controller, Mode, OnboardPolicy, clock_kind, select_at
 from app.core.policyfile import decode
 
 __all__ = [
     "DISTURBANCES",
     "LIMITS",
     "MARGIN_TOLERANCE",
+    "THROUGH_TIDE_LEAD_S",
     "FleetConfig",
     "FleetResult",
     "Margin",
+    "TideCurrent",
     "bisect_margin",
     "channel_width",
     "disturbance",
@@ -113,6 +128,51 @@ _LABELS = {
 MARGIN_TOLERANCE = 0.005
 """Width, m/s, of the final bracket of :func:`robustness_margin`'s bisection."""
 
+THROUGH_TIDE_LEAD_S = 600.0
+"""A through-tide run starts this long (s) before the validity range of its starting window
+ends (:meth:`TideCurrent.start_before_end`), so every drifter still in the reach then switches
+policy once at least (the demo's drifters take 30-50 min down the reach)."""
+
+
+@dataclass(frozen=True, eq=False)
+class TideCurrent:
+    """The simulated current through the tide: ``w(x, t) = unit(x)·Q(start + t)``.
+
+    Attributes
+    ----------
+    unit_u, unit_v : ndarray, shape (ny, nx)
+        The synthetic current for 1 m³/s, m/s per m³/s.
+    discharge : TidalDischarge
+        ``Q`` of UNIX time, m³/s; its ``t0`` is the mission's tidal epoch (phase 0°).
+    start : float
+        UNIX time (s) of the run's ``t = 0``.
+    """
+
+    unit_u: np.ndarray
+    unit_v: np.ndarray
+    discharge: TidalDischarge
+    start: float
+
+    @property
+    def tidal_epoch(self) -> float:
+        return self.discharge.t0
+
+    def discharge_at(self, t: float) -> float:
+        """``Q`` at ``t`` s into the run, m³/s."""
+        return self.discharge.at(self.start + t)
+
+    def field(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The modelled current ``(u, v)`` at ``t`` s into the run, m/s."""
+        q = self.discharge_at(t)
+        return self.unit_u * q, self.unit_v * q
+
+    @staticmethod
+    def start_before_end(end_phase: float, tidal_epoch: float, lead_s: float) -> float:
+        """The UNIX time ``lead_s`` before the first instant after ``tidal_epoch`` at tidal
+        phase ``end_phase`` degrees (where a validity range ending there ends)."""
+        period = TidalDischarge(0.0, 0.0).period
+        return tidal_epoch + end_phase / 360.0 * period - lead_s
+
 
 @dataclass(frozen=True)
 class FleetConfig:
@@ -140,6 +200,9 @@ class FleetConfig:
         F in [0, 1]: the simulated current is ``(1 ± F)·w + δw`` (module docstring).
     actuator_response : float
         τ, s, in [0, 3600]: first-order lag of the delivered thrust; 0 = instantaneous.
+    through_tide : bool
+        The current follows the tide (a :class:`TideCurrent` given to the rollout) and each
+        drifter selects among all its path choice's policies by its clock (module docstring).
     """
 
     assignments: Mapping[str, int]
@@ -154,8 +217,11 @@ class FleetConfig:
     max_time: float = 7200.0
     current_error: float = 0.0
     actuator_response: float = 0.0
+    through_tide: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.through_tide, bool):
+            raise InvalidInput(f"through_tide must be true or false, got {self.through_tide!r}")
         for name, (low, high) in LIMITS.items():
             value = getattr(self, name)
             label, unit = _LABELS[name]
@@ -204,6 +270,9 @@ class FleetResult:
     beached, entered_shore, exit_time, branch, motors_off_fraction : per drifter
         ``entered_shore``: entered its own path choice's ``T_shore`` (the policy's unsafe
         cells), which includes barriers drawn across the branch it must not take.
+    switches : list of (float, int, str, str), or None
+        Through the tide: each policy switch as (fix time s, drifter, window before, window
+        after), in time order; None otherwise.
     """
 
     paths: list[str]
@@ -215,6 +284,7 @@ class FleetResult:
     exit_time: np.ndarray
     branch: list[str | None]
     motors_off_fraction: np.ndarray
+    switches: list[tuple[float, int, str, str]] | None = None
 
     @property
     def reached_assigned(self) -> np.ndarray:
@@ -236,7 +306,16 @@ class FleetResult:
                 "beached": int(self.beached[idx].sum()),
             }
         exited = self.exit_time[np.isfinite(self.exit_time)]
-        return {
+        extra = {}
+        if self.switches is not None:
+            times = sorted({t for t, *_ in self.switches})
+            extra["policy_switches"] = {
+                "count": len(self.switches),
+                "drifters": len({d for _, d, *_ in self.switches}),
+                "times_s": times,
+                "windows": sorted({(a, b) for *_, a, b in self.switches}),
+            }
+        return extra | {
             "drifters": len(self.paths),
             "reached_assigned": int(self.reached_assigned.sum()),
             "beached": int(self.beached.sum()),
@@ -259,6 +338,7 @@ def simulate_fleet(
     *,
     beyond: np.ndarray | None = None,
     controlled: bool = True,
+    tide: TideCurrent | None = None,
 ) -> FleetResult:
     """Roll the fleet out once.
 
@@ -267,8 +347,9 @@ def simulate_fleet(
     grid : Grid
     u, v : ndarray, shape (ny, nx)
         Current, m/s.
-    policies : mapping of str to bytes
-        Path choice → policy file (format v1) the drifters of that choice run.
+    policies : mapping of str to bytes (or to a sequence of bytes through the tide)
+        Path choice → policy file (format v1) the drifters of that choice run; with
+        ``config.through_tide``, every window's policy file of that choice.
     hazard : ndarray of bool, shape (ny, nx)
         Cells where a drifter is beached.
     branches : mapping of str to ndarray of bool
@@ -278,10 +359,14 @@ def simulate_fleet(
         Cells past the open ends of the reach: a drifter entering one has exited.
     controlled : bool
         False gives the passive baseline: same seeds, motors never on.
+    tide : TideCurrent, optional
+        The current through the tide, required with ``config.through_tide`` (``u``, ``v`` are
+        then only checked).
     """
     return _rollout(
-        grid, u, v, policies, hazard, branches, config, beyond=beyond, controlled=controlled
-    )
+        grid, u, v, policies, hazard, branches, config, beyond=beyond, controlled=controlled,
+        tide=tide,
+    )  # fmt: skip
 
 
 def _rollout(
@@ -296,21 +381,36 @@ def _rollout(
     beyond: np.ndarray | None,
     controlled: bool,
     stop_on_beach: bool = False,
+    tide: TideCurrent | None = None,
 ) -> FleetResult:
     """:func:`simulate_fleet`; ``stop_on_beach`` ends the rollout at the first beaching (all
     :func:`robustness_margin` needs to know)."""
     u, v = grid.check_field(u, "u"), grid.check_field(v, "v")
-    if config.current_error > 0:
-        u, v = true_current(grid, u, v, hazard, config.current_error, config.seed, beyond=beyond)
-    flow = np.stack([u, v], axis=-1)  # (ny, nx, 2): both components interpolated at once
     missing = sorted(set(config.assignments) - set(policies))
     if missing:
         raise InvalidInput(f"no policy file for path choice(s) {missing}")
-    onboard = {name: OnboardPolicy.decode(data) for name, data in policies.items()}
-    shore = {name: ~decode(data).safe for name, data in policies.items()}
+    if config.through_tide:
+        flow, sets = _through_tide(grid, hazard, config, policies, tide, beyond)
+        onboard = {name: ps[0] for name, ps in sets.items()}
+        shore = {name: ~decode(_files(data)[0]).safe for name, data in policies.items()}
+    else:
+        if tide is not None:
+            raise InvalidInput("a tidal current was given but through_tide is off")
+        if config.current_error > 0:
+            u, v = true_current(
+                grid, u, v, hazard, config.current_error, config.seed, beyond=beyond
+            )
+        flow = np.stack([u, v], axis=-1)  # (ny, nx, 2): both components interpolated at once
+        onboard = {name: OnboardPolicy.decode(data) for name, data in policies.items()}
+        shore = {name: ~decode(data).safe for name, data in policies.items()}
     paths = _interleave(config.assignments)
     n = len(paths)
     controllers = [Controller(onboard[path]) for path in paths]  # each holds its own bearing
+    switches: list[tuple[float, int, str, str]] | None = None
+    if config.through_tide:
+        switches = []
+        for d, path in enumerate(paths):  # the policy in force at launch
+            controllers[d].policy = select_at(sets[path], tide.start, tide.tidal_epoch)
     members = {name: np.array([p == name for p in paths]) for name in shore}
     rng = np.random.default_rng(config.seed)
     along = np.sort(rng.uniform(0.0, 1.0, n))
@@ -344,6 +444,16 @@ def _rollout(
         fix = pos + noise.normal(0.0, config.gps_sigma, pos.shape)
         smoothed = 0.5 * (fix + last_fix) if k else fix
         last_fix = fix
+        if switches is not None:  # each drifter's on-board selection from its clock
+            in_force = {
+                name: select_at(ps, tide.start + t, tide.tidal_epoch) for name, ps in sets.items()
+            }
+            for d in np.flatnonzero(active):
+                policy = in_force[paths[d]]
+                if policy is not controllers[d].policy:
+                    old = controllers[d].policy.meta.window
+                    controllers[d].policy = policy  # mode and held bearing carry over
+                    switches.append((t, int(d), old, policy.meta.window))
         for d in np.flatnonzero(active):
             if controlled:
                 modes[d], new = controllers[d].step((smoothed[d, 0], smoothed[d, 1]), modes[d], t=t)
@@ -391,7 +501,62 @@ def _rollout(
         exit_time=exit_time,
         branch=branch,
         motors_off_fraction=off,
+        switches=switches,
     )
+
+
+def _files(data: bytes | Any) -> list[bytes]:
+    return [data] if isinstance(data, bytes | bytearray | memoryview) else list(data)
+
+
+def _through_tide(
+    grid: Grid,
+    hazard: np.ndarray,
+    config: FleetConfig,
+    policies: Mapping[str, Any],
+    tide: TideCurrent | None,
+    beyond: np.ndarray | None,
+) -> tuple[Callable[[np.ndarray, float], np.ndarray], dict[str, list[OnboardPolicy]]]:
+    """The time-varying current and each path choice's policies, decoded, of a through-tide
+    rollout."""
+    if not isinstance(tide, TideCurrent):
+        raise InvalidInput(
+            "through_tide needs the tidal current (tide=TideCurrent: the unit flow and the "
+            "discharge through time)"
+        )
+    unit_u, unit_v = (
+        grid.check_field(tide.unit_u, "unit_u"),
+        grid.check_field(tide.unit_v, "unit_v"),
+    )
+    sets = {}
+    for name, data in policies.items():
+        decoded = [OnboardPolicy.decode(f) for f in _files(data)]
+        if not decoded:
+            raise InvalidInput(f"path choice {name!r} has no policy file")
+        clock_kind(decoded)  # one validity kind: a clock selects on one cycle
+        sets[name] = decoded
+    stacked = [unit_u, unit_v]
+    if config.current_error > 0:
+        factor, scale, du, dv = _error_parts(
+            grid, unit_u, unit_v, hazard, config.current_error, config.seed, beyond
+        )
+        stacked = [factor * unit_u, factor * unit_v, scale * du, scale * dv]
+    return _TideFlow(grid, np.stack(stacked, axis=-1), tide), sets
+
+
+class _TideFlow:
+    """``w(pos, t) = Q(t)·base(pos) + |Q(t)|·δ(pos)`` (δ: the current error's perturbation,
+    absent without one), bilinear in space like a steady current."""
+
+    def __init__(self, grid: Grid, stacked: np.ndarray, tide: TideCurrent) -> None:
+        self.grid, self.stacked, self.tide = grid, stacked, tide
+
+    def __call__(self, pos: np.ndarray, t: float) -> np.ndarray:
+        q = self.tide.discharge_at(t)
+        s = self.grid.interpolate_stacked(self.stacked, pos[:, 0], pos[:, 1])
+        if s.shape[-1] == 2:
+            return q * s
+        return q * s[:, :2] + abs(q) * s[:, 2:]
 
 
 # Pieces of the rollout for callers that step drifters themselves, one fix at a time, with
@@ -561,6 +726,12 @@ def true_current(
         raise InvalidInput(f"current_error must be a finite number in [0, 1], got {error}")
     if error == 0:
         return u, v
+    factor, scale, du, dv = _error_parts(grid, u, v, hazard, error, seed, beyond)
+    return factor * u + scale * du, factor * v + scale * dv
+
+
+def _error_parts(grid, u, v, hazard, error, seed, beyond):
+    """``(1 + s·F, scale, δu, δv)`` of :func:`true_current` (``error`` > 0)."""
     hazard = np.asarray(hazard, bool)
     water = ~hazard if beyond is None else ~hazard & ~np.asarray(beyond, bool)
     rng = np.random.default_rng([int(seed), _CURRENT_STREAM])
@@ -571,7 +742,7 @@ def true_current(
     rms_d = float(np.sqrt(np.mean(du[water] ** 2 + dv[water] ** 2))) if water.any() else 0.0
     scale = error * rms_w / rms_d if rms_d > 0 else 0.0
     factor = 1.0 + sign * error
-    return factor * u + scale * du, factor * v + scale * dv
+    return factor, scale, du, dv
 
 
 _CURRENT_STREAM = 0x63757272  # "curr": the current error's own seed stream
@@ -636,6 +807,7 @@ def robustness_margin(
     beyond: np.ndarray | None = None,
     tolerance: float = MARGIN_TOLERANCE,
     upper: float | None = None,
+    tide: TideCurrent | None = None,
 ) -> Margin:
     """Bisect the worst-case wind speed for the largest at which no controlled drifter beaches.
 
@@ -654,7 +826,9 @@ def robustness_margin(
     if not (np.isfinite(tolerance) and tolerance > 0):
         raise InvalidInput(f"tolerance must be a finite number above 0 m/s, got {tolerance}")
     if upper is None:
-        design = max(OnboardPolicy.decode(data).meta.b_max for data in policies.values())
+        design = max(
+            OnboardPolicy.decode(f).meta.b_max for data in policies.values() for f in _files(data)
+        )
         upper = min(config.a_max + design, LIMITS["b_max"][1])
     if not (np.isfinite(upper) and 0 < upper <= LIMITS["b_max"][1]):
         raise InvalidInput(f"upper must be a finite number in (0, 5] m/s, got {upper}")
@@ -663,7 +837,7 @@ def robustness_margin(
         trial = replace(config, disturbance="worst", b_max=float(speed))
         result = _rollout(
             grid, u, v, policies, hazard, branches, trial,
-            beyond=beyond, controlled=True, stop_on_beach=True,
+            beyond=beyond, controlled=True, stop_on_beach=True, tide=tide,
         )  # fmt: skip
         return int(result.beached.sum())
 
@@ -746,7 +920,11 @@ class _Disturbance:
 
 
 def _velocity(grid, flow, pos, thrust, wind, t):
-    return grid.interpolate_stacked(flow, pos[:, 0], pos[:, 1]) + thrust + wind(pos, t)
+    if isinstance(flow, np.ndarray):  # a steady current, stacked (ny, nx, 2)
+        current = grid.interpolate_stacked(flow, pos[:, 0], pos[:, 1])
+    else:  # through the tide: w(pos, t)
+        current = flow(pos, t)
+    return current + thrust + wind(pos, t)
 
 
 def _rk4(grid, flow, pos, thrust, wind, t, dt):

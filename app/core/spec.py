@@ -62,6 +62,7 @@ from app.core.mission import (
     DepthPoint,
     Mission,
     TidalWindow,
+    WindowTide,
     reach_cells,
     synthetic_flow,
 )
@@ -263,7 +264,9 @@ def _window(
             )
         tide = TidalDischarge(flow["discharge"], flow["tidal_amplitude"])
         current = unit_flows[key].scaled(tide.at_phase(flow["phase"]))
-        return TidalWindow(name, validity, current.u, current.v)
+        unit = unit_flows[key]
+        made = WindowTide(unit.u, unit.v, tide, float(flow["phase"]), key)
+        return TidalWindow(name, validity, current.u, current.v, made)
     if flow["kind"] == "file":
         data = flow_files.get(flow["sha256"])
         if data is None:

@@ -9,6 +9,7 @@ hash / SHA-256), so hovering and re-simulating do not rebuild them.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import threading
@@ -20,6 +21,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.core.errors import InvalidInput
+from app.core.flow.tide import format_epoch, tidal_phase
 from app.core.mission import Mission as CoreMission
 from app.core.onboard import OnboardPolicy
 from app.core.planner import (
@@ -31,6 +33,8 @@ from app.core.planner import (
     mission_margin,
     point_readout,
     simulate_mission,
+    through_tide_start,
+    tide_current,
 )
 from app.core.spec import build_mission
 from app.db.models import FlowFile, Mission, Policy, TidalWindow
@@ -74,11 +78,15 @@ class _MissionInputs:
     choices: list[dict[str, Any]]
     window: dict[str, Any]
     flow_files: dict[str, bytes]
+    others: tuple[dict[str, Any], ...] = ()
+    """The mission's other windows (through the tide: every window's current is built)."""
 
     @property
     def key(self) -> str:
         text = json.dumps(
-            [self.mission, self.choices, self.window], sort_keys=True, separators=(",", ":")
+            [self.mission, self.choices, self.window, list(self.others)],
+            sort_keys=True,
+            separators=(",", ":"),
         )
         return hashlib.sha256(text.encode()).hexdigest()
 
@@ -103,7 +111,7 @@ def _built(inputs: _MissionInputs, max_cells: int) -> CoreMission:
         lambda: build_mission(
             inputs.mission,
             inputs.choices,
-            [inputs.window],
+            [inputs.window, *inputs.others],
             flow_files=inputs.flow_files,
             max_cells=max_cells,
         ),
@@ -192,6 +200,7 @@ class SimulationInputs:
     control_period: float = 2.0
     actuator_response: float = 0.0
     margin: bool = False
+    through_tide: bool = False
 
 
 def prepare_simulation(
@@ -245,31 +254,49 @@ def prepare_simulation(
         raise InvalidInput(
             f"control_period_s: {period:g} s is longer than the simulated {duration:g} s"
         )
+    through_tide = bool(request.get("through_tide", False))
+    windows = [window]
+    if through_tide:  # the start window first, then the others in the mission's order
+        windows += [w for w in mission.windows if w.id != window.id]
+        for w in windows:
+            if w.flow.get("kind") != "synthetic":
+                raise InvalidInput(
+                    f"through_tide: window {w.name!r} takes its current from a flow file; "
+                    "through the tide every window's current must be the synthetic one scaled "
+                    "by the tidal discharge"
+                )
     files, served, missing = {}, [], []
     for choice_name, n in counts.items():
         if n < 1:
             continue
         choice = choices[choice_name]
-        entry = manifest_policies(session, mission, choice).get(window.name)
-        if entry is None:
-            missing.append(f"({window.name}, {choice_name})")
-            continue
-        _, policy = entry
-        try:
-            files[choice_name] = store.get("policies", policy.sha256)
-        except FileNotFoundError:
-            raise NotFound(
-                f"policy {policy.id}'s file is missing from the data directory"
-            ) from None
-        current = built_from_current_inputs(session, policy, window, choice)
-        served.append(
-            {
-                "path_choice": choice_name,
-                "policy_id": policy.id,
-                "sha256": policy.sha256,
-                "current": current,
-            }
-        )
+        in_manifest = manifest_policies(session, mission, choice)
+        for w in windows:
+            entry = in_manifest.get(w.name)
+            if entry is None:
+                missing.append(f"({w.name}, {choice_name})")
+                continue
+            _, policy = entry
+            try:
+                data = store.get("policies", policy.sha256)
+            except FileNotFoundError:
+                raise NotFound(
+                    f"policy {policy.id}'s file is missing from the data directory"
+                ) from None
+            if through_tide:
+                files.setdefault(choice_name, []).append(data)
+            else:
+                files[choice_name] = data
+            current = built_from_current_inputs(session, policy, w, choice)
+            served.append(
+                {
+                    "path_choice": choice_name,
+                    "policy_id": policy.id,
+                    "sha256": policy.sha256,
+                    "current": current,
+                }
+                | ({"window": w.name} if through_tide else {})
+            )
     if missing:
         raise Conflict(
             f"no policy yet for (window, path choice) {', '.join(missing)} of mission "
@@ -280,9 +307,14 @@ def prepare_simulation(
             f"a policy of window {window.name!r} was built in another UTM zone than mission "
             f"{mission.name!r} has now: solve it again"
         )
+    inputs = _inputs(session, mission, window, store)
+    if through_tide:
+        inputs = dataclasses.replace(
+            inputs, others=tuple(window_spec(w, None) for w in windows[1:])
+        )
     return SimulationInputs(
         mission_id=mission.id,
-        inputs=_inputs(session, mission, window, store),
+        inputs=inputs,
         files=files,
         served=served,
         launch=[list(p) for p in request["launch"]],
@@ -299,6 +331,7 @@ def prepare_simulation(
         control_period=period,
         actuator_response=float(request.get("actuator_response_s", 0.0)),
         margin=bool(request.get("robustness_margin", False)),
+        through_tide=through_tide,
     )
 
 
@@ -312,23 +345,28 @@ def run_simulation(prepared: SimulationInputs) -> dict[str, Any]:
         mission = _built(prepared.inputs, prepared.max_cells)
         window = mission.windows[0]
         line = check_launch(mission, prepared.launch)
+        tide = None
+        if prepared.through_tide:
+            tide = tide_current(mission, through_tide_start(mission, window))
         config = fleet_config(
             mission, line, prepared.counts, seed=prepared.seed,
             duration_s=prepared.duration_s, disturbance=prepared.disturbance,
             wind_speed=prepared.wind_speed, current_error=prepared.current_error,
             gps_sigma=prepared.gps_sigma, control_period=prepared.control_period,
-            actuator_response=prepared.actuator_response,
+            actuator_response=prepared.actuator_response, through_tide=prepared.through_tide,
         )  # fmt: skip
         result = simulate_mission(
-            mission, window, prepared.files, config, controlled=prepared.controlled
+            mission, window, prepared.files, config, controlled=prepared.controlled, tide=tide
         )
         passive = None
         if prepared.compare_passive:
             passive = simulate_mission(
-                mission, window, prepared.files, config, controlled=False
+                mission, window, prepared.files, config, controlled=False, tide=tide
             ).metrics()
         margin = (
-            mission_margin(mission, window, prepared.files, config) if prepared.margin else None
+            mission_margin(mission, window, prepared.files, config, tide=tide)
+            if prepared.margin
+            else None
         )
     finally:
         _SIMULATIONS.release()
@@ -351,4 +389,20 @@ def run_simulation(prepared: SimulationInputs) -> dict[str, Any]:
         "actuator_response_s": config.actuator_response,
         "robustness_margin_m_s": None if margin is None else margin.margin_m_s,
         "robustness": None if margin is None else margin.to_dict(),
+        "through_tide": None if tide is None else _tide_summary(mission, window, tide, result),
+    }
+
+
+def _tide_summary(mission, window, tide, result) -> dict[str, Any]:
+    """What a through-tide simulation's answer says of the tide and the policy switches."""
+    switches = result.metrics()["policy_switches"]
+    return {
+        "start_utc": format_epoch(tide.start),
+        "start_phase_deg": tidal_phase(tide.start, mission.tidal_epoch),
+        "tidal_epoch": format_epoch(mission.tidal_epoch),
+        "start_window": window.name,
+        "windows": [w.name for w in mission.windows],
+        "switches": switches["count"],
+        "switch_times_s": switches["times_s"],
+        "switched": [list(pair) for pair in switches["windows"]],
     }

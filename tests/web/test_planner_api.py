@@ -590,3 +590,29 @@ def test_a_simulation_in_an_uploaded_current(service):
     assert {d["outcome"] for d in out["drifters"]} == {"exited"}
     # Down the channel at 0.3-0.54 m/s: 900 m takes 30-50 minutes.
     assert all(1000 < d["exit_time_s"] < 3600 for d in out["drifters"])
+
+
+def test_a_simulation_through_the_tide_switches_policy_at_the_window_end(solved_demo):
+    """``through_tide``: every window's policies are served, the run starts 600 s before the
+    ebb window's tidal-phase range ends (45°) and each drifter switches to `falling` then."""
+    mission_id = demo_mission_id(solved_demo)
+    r = simulate(solved_demo, mission_id, through_tide=True, duration_s=900, seed=1)
+    assert r.status_code == 200, r.text
+    out = r.json()
+    tide = out["through_tide"]
+    assert tide["start_window"] == "ebb" and tide["windows"] == ["ebb", "falling", "low", "rising"]
+    assert tide["tidal_epoch"] == "2026-12-01T00:00:00Z"
+    assert tide["start_phase_deg"] == pytest.approx(45.0 - 600.0 / 44712.0 * 360.0)
+    assert tide["switches"] == 6 and tide["switch_times_s"] == [600.0]
+    assert tide["switched"] == [["ebb", "falling"]]
+    assert out["metrics"]["policy_switches"]["count"] == 6
+    policies = demo_policies(solved_demo)
+    served = {(p["window"], p["path_choice"]): p["policy_id"] for p in out["policies"]}
+    assert served == {key: policies[key]["id"] for key in policies}
+    assert len(served) == 8
+    # Off by default, and a strict boolean.
+    r = simulate(solved_demo, mission_id, duration_s=60)
+    assert r.status_code == 200 and r.json()["through_tide"] is None
+    assert "window" not in r.json()["policies"][0] or r.json()["policies"][0]["window"] is None
+    r = simulate(solved_demo, mission_id, through_tide="yes", duration_s=60)
+    assert r.status_code == 422 and "through_tide" in str(r.json()["detail"])
