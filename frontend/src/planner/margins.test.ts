@@ -127,7 +127,7 @@ describe("simulationBody", () => {
     const body = simulationBody({ window: "ebb", launch: [[-121.5, 38.2], [-121.49, 38.2]], counts: { ...counts, west: 0 }, seed: 2.7, durationS: 3600, disturbance: "constant", comparePassive: false, stress: {}, robustnessMargin: true });
     expect(body).toEqual({
       window: "ebb", launch: [[-121.5, 38.2], [-121.49, 38.2]], counts: { main: 6, side: 4 }, seed: 2, duration_s: 3600, disturbance: "constant", controlled: true, compare_passive: false,
-      wind_speed_m_s: null, current_error: 0, gps_sigma_m: 2, control_period_s: 2, actuator_response_s: 0, robustness_margin: true,
+      wind_speed_m_s: null, current_error: 0, gps_sigma_m: 2, control_period_s: 2, actuator_response_s: 0, robustness_margin: true, through_tide: false,
     });
   });
 });

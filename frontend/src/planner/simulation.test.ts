@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { countsProblem, launchProblem, marginText, metricsRows, STRESS_FIELDS, stressOptions, trackStyle } from "./simulation";
+import { countsProblem, launchProblem, marginText, metricsRows, simulationBody, STRESS_FIELDS, stressOptions, tideText, trackStyle } from "./simulation";
 
 describe("trackStyle", () => {
   it("draws actuated segments solid and thicker than dashed drift", () => {
@@ -77,5 +77,19 @@ describe("marginText", () => {
     expect(marginText({ ...base, margin_m_s: 0, beached_above_m_s: 0, beached_without_wind: true })).toMatch(/0 m\/s — a drifter beaches even without wind/);
     expect(marginText({ ...base, margin_m_s: 0.55, beached_above_m_s: null, capped: true, rollouts: 1 })).toMatch(/at least 0.550 m\/s .* \(1 rollout\)/);
     expect(marginText(null)).toMatch(/not computed/);
+  });
+});
+
+describe("through the tide", () => {
+  const request = { window: "ebb", launch: [[-121.5, 38.2], [-121.49, 38.2]] as [number, number][], counts: { main: 2 }, seed: 0, durationS: 900, disturbance: "constant" as const, comparePassive: false, stress: {}, robustnessMargin: false };
+  it("is off unless asked, and sent as through_tide", () => {
+    expect(simulationBody(request).through_tide).toBe(false);
+    expect(simulationBody({ ...request, throughTide: true }).through_tide).toBe(true);
+  });
+  it("says when the run started and where the drifters switched policy", () => {
+    expect(tideText(null)).toBe("");
+    const t = { start_utc: "2026-12-01T01:23:09Z", start_phase_deg: 40.169, start_window: "ebb", switches: 6, switch_times_s: [600], switched: [["ebb", "falling"]] };
+    expect(tideText(t)).toBe("Through the tide from 2026-12-01T01:23:09Z (phase 40.2°, window ebb): 6 policy switches (ebb → falling) at 600 s.");
+    expect(tideText({ ...t, switches: 0, switch_times_s: [], switched: [] })).toBe("Through the tide from 2026-12-01T01:23:09Z (phase 40.2°, window ebb): 0 policy switches.");
   });
 });

@@ -161,6 +161,8 @@ export interface FleetRequest {
   comparePassive: boolean;
   stress: StressOptions;
   robustnessMargin: boolean;
+  /** the current follows the tide and the drifters switch policy as windows end */
+  throughTide?: boolean;
 }
 
 /** The body of `POST /missions/{id}/simulations`: path choices with no drifter left out, the
@@ -183,7 +185,16 @@ export function simulationBody(r: FleetRequest): SimulationBody {
     control_period_s: stress.control_period_s!,
     actuator_response_s: stress.actuator_response_s!,
     robustness_margin: r.robustnessMargin,
+    through_tide: r.throughTide ?? false,
   };
+}
+
+/** The answer's through-the-tide line: when the run started and the policy switches. */
+export function tideText(t: { start_utc: string; start_phase_deg: number; start_window: string; switches: number; switch_times_s: number[]; switched: string[][] } | null | undefined): string {
+  if (!t) return "";
+  const pairs = t.switched.map(([a, b]) => `${a} → ${b}`).join(", ");
+  const times = t.switch_times_s.map((s) => `${s} s`).join(", ");
+  return `Through the tide from ${t.start_utc} (phase ${t.start_phase_deg.toFixed(1)}°, window ${t.start_window}): ${t.switches} policy switch${t.switches === 1 ? "" : "es"}${t.switches ? ` (${pairs}) at ${times}` : ""}.`;
 }
 
 /** The request's fields a server sentence may name (its message then lands next to them). */

@@ -6,7 +6,7 @@ import { COLORS, L, OVERLAY } from "../../map";
 import type { Position } from "../../map/geo";
 import { clear, field, h, numberInput, statusLine, textNode } from "../../ui/dom";
 import type { Section, SectionEnv } from "../section";
-import { countsProblem, defaultCount, launchProblem, marginText, metricsRows, OUTCOME_COLORS, postSimulation, SIM_DEFAULTS, simulationBody, STRESS_FIELDS, stressOptions, trackStyle, type Disturbance, type Robustness, type TrackMode } from "../simulation";
+import { countsProblem, defaultCount, launchProblem, marginText, metricsRows, OUTCOME_COLORS, postSimulation, SIM_DEFAULTS, simulationBody, STRESS_FIELDS, stressOptions, tideText, trackStyle, type Disturbance, type Robustness, type TrackMode } from "../simulation";
 
 export function simulateSection(env: SectionEnv): Section {
   const { ctx, data, map } = env;
@@ -31,6 +31,8 @@ export function simulateSection(env: SectionEnv): Section {
   }));
   const findMargin = h("input", { type: "checkbox", id: "dn-sim-margin" });
   const marginLine = h("p", { class: "dn-hint", "data-testid": "robustness-margin" });
+  const throughTide = h("input", { type: "checkbox", id: "dn-sim-tide" });
+  const tideLine = h("p", { class: "dn-hint", "data-testid": "through-tide" });
   const launchText = h("p", { class: "dn-hint", "data-testid": "launch-line" }, "No launch line yet.");
   const pickBtn = h("button", { type: "button", class: "dn-button", onclick: () => startPick() }, "Pick launch line on the map");
   const run = h("button", { type: "button", class: "dn-button dn-button--primary", onclick: () => void simulate() }, "Run simulation");
@@ -110,6 +112,7 @@ export function simulateSection(env: SectionEnv): Section {
       comparePassive: passive.checked,
       stress: parsed.options,
       robustnessMargin: findMargin.checked,
+      throughTide: throughTide.checked,
     });
     run.disabled = true;
     status.set(`Simulating ${Object.values(body.counts).reduce((a, b) => a + b, 0)} drifters for ${duration} s${findMargin.checked ? ", then bisecting the worst-case wind for the margin" : ""}…`, "busy");
@@ -145,8 +148,9 @@ export function simulateSection(env: SectionEnv): Section {
           h("tbody", null, ...rows.map((row) => h("tr", null, h("th", { scope: "row" }, row.label), h("td", { class: "num" }, row.controlled), withPassive ? h("td", { class: "num" }, row.passive ?? "—") : null)))),
         h("p", { class: "dn-hint" }, `Policies: ${r.policies.map((p) => `${p.path_choice} #${p.policy_id}${p.current ? "" : " (stale: inputs changed since)"}`).join(", ")}; ${r.disturbance} disturbance, seed ${r.seed}.`),
         h("p", { class: "dn-hint", "data-testid": "simulation-settings" }, `Wind ${r.wind_speed_m_s} m/s (design b̄ ${r.design_b_max_m_s}), current error ${r.current_error}, GPS sigma ${r.gps_sigma_m} m, control period ${r.control_period_s} s, actuator response ${r.actuator_response_s} s.`),
-        marginLine);
+        marginLine, tideLine);
       marginLine.textContent = marginText((r.robustness ?? null) as Robustness | null);
+      tideLine.textContent = tideText(r.through_tide as Parameters<typeof tideText>[0]);
       status.set(`${r.drifters.length} drifters simulated; ${r.trajectories.features.length} track segments.`, "ok");
     } catch (err) {
       const p = problemOf(err);
@@ -169,6 +173,7 @@ export function simulateSection(env: SectionEnv): Section {
       h("fieldset", null, h("legend", null, "Stress (seeded)"), h("div", { class: "dn-grid2" }, ...stress.map((s) => s.field.wrap)))),
     h("label", { class: "dn-check" }, passive, "Compare with passive drift (motors never on)"),
     h("label", { class: "dn-check" }, findMargin, "Find the robustness margin (bisects the worst-case wind: about 8 more rollouts, slower)"),
+    h("label", { class: "dn-check" }, throughTide, "Through the tide (the current follows the discharge; drifters switch policy as the window's tidal-phase range ends, 10 min in)"),
     h("div", { class: "dn-actions" }, run, status.el),
     metrics);
   const windInput = stress.find((s) => s.spec.name === "wind_speed_m_s")!.field.input as HTMLInputElement;
