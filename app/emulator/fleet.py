@@ -10,6 +10,10 @@ two differences that make it a stand-in for firmware rather than a Monte Carlo t
 - each drifter's controller runs on the policy files *it* downloaded, the one in force picked
   from the UTC time of the fix (:func:`~app.core.onboard.select_at`): its time of day, or its
   tidal phase from the mission's ``tidal_epoch`` (the manifest's tidal reference);
+- the current follows the tide continuously (:meth:`Tide.flow_at`, the discharge at the middle
+  of each fix interval) when the windows are tidal-phase windows of one synthetic flow, as
+  ``driftnav simulate --through-tide`` does; otherwise it is the steady current of the window
+  in force;
 - it reads its position as firmware does: the reported lon/lat (rounded to the microdegree of
   the DN1 line), projected with the on-board UTM code and averaged with the previous fix.
 
@@ -25,13 +29,22 @@ from typing import Any
 
 import numpy as np
 
+from app.core.errors import InvalidInput
 from app.core.fixes import Fix
 from app.core.flow.tide import EPOCH_ZERO
 from app.core.mission import Mission, TidalWindow, reach_cells
 from app.core.onboard import Controller, Mode, OnboardPolicy, select_at
 from app.core.onboard.utm import utm_forward
+from app.core.planner import tide_current
 from app.core.scenarios import get_scenario
-from app.core.simulate import FleetConfig, disturbance, in_mask, interleave_paths, rk4_step
+from app.core.simulate import (
+    FleetConfig,
+    TideCurrent,
+    disturbance,
+    in_mask,
+    interleave_paths,
+    rk4_step,
+)
 from app.core.spec import build_mission
 from app.emulator.errors import EmulatorError
 
@@ -125,15 +138,37 @@ class _InForce:
 
 
 class Tide:
-    """The current in force at a UNIX time: the mission's window for that UTC time (of day,
-    or tidal phase from the mission's epoch)."""
+    """The current at a UNIX time.
+
+    :meth:`at` is the mission's window in force then (by UTC time of day, or tidal phase from
+    the mission's epoch). :meth:`flow_at` is the current the drifters move in: when every
+    window is valid by tidal phase and they share one synthetic unit flow and discharge (the
+    shipped scenarios), the current through the tide, ``unit·Q(t)``
+    (:func:`~app.core.planner.tide_current`), continuous as the real river's; otherwise the
+    window's steady current. ``continuous`` says which.
+    """
 
     def __init__(self, mission: Mission) -> None:
         self._windows = [_InForce(w) for w in mission.windows]
         self.tidal_epoch = mission.tidal_epoch
+        self.continuous: TideCurrent | None = None
+        if mission.windows and all(w.validity.kind == "tidal_phase" for w in mission.windows):
+            try:
+                self.continuous = tide_current(mission, 0.0)  # t is the UNIX time itself
+            except InvalidInput:  # a flow file, or windows of different flows
+                self.continuous = None
 
     def at(self, unix_time: float) -> TidalWindow:
         return select_at(self._windows, unix_time, self.tidal_epoch).meta
+
+    def flow_at(self, unix_time: float) -> TidalWindow:
+        """The window in force with the current of ``unix_time`` (through the tide when
+        ``continuous``)."""
+        window = self.at(unix_time)
+        if self.continuous is None:
+            return window
+        u, v = self.continuous.field(unix_time)
+        return TidalWindow(window.name, window.validity, u, v, window.tide)
 
 
 def _free_water(mission: Mission) -> np.ndarray:

@@ -419,7 +419,7 @@ class _Run:
                     device.outbox.append(encode_line(fix))
                     device.recorded += 1
             self.last_fix = t
-            fleet.advance(k * step, self.tide.at(t))
+            fleet.advance(k * step, self.tide.flow_at(t + 0.5 * step))
             k += 1
             if time.monotonic() >= report_at:
                 report_at += PROGRESS_EVERY_S

@@ -4,7 +4,7 @@ Three real ``driftnav serve`` processes start at the same moment on one new Post
 database (the cluster of ``.ci/services``) and one data directory, solving on the Dask
 scheduler of ``.ci/services``, behind Debian's nginx running the committed
 ``deploy/nginx/default.conf.template`` (the file docker-compose.yml mounts) with loopback
-upstreams, round-robin. Through the proxy: the demo is seeded and its six solves queued once
+upstreams, round-robin. Through the proxy: the demo is seeded and its eight solves queued once
 and run once each on Dask; an emulated fleet of 30 drifters reports; a dashboard's SSE
 connection, held by one API process, sees every fix the fleet got acknowledged, whichever
 process took it, and every fleet event once; the database holds exactly the acknowledged fixes.
@@ -177,7 +177,7 @@ def test_three_api_processes_behind_nginx_share_one_fleet(tmp_path):
             # worker (host:pid) once the worker's 'started' event is applied, else the API
             # process that claimed it (host:pid:tag; a short solve may finish first).
             workers = _dask_workers(scheduler)
-            assert [j["attempts"] for j in jobs] == [1] * 6, jobs
+            assert [j["attempts"] for j in jobs] == [1] * 8, jobs
             pids = {str(p) for p in cluster.pids()}
             named = [j["worker"] for j in jobs]
             assert all(w in workers or w.split(":")[1] in pids for w in named), (named, workers)

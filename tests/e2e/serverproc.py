@@ -75,13 +75,13 @@ class Server:
         return response.json()
 
     def wait_for_demo(self, timeout: float = 240.0) -> None:
-        """Until the demo's 6 solves succeeded (a generous wait on a busy machine, not a
+        """Until the demo's 8 solves succeeded (a generous wait on a busy machine, not a
         limit); fails at once if one failed."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             jobs = self.get("/jobs")
             assert not any(j["status"] == "failed" for j in jobs), jobs
-            if len(jobs) == 6 and all(j["status"] == "successful" for j in jobs):
+            if len(jobs) == 8 and all(j["status"] == "successful" for j in jobs):
                 return
             time.sleep(0.5)
         raise AssertionError(f"the demo was not solved: {[j['status'] for j in jobs]}")

@@ -31,7 +31,7 @@ from app.core.simulate import FleetConfig, disturbance, in_mask, rk4_step
 from app.core.spec import scenario_spec
 from app.emulator import EmulatorError, EmulatorOptions, emulate, latest_start
 from app.emulator.client import parse_reply
-from app.emulator.fleet import launch_line, mission_from_api, upstream_launch
+from app.emulator.fleet import Tide, launch_line, mission_from_api, upstream_launch
 
 # -- the emulator's rules, no server ------------------------------------------------------
 
@@ -258,3 +258,29 @@ def test_fixes_buffered_through_a_server_outage_are_stored_exactly_once(server):
         stored = _stored(server, drifter.id)
         assert len(stored) == len(set(stored)) == drifter.recorded == drifter.acknowledged
         assert sorted(seq for _, seq in stored) == list(range(drifter.recorded))
+
+
+def test_the_emulated_current_follows_the_tide(demo_spec):
+    """The demo's windows are tidal-phase windows of one synthetic flow: the emulated drifters
+    move in ``unit·Q(t)`` (the window's own current at its centre phase), and the window in
+    force is the one the drifters select."""
+    mission = mission_from_api(*demo_spec)
+    tide = Tide(mission)
+    assert tide.continuous is not None
+    epoch = parse_epoch(DEMO.tidal_epoch)
+    ebb = mission.window("ebb")
+    at_peak = tide.flow_at(epoch + 3 * T_M2)
+    assert at_peak.name == "ebb"
+    np.testing.assert_allclose(at_peak.v, ebb.v, rtol=1e-9, atol=1e-12)
+    later = epoch + 3 * T_M2 + T_M2 * 60 / 360  # 60°: the `falling` window, 420 m³/s
+    flow = tide.flow_at(later)
+    assert flow.name == "falling"
+    np.testing.assert_allclose(
+        flow.v, ebb.v * (360 + 120 * np.cos(np.radians(60))) / 480, rtol=1e-9, atol=1e-12
+    )
+    # A mission keyed to the time of day keeps each window's steady current.
+    mission_json, regions, choices, windows = demo_spec
+    by_day = [{**windows[0], "validity": {"kind": "time_of_day", "start": 0.0, "end": 0.0}}]
+    steady = Tide(mission_from_api(mission_json, regions, choices, by_day))
+    assert steady.continuous is None
+    assert steady.flow_at(later).v is steady.at(later).v

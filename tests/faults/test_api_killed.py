@@ -215,7 +215,7 @@ def _kill_near_a_write(server: Server, client: httpx.Client, data_dir: Path, rng
 
 
 def test_a_server_killed_while_policies_are_written_serves_only_whole_files(tmp_path):
-    """The demo's 6 solves on 2 embedded workers, the server (and its workers) killed
+    """The demo's 8 solves on 2 embedded workers, the server (and its workers) killed
     four times near a policy write and restarted on the same data: after each restart every
     listed policy is whole, no temporary file is left, and in the end every job succeeded
     once, with one policy per (window, path choice)."""
@@ -244,7 +244,7 @@ def test_a_server_killed_while_policies_are_written_serves_only_whole_files(tmp_
         while True:
             jobs = client.get(f"{API}/jobs").json()
             assert not any(j["status"] == "failed" for j in jobs), jobs
-            if len(jobs) == 6 and all(j["status"] == "successful" for j in jobs):
+            if len(jobs) == 8 and all(j["status"] == "successful" for j in jobs):
                 break
             assert time.monotonic() < deadline, [(j["status"], j["attempts"]) for j in jobs]
             time.sleep(0.2)

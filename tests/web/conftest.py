@@ -72,7 +72,7 @@ def database_url(request, tmp_path) -> Iterator[str]:
 
 @pytest.fixture(scope="module", params=["sqlite", "postgresql"])
 def solved_demo(request, tmp_path_factory):
-    """One service per module and database with the demo seeded and all 6 solves finished,
+    """One service per module and database with the demo seeded and all 8 solves finished,
     for tests that only read it (or restore what they change)."""
     directory = tmp_path_factory.mktemp(f"demo-{request.param}")
     with fresh_database(request.param, directory) as url:

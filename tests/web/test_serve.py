@@ -70,7 +70,7 @@ def test_serve_seeds_solves_demo_and_keeps_the_local_token(data_dir):
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
             jobs = httpx.get(f"{base}/api/v1/jobs", headers=auth).json()
-            if len(jobs) == 6 and all(j["status"] == "successful" for j in jobs):
+            if len(jobs) == 8 and all(j["status"] == "successful" for j in jobs):
                 break
             assert not any(j["status"] == "failed" for j in jobs), jobs
             time.sleep(0.5)
