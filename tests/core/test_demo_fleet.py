@@ -6,11 +6,18 @@ passive baseline under the same wind and seeds sends far fewer down the side bra
 some. Run through the CLI, as an operator would.
 """
 
+import datetime as dt
 import json
 
 import pytest
 
 from app.cli import main
+from app.core.mission import Mission
+from app.core.planner import fleet_config, simulate_mission, through_tide_start, tide_current
+from app.core.policy import build_policy
+from app.core.scenarios import DEMO
+
+NOW = dt.datetime(2026, 12, 20, tzinfo=dt.UTC)
 
 
 def simulate(capsys, *args):
@@ -74,13 +81,14 @@ def test_the_default_fleet_has_a_margin_above_its_design_wind(capsys):
 
 
 STRESS = ("--disturbance", "worst", "--wind-speed", "0.15", "--current-error", "0.2",
-          "--gps-sigma", "5", "--control-period", "10")  # fmt: skip
+          "--gps-sigma", "5", "--control-period", "10", "--through-tide")  # fmt: skip
 
 
 def test_the_issue_s_stress_run_passes_through_the_cli(capsys):
-    """The issue's stress form (wind half again b̄, the true current 20 % off the model, noisy
-    and slow fixes): at least 29 of 30 reach their branch, none beaches, and the margin is
-    reported and covers the wind it ran in. Seeds 1 and 2 are checked below."""
+    """The issue's stress form (wind half again b̄, the true current 20 % off the model and
+    following the tide, a policy switch on the way, noisy and slow fixes): at least 29 of 30
+    reach their branch, none beaches, and the margin is reported and covers the wind it ran
+    in. Seeds 1 and 2 are checked below."""
     result = simulate(capsys, *STRESS, "--seed", "0")
     assert result["options"] == {
         "wind_speed_m_s": 0.15, "design_b_max_m_s": 0.1, "current_error": 0.2,
@@ -89,14 +97,34 @@ def test_the_issue_s_stress_run_passes_through_the_cli(capsys):
     assert result["drifters"] == 30
     assert result["reached_assigned"] >= 29 and result["beached"] == 0
     assert result["details"]["controlled"]["per_path"]["side"]["reached_assigned"] >= 9
+    assert result["through_tide"]["switches"] > 0
     assert 0 < result["motors_off_fraction"] < 1
     assert result["robustness_margin_m_s"] >= 0.15
     assert result["passive"]["beached"] == 30  # 1.5 b̄ toward the banks, no motors
 
 
-@pytest.mark.parametrize("seed", ["1", "2"])
-def test_the_stress_run_passes_on_other_seeds(capsys, seed):
-    result = simulate(capsys, *STRESS, "--seed", seed, "--no-margin")
+@pytest.fixture(scope="module")
+def every_window():
+    """Every window's policies of the demo and its current through the tide, built once."""
+    mission = Mission.from_scenario(DEMO)
+    window = mission.windows[0]
+    files = {
+        name: [build_policy(mission, w, choice, created=NOW).encode() for w in mission.windows]
+        for name, choice in mission.path_choices.items()
+    }
+    return mission, window, files, tide_current(mission, through_tide_start(mission, window))
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_the_stress_run_passes_on_other_seeds(every_window, seed):
+    mission, window, files, tide = every_window
+    config = fleet_config(
+        mission, mission.launch, DEMO.assignments, seed=seed, duration_s=7200.0,
+        disturbance="worst", wind_speed=0.15, current_error=0.2, gps_sigma=5.0,
+        control_period=10.0, through_tide=True,
+    )  # fmt: skip
+    result = simulate_mission(mission, window, files, config, tide=tide).metrics()
+    assert result["drifters"] == 30 and result["policy_switches"]["count"] > 0
     assert result["reached_assigned"] >= 29 and result["beached"] == 0
 
 
