@@ -111,7 +111,7 @@ def test_demo_is_seeded_once_and_solved(service_factory):
     (mission,) = client.get(f"{API}/missions").json()
     assert mission["name"] == "demo"
     jobs = client.get(f"{API}/jobs", params={"mission_id": mission["id"]}).json()
-    assert len(jobs) == 6  # 3 tidal windows × 2 path choices
+    assert len(jobs) == 8  # 4 tidal windows × 2 path choices
     done = wait_for_jobs(client, [j["id"] for j in jobs])
     assert {j["status"] for j in done} == {"successful"}
     service.stop()
