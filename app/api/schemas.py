@@ -189,10 +189,10 @@ def _epoch(value: str) -> str:
 TidalEpoch = Annotated[
     str,
     Field(
-        min_length=1, max_length=40, pattern=NO_CONTROL, examples=["2026-12-01T00:00:00Z"],
+        min_length=1, max_length=40, pattern=NO_CONTROL,
         description="The mission's tidal reference: the ISO-8601 UTC instant of M2 phase 0° "
-        "(peak ebb discharge); phase advances 360° per 12.42 h (T_M2). Given back in the "
-        "Z form. Drifters select tidal_phase policies from it.",
+        "(peak ebb discharge), e.g. 2026-12-01T00:00:00Z; phase advances 360° per 12.42 h "
+        "(T_M2). Given back in the Z form. Drifters select tidal_phase policies from it.",
     ),
     AfterValidator(_epoch),
 ]  # fmt: skip
