@@ -302,7 +302,7 @@ def test_dispatchers_in_several_processes_claim_each_job_once(tmp_path):
             from app.services.demo import seed_demo
 
             assert seed_demo(s, max_cells=4_000_000, max_attempts=3, store=BlobStore(tmp_path))
-            # Twenty more queued jobs like the demo's six.
+            # Twenty more queued jobs like the demo's eight.
             template = s.scalars(select(Job)).first()
             for i in range(20):
                 s.add(Job(**{
@@ -311,12 +311,12 @@ def test_dispatchers_in_several_processes_claim_each_job_once(tmp_path):
                 }, inputs_hash=f"{i:064x}"))  # fmt: skip
         with setup.connect() as c:
             queued = set(c.scalars(select(Job.id).where(Job.status == "accepted")))
-        assert len(queued) == 26
+        assert len(queued) == 28
 
         record: list = []
         dispatchers = []
-        # Seven slots each: no three dispatchers can hold the 26 jobs, so claiming them all
-        # takes all four at once, however the threads are scheduled (with 26 slots each, a
+        # Seven slots each: no three dispatchers can hold the 28 jobs, so claiming them all
+        # takes all four at once, however the threads are scheduled (with a slot per job each, a
         # loaded CI machine once let the first thread claim every job before the others ran).
         for owner in range(4):
             engine = make_engine(url)
