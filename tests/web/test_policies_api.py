@@ -132,8 +132,8 @@ def test_contours_and_previews(service):
     (south, west), (north, east) = policy["preview"]["bounds"]
     for feature in contours["features"]:
         assert feature["type"] == "Feature"
-        coords = feature["geometry"]["coordinates"]
-        while isinstance(coords[0][0], list):
+        coords = feature["geometry"]["coordinates"]  # [] when no cell fails (a feasible policy)
+        while coords and isinstance(coords[0][0], list):
             coords = [c for part in coords for c in part]
         for lon, lat in coords:
             assert west - 1e-6 <= lon <= east + 1e-6 and south - 1e-6 <= lat <= north + 1e-6

@@ -524,8 +524,11 @@ def test_compressed_request_bodies_are_not_inflated(service):
     small body cannot become a large one behind the size limit."""
     _, a, _ = two_drifters(service)
     fixes = as_lines(track([60.0], "d", seconds_ago(30))).encode()
+    # The format is named: guessed, compressed bytes holding a '$' (which they do in about a
+    # third of runs, the fixes' times changing them) would be read as NMEA, which skips what is
+    # not a sentence without a reason, and the answer below would not name a DN1 line.
     r = service.client.post(
-        f"{API}/telemetry",
+        f"{API}/telemetry?format=lines",
         content=gzip.compress(fixes),
         headers={**device(a["token"]), "Content-Type": "text/plain", "Content-Encoding": "gzip"},
     )
