@@ -117,12 +117,12 @@ def _simulate(args: argparse.Namespace) -> int:
     """Build the policies of one window, roll the fleet out controlled and passive, and
     bisect the worst-case wind speed for its robustness margin (unless ``--no-margin``)."""
     from app.core.errors import InvalidInput
-    from app.core.flow.tide import format_epoch, tidal_phase
     from app.core.planner import (
         fleet_config,
         mission_margin,
         simulate_mission,
         through_tide_start,
+        through_tide_summary,
         tide_current,
     )
 
@@ -183,17 +183,9 @@ def _simulate(args: argparse.Namespace) -> int:
     result["details"] = {"controlled": runs[True], "passive": runs[False]}
     result["feasibility"] = feasibility
     if tide is not None:
-        switches = runs[True]["policy_switches"]
-        result["through_tide"] = {
-            "start_utc": format_epoch(tide.start),
-            "start_phase_deg": tidal_phase(tide.start, mission.tidal_epoch),
-            "tidal_epoch": format_epoch(mission.tidal_epoch),
-            "start_window": window.name,
-            "windows": [w.name for w in mission.windows],
-            "switches": switches["count"],
-            "switch_times_s": switches["times_s"],
-            "switched": switches["windows"],
-        }
+        result["through_tide"] = through_tide_summary(
+            mission, window, tide, runs[True]["policy_switches"]
+        )
     if args.json:
         print(json.dumps(result, indent=2))
         return 0

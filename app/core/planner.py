@@ -18,7 +18,7 @@ import pyproj
 import shapely
 
 from app.core.errors import InvalidInput
-from app.core.flow.tide import TidalDischarge
+from app.core.flow.tide import TidalDischarge, format_epoch, tidal_phase
 from app.core.geometry import parse_outline, project, rasterize
 from app.core.grid import Grid
 from app.core.mission import Mission, TidalWindow, reach_cells
@@ -47,6 +47,7 @@ __all__ = [
     "point_readout",
     "simulate_mission",
     "through_tide_start",
+    "through_tide_summary",
     "tide_current",
     "water_cells",
 ]
@@ -344,6 +345,24 @@ def tide_current(mission: Mission, start: float) -> TideCurrent:
     tide = first.tide.discharge
     discharge = TidalDischarge(tide.mean, tide.amplitude, t0=mission.tidal_epoch)
     return TideCurrent(first.tide.unit_u, first.tide.unit_v, discharge, float(start))
+
+
+def through_tide_summary(
+    mission: Mission, window: TidalWindow, tide: TideCurrent, switches: Mapping[str, Any]
+) -> dict[str, Any]:
+    """What a through-tide run's answer says of the tide and of the policy switches
+    (``switches``: the controlled run's ``metrics()["policy_switches"]``); the CLI's JSON
+    and the API's answer alike."""
+    return {
+        "start_utc": format_epoch(tide.start),
+        "start_phase_deg": tidal_phase(tide.start, mission.tidal_epoch),
+        "tidal_epoch": format_epoch(mission.tidal_epoch),
+        "start_window": window.name,
+        "windows": [w.name for w in mission.windows],
+        "switches": switches["count"],
+        "switch_times_s": switches["times_s"],
+        "switched": [list(pair) for pair in switches["windows"]],
+    }
 
 
 def through_tide_start(

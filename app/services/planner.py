@@ -21,7 +21,6 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.core.errors import InvalidInput
-from app.core.flow.tide import format_epoch, tidal_phase
 from app.core.mission import Mission as CoreMission
 from app.core.onboard import OnboardPolicy
 from app.core.planner import (
@@ -34,6 +33,7 @@ from app.core.planner import (
     point_readout,
     simulate_mission,
     through_tide_start,
+    through_tide_summary,
     tide_current,
 )
 from app.core.spec import build_mission
@@ -370,6 +370,7 @@ def run_simulation(prepared: SimulationInputs) -> dict[str, Any]:
         )
     finally:
         _SIMULATIONS.release()
+    metrics = result.metrics()
     return {
         "mission_id": prepared.mission_id,
         "window": window.name,
@@ -379,7 +380,7 @@ def run_simulation(prepared: SimulationInputs) -> dict[str, Any]:
         "controlled": prepared.controlled,
         "policies": prepared.served,
         **fleet_geojson(result, mission.grid),
-        "metrics": result.metrics(),
+        "metrics": metrics,
         "passive_metrics": passive,
         "wind_speed_m_s": config.b_max,
         "design_b_max_m_s": mission.b_max,
@@ -389,20 +390,7 @@ def run_simulation(prepared: SimulationInputs) -> dict[str, Any]:
         "actuator_response_s": config.actuator_response,
         "robustness_margin_m_s": None if margin is None else margin.margin_m_s,
         "robustness": None if margin is None else margin.to_dict(),
-        "through_tide": None if tide is None else _tide_summary(mission, window, tide, result),
-    }
-
-
-def _tide_summary(mission, window, tide, result) -> dict[str, Any]:
-    """What a through-tide simulation's answer says of the tide and the policy switches."""
-    switches = result.metrics()["policy_switches"]
-    return {
-        "start_utc": format_epoch(tide.start),
-        "start_phase_deg": tidal_phase(tide.start, mission.tidal_epoch),
-        "tidal_epoch": format_epoch(mission.tidal_epoch),
-        "start_window": window.name,
-        "windows": [w.name for w in mission.windows],
-        "switches": switches["count"],
-        "switch_times_s": switches["times_s"],
-        "switched": [list(pair) for pair in switches["windows"]],
+        "through_tide": None
+        if tide is None
+        else through_tide_summary(mission, window, tide, metrics["policy_switches"]),
     }

@@ -6,6 +6,7 @@ from pyproj import Transformer
 from shapely.geometry import LineString, box, mapping
 
 from app.core.scenarios import Scenario
+from app.core.simulate import FleetConfig
 
 ORIGIN = (629518.831, 4233479.580)  # UTM 10N of (-121.52, 38.24)
 _TO_LONLAT = Transformer.from_crs(32610, 4326, always_xy=True)
@@ -89,3 +90,15 @@ def local_xy(mission):
     """Cell centres in metres relative to the channel's local origin."""
     X, Y = mission.grid.meshgrid()
     return X - ORIGIN[0], Y - ORIGIN[1]
+
+
+def channel_fleet(mission, **options):
+    """A fleet of ``drifters`` (6) on the channel's one path choice from its launch line,
+    the wind ``b_max`` the mission's unless given; any other option is a FleetConfig field."""
+    return FleetConfig(
+        assignments={"only": options.pop("drifters", 6)},
+        launch=mission.launch,
+        a_max=mission.a_max,
+        b_max=options.pop("b_max", mission.b_max),
+        **options,
+    )

@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from missions import channel_fleet
 from scipy import ndimage
 
 from app.core.errors import InvalidInput
@@ -18,7 +19,6 @@ from app.core.policy import build_policy
 from app.core.scenarios import get_scenario
 from app.core.simulate import (
     MARGIN_TOLERANCE,
-    FleetConfig,
     bisect_margin,
     channel_width,
     face_velocities,
@@ -41,21 +41,11 @@ def channel_files(channel):
     }
 
 
-def config(mission, **options):
-    return FleetConfig(
-        assignments={"only": options.pop("drifters", 6)},
-        launch=mission.launch,
-        a_max=mission.a_max,
-        b_max=options.pop("b_max", mission.b_max),
-        **options,
-    )
-
-
 def run(mission, files, *, controlled=True, **options):
     window = mission.windows[0]
     return simulate_fleet(
         mission.grid, window.u, window.v, files, mission.hazard(), mission.branch_masks(),
-        config(mission, **options), beyond=mission.beyond_reach(), controlled=controlled,
+        channel_fleet(mission, **options), beyond=mission.beyond_reach(), controlled=controlled,
     )  # fmt: skip
 
 
@@ -314,12 +304,12 @@ def test_current_error_changes_the_river_not_the_draws(channel, channel_files):
 )
 def test_stress_options_are_checked(channel, field, value, words):
     with pytest.raises(InvalidInput, match=words):
-        config(channel, **{field: value})
+        channel_fleet(channel, **{field: value})
 
 
 def test_a_control_period_shorter_than_the_step_is_named(channel):
     with pytest.raises(InvalidInput, match="fix_interval \\(the control period\\)"):
-        config(channel, fix_interval=0.5)  # dt is 1 s
+        channel_fleet(channel, fix_interval=0.5)  # dt is 1 s
 
 
 # -- the robustness margin ------------------------------------------------------------------------
@@ -369,7 +359,7 @@ def test_robustness_margin_brackets_the_first_beaching(channel, channel_files):
     The margin may lie just above ā here: the banks are straight and the current carries the
     drifters out before a wind barely stronger than the motors pushes them across."""
     window = channel.windows[0]
-    base = config(channel, disturbance="constant", max_time=1800.0)
+    base = channel_fleet(channel, disturbance="constant", max_time=1800.0)
     margin = robustness_margin(
         channel.grid, window.u, window.v, channel_files, channel.hazard(),
         channel.branch_masks(), base, beyond=channel.beyond_reach(),
@@ -408,7 +398,7 @@ def test_the_margin_keeps_every_other_setting(channel, channel_files, monkeypatc
 
     monkeypatch.setattr(simulate, "_rollout", spy)
     window = channel.windows[0]
-    stressed = config(
+    stressed = channel_fleet(
         channel, disturbance="gusty", seed=9, gps_sigma=10.0, fix_interval=10.0,
         current_error=0.3, actuator_response=20.0, max_time=1800.0,
     )  # fmt: skip
@@ -436,7 +426,9 @@ def test_margin_is_zero_when_a_drifter_beaches_without_wind(channel, channel_fil
     # A launch line in the west bank region (a hazard): the drifters beach at once, whatever
     # the wind.
     west = 0.5 * (xa + xb) - 57.0
-    on_bank = dataclasses.replace(config(channel), launch=((west - 1.0, ya), (west + 1.0, yb)))
+    on_bank = dataclasses.replace(
+        channel_fleet(channel), launch=((west - 1.0, ya), (west + 1.0, yb))
+    )
     margin = robustness_margin(
         channel.grid, window.u, window.v, channel_files, channel.hazard(),
         channel.branch_masks(), on_bank, beyond=channel.beyond_reach(),

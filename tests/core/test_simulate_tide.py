@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from missions import channel_scenario
+from missions import channel_fleet, channel_scenario
 from test_simulate import files
 
 from app.core.errors import InvalidInput
@@ -18,7 +18,7 @@ from app.core.flow.tide import T_M2, TidalDischarge, parse_epoch, tidal_phase
 from app.core.mission import Mission
 from app.core.planner import simulate_mission, through_tide_start, tide_current
 from app.core.policy import build_policy
-from app.core.simulate import FleetConfig, TideCurrent, robustness_margin, simulate_fleet
+from app.core.simulate import TideCurrent, robustness_margin, simulate_fleet
 
 NOW = dt.datetime(2026, 12, 12, tzinfo=dt.UTC)
 EPOCH = "2026-12-01T00:00:00Z"
@@ -49,16 +49,6 @@ def tidal():
     return mission, policies
 
 
-def config(mission, **options):
-    return FleetConfig(
-        assignments={"only": options.pop("drifters", 6)},
-        launch=mission.launch,
-        a_max=mission.a_max,
-        b_max=options.pop("b_max", mission.b_max),
-        **options,
-    )
-
-
 def test_the_current_at_time_t_is_the_unit_flow_times_the_discharge(tidal):
     mission, _ = tidal
     high, low = mission.windows
@@ -87,7 +77,7 @@ def test_passive_drifters_ride_the_tidal_current_through_time(tidal):
     mission, policies = tidal
     start = mission.tidal_epoch - 400.0  # 800 s about peak ebb: near 0.8 m/s
     tide = tide_current(mission, start)
-    run = config(mission, b_max=0.0, max_time=1000.0, through_tide=True)
+    run = channel_fleet(mission, b_max=0.0, max_time=1000.0, through_tide=True)
     result = simulate_mission(
         mission, mission.windows[0], policies, run, controlled=False, tide=tide
     )
@@ -109,7 +99,7 @@ def test_the_through_tide_run_switches_policy_at_the_validity_boundary(tidal):
     mission, policies = tidal
     high = mission.windows[0]
     start = through_tide_start(mission, high, lead_s=60.0)
-    run = config(mission, max_time=600.0, through_tide=True)
+    run = channel_fleet(mission, max_time=600.0, through_tide=True)
     result = simulate_mission(mission, high, policies, run, tide=tide_current(mission, start))
     # Phase 90° is 60 s in: at the first fix from then on (2 s fixes: t = 60 s) every drifter
     # still in the reach switches from `high` to `low`, and never again in these 10 minutes.
@@ -124,7 +114,7 @@ def test_the_through_tide_run_switches_policy_at_the_validity_boundary(tidal):
     }
     assert metrics["reached_assigned"] >= 0 and metrics["beached"] == 0
     # Without through_tide the same window's steady run has no switches and no such key.
-    steady = simulate_mission(mission, high, {"only": policies["only"][0]}, config(mission))
+    steady = simulate_mission(mission, high, {"only": policies["only"][0]}, channel_fleet(mission))
     assert steady.switches is None and "policy_switches" not in steady.metrics()
 
 
@@ -133,18 +123,22 @@ def test_through_tide_composes_with_the_current_error_and_the_margin(tidal):
     high = mission.windows[0]
     tide = tide_current(mission, through_tide_start(mission, high, lead_s=60.0))
     exact = simulate_mission(
-        mission, high, policies, config(mission, max_time=300.0, through_tide=True), tide=tide
+        mission,
+        high,
+        policies,
+        channel_fleet(mission, max_time=300.0, through_tide=True),
+        tide=tide,
     )
     off = simulate_mission(
         mission, high, policies,
-        config(mission, max_time=300.0, through_tide=True, current_error=0.3), tide=tide,
+        channel_fleet(mission, max_time=300.0, through_tide=True, current_error=0.3), tide=tide,
     )  # fmt: skip
     np.testing.assert_array_equal(exact.positions[0], off.positions[0])  # same launch
     assert not np.array_equal(exact.positions[-1], off.positions[-1])
     assert off.switches and off.switches[0][2:] == ("high", "low")
     margin = robustness_margin(
         mission.grid, high.u, high.v, policies, mission.hazard(), mission.branch_masks(),
-        config(mission, max_time=300.0, through_tide=True), beyond=mission.beyond_reach(),
+        channel_fleet(mission, max_time=300.0, through_tide=True), beyond=mission.beyond_reach(),
         tide=tide, tolerance=0.05,
     )  # fmt: skip
     assert margin.probes and 0.0 <= margin.margin_m_s <= margin.upper_m_s
@@ -154,10 +148,12 @@ def test_through_tide_needs_the_tidal_current_and_a_synthetic_flow(tidal):
     mission, policies = tidal
     high = mission.windows[0]
     with pytest.raises(InvalidInput, match="through_tide needs the tidal current"):
-        simulate_mission(mission, high, policies, config(mission, through_tide=True))
+        simulate_mission(mission, high, policies, channel_fleet(mission, through_tide=True))
     tide = tide_current(mission, 0.0)
     with pytest.raises(InvalidInput, match="through_tide is off"):
-        simulate_mission(mission, high, {"only": policies["only"][0]}, config(mission), tide=tide)
+        simulate_mission(
+            mission, high, {"only": policies["only"][0]}, channel_fleet(mission), tide=tide
+        )
     filed = dataclasses.replace(
         mission, windows=[high, dataclasses.replace(mission.windows[1], tide=None)]
     )
@@ -167,7 +163,7 @@ def test_through_tide_needs_the_tidal_current_and_a_synthetic_flow(tidal):
     with pytest.raises(InvalidInput, match="whole tidal cycle"):
         through_tide_start(mission, whole)
     with pytest.raises(InvalidInput, match="through_tide must be true or false"):
-        config(mission, through_tide="yes")
+        channel_fleet(mission, through_tide="yes")
 
 
 def test_a_steady_run_is_bit_identical_to_the_simulator_before_the_tide():
@@ -176,7 +172,7 @@ def test_a_steady_run_is_bit_identical_to_the_simulator_before_the_tide():
     bbc2d05, measured on this machine: the hash of its positions, motors, beachings, exit times
     and motors-off fractions)."""
     mission = Mission.from_scenario(channel_scenario())
-    run = config(
+    run = channel_fleet(
         mission, b_max=0.08, disturbance="gusty", seed=3, gps_sigma=3.0, max_time=600.0,
         current_error=0.2, actuator_response=5.0,
     )  # fmt: skip
