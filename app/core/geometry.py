@@ -26,9 +26,9 @@ import numpy as np
 import shapely
 from numba import njit
 
+from app.core.checks import parse_spacing
 from app.core.errors import EmptyTarget, InvalidArray, InvalidGeometry, InvalidInput
 from app.core.grid import Grid, lonlat_to_xy, utm_epsg_for
-from app.core.reach.problem import parse_spacing
 
 __all__ = [
     "DEFAULT_MAX_VERTICES",

@@ -17,8 +17,8 @@ import numpy as np
 from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
 
+from app.core.checks import parse_spacing
 from app.core.errors import GridTooLarge, InvalidArray, InvalidGrid, InvalidInput
-from app.core.reach.problem import parse_spacing
 
 __all__ = [
     "MAX_GRID_CELLS",

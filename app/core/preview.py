@@ -16,9 +16,9 @@ import io
 import numpy as np
 from PIL import Image
 
+from app.core.checks import positive_finite
 from app.core.errors import InvalidArray, InvalidInput
 from app.core.grid import Grid
-from app.core.reach.problem import positive_finite
 
 __all__ = [
     "VIRIDIS",

@@ -19,9 +19,9 @@ from scipy.interpolate import LinearNDInterpolator, RegularGridInterpolator
 from scipy.spatial import Delaunay, QhullError
 from threadpoolctl import threadpool_limits
 
+from app.core.checks import positive_finite
 from app.core.errors import FlowNotCovered, InvalidArray, InvalidFlow, InvalidInput
 from app.core.grid import Grid
-from app.core.reach.problem import positive_finite
 
 __all__ = ["MAX_SPEED", "as_crs", "regrid_points", "regrid_raster"]
 

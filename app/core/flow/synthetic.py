@@ -54,8 +54,8 @@ from scipy import ndimage
 from scipy.sparse.linalg import spsolve
 from scipy.spatial import cKDTree
 
+from app.core.checks import parse_spacing
 from app.core.errors import InvalidArray, InvalidFlow, InvalidInput
-from app.core.reach.problem import parse_spacing
 
 __all__ = [
     "DEPTH_POINT_NEIGHBOURS",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.core.reach.problem import parse_spacing
+from app.core.checks import parse_spacing
 
 __all__ = ["optimal_heading"]
 

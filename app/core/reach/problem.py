@@ -19,12 +19,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from app.core.checks import parse_spacing, positive_finite
 from app.core.errors import (
     EmptyTarget,
     InvalidArray,
     InvalidFlow,
     InvalidInput,
-    InvalidSpacing,
     InvalidSpeed,
     TargetInObstacle,
 )
@@ -33,8 +33,6 @@ __all__ = [
     "Progress",
     "ReachProblem",
     "mask_to_signed_distance",
-    "parse_spacing",
-    "positive_finite",
 ]
 
 Progress = Callable[[float], None]
@@ -167,31 +165,6 @@ def _flow_component(a: np.ndarray, name: str) -> np.ndarray:
             f"first at [row {row}, col {col}]"
         )
     return a
-
-
-def parse_spacing(spacing: float | tuple[float, float]) -> tuple[float, float]:
-    if np.ndim(spacing) == 0:
-        d = positive_finite(spacing, "spacing", InvalidSpacing, "m")
-        return d, d
-    if np.ndim(spacing) != 1 or len(spacing) != 2:
-        raise InvalidSpacing(
-            f"spacing must be a number or a pair (dx, dy) in metres, got {spacing!r}"
-        )
-    return (
-        positive_finite(spacing[0], "spacing dx", InvalidSpacing, "m"),
-        positive_finite(spacing[1], "spacing dy", InvalidSpacing, "m"),
-    )
-
-
-def positive_finite(x: float, name: str, error: type[InvalidInput], unit: str) -> float:
-    """``x`` as a float, or ``error`` saying that ``name`` must be a finite number > 0 ``unit``."""
-    try:
-        value = float(x)
-    except (TypeError, ValueError):
-        raise error(f"{name} must be a number in {unit}, got {x!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise error(f"{name} must be a finite number > 0 {unit}, got {value}")
-    return value
 
 
 def _set_distance(
