@@ -8,12 +8,14 @@ the solvers' package ``app.core.reach``. Each raises a subclass of
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from app.core.errors import InvalidInput, InvalidSpacing
+from app.core.onboard.format import NAME_BYTES
 
-__all__ = ["parse_spacing", "positive_finite"]
+__all__ = ["check_name", "parse_spacing", "positive_finite"]
 
 
 def parse_spacing(spacing: float | tuple[float, float]) -> tuple[float, float]:
@@ -39,4 +41,14 @@ def positive_finite(x: float, name: str, error: type[InvalidInput], unit: str) -
         raise error(f"{name} must be a number in {unit}, got {x!r}") from None
     if not (math.isfinite(value) and value > 0):
         raise error(f"{name} must be a finite number > 0 {unit}, got {value}")
+    return value
+
+
+def check_name(value: Any, what: str) -> str:
+    """A mission, window or path-choice name that fits the policy file header."""
+    limit = NAME_BYTES[what]
+    if not isinstance(value, str) or not value.strip() or "\0" in value:
+        raise InvalidInput(f"{what} name must be a non-empty string without NUL, got {value!r}")
+    if len(value.encode("utf-8")) > limit:
+        raise InvalidInput(f"{what} name {value!r} is longer than {limit} bytes in UTF-8")
     return value

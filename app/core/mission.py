@@ -1,7 +1,10 @@
 """A mission ready to solve: geometry on its grid, path choices and one current per window.
 
-This is the glue between the shipped scenarios (or, later, the database rows describing a
-mission) and :func:`app.core.policy.build_policy`.
+This is the glue between a mission spec (the JSON form of :mod:`app.core.spec`, which the
+database rows and the shipped scenarios both become) and :func:`app.core.policy.build_policy`:
+:func:`build_mission` parses a spec's mission fields here and each window in
+:mod:`app.core.window`. The spec module re-exports it, and sits above this one, so the two
+import in one direction only.
 """
 
 from __future__ import annotations
@@ -14,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from app.core.errors import InvalidFlow
-from app.core.flow import ChannelDepth, StreamFlow, depth_from_points, stream_function_flow
-from app.core.flow.tide import TidalDischarge, tidal_phase
+from app.core.checks import check_name
+from app.core.errors import InvalidInput
+from app.core.flow.tide import EPOCH_ZERO, parse_epoch, tidal_phase
 from app.core.geometry import (
     MissionGeometry,
     PathChoice,
@@ -26,9 +29,18 @@ from app.core.geometry import (
     rasterize,
 )
 from app.core.grid import Grid
-from app.core.onboard.format import Validity
+from app.core.onboard.format import check_speeds
 from app.core.reach import mask_to_signed_distance
 from app.core.scenarios import Scenario
+from app.core.window import (
+    BankPoint,
+    DepthPoint,
+    TidalWindow,
+    WindowTide,
+    build_window,
+    reach_cells,
+    synthetic_flow,
+)
 
 __all__ = [
     "BankPoint",
@@ -36,54 +48,14 @@ __all__ = [
     "Mission",
     "TidalWindow",
     "WindowTide",
+    "build_mission",
+    "check_model_error",
+    "mission_grid",
     "own_labels",
     "reach_cells",
+    "scenario_spec",
     "synthetic_flow",
 ]
-
-
-@dataclass(frozen=True)
-class BankPoint:
-    """A point on one land piece and its stream-function fraction (see stream_function_flow)."""
-
-    lon: float
-    lat: float
-    fraction: float
-
-
-@dataclass(frozen=True)
-class DepthPoint:
-    """A measured water depth (m) at a WGS84 position."""
-
-    lon: float
-    lat: float
-    depth: float
-
-
-@dataclass(frozen=True, eq=False)
-class WindowTide:
-    """How a synthetic window's current was made: ``u = unit_u·Q(phase)`` (m/s), ``Q`` the
-    tidal discharge at the window's ``phase`` (degrees); ``key`` names the unit solve (depth,
-    banks, depth model), so windows of one unit flow and one discharge can be joined through
-    time (``driftnav simulate --through-tide``)."""
-
-    unit_u: np.ndarray
-    unit_v: np.ndarray
-    discharge: TidalDischarge
-    phase: float
-    key: str
-
-
-@dataclass(frozen=True, eq=False)
-class TidalWindow:
-    """A steady current and when it applies; ``tide`` says how a synthetic current was made
-    (None for a current read from a flow file)."""
-
-    name: str
-    validity: Validity
-    u: np.ndarray
-    v: np.ndarray
-    tide: WindowTide | None = None
 
 
 def own_labels(choices: Sequence[Any], side: str) -> dict[str, list[str]]:
@@ -95,84 +67,6 @@ def own_labels(choices: Sequence[Any], side: str) -> dict[str, list[str]]:
         return {}
     shared = set.intersection(*(set(getattr(c, side)) for c in choices))
     return {c.name: sorted(set(getattr(c, side)) - shared) for c in choices}
-
-
-def reach_cells(grid: Grid, reach: tuple[float, float, float, float]) -> np.ndarray:
-    """Cells whose centre lies in the modelled rectangle ``(xmin, ymin, xmax, ymax)``."""
-    xmin, ymin, xmax, ymax = reach
-    X, Y = grid.meshgrid()
-    return (X >= xmin) & (X <= xmax) & (Y >= ymin) & (Y <= ymax)
-
-
-def synthetic_flow(
-    geometry: MissionGeometry,
-    grid: Grid,
-    reach: tuple[float, float, float, float],
-    *,
-    discharge: float,
-    depth: float,
-    banks: Sequence[BankPoint],
-    depth_model: ChannelDepth | None = None,
-    depth_points: Sequence[DepthPoint] = (),
-) -> StreamFlow:
-    """Stream-function current of the mission's water on ``grid`` (zero on land).
-
-    The solve runs on the cells of the modelled rectangle ``reach`` (metres): the water enters
-    and leaves where it crosses that rectangle's edges, and nowhere else. Without
-    ``depth_model`` the depth is uniform ``depth`` (potential flow); with one, the depth per
-    cell comes from the model (:class:`~app.core.flow.ChannelDepth`) on the reach's water;
-    with ``depth_points`` instead, it is interpolated from them
-    (:func:`~app.core.flow.depth_from_points`) and ``depth`` is not used.
-    """
-    inside = reach_cells(grid, reach)
-    water = rasterize(geometry.water, grid) & inside
-    rows = np.flatnonzero(inside.any(axis=1))
-    cols = np.flatnonzero(inside.any(axis=0))
-    if not water.any():
-        raise InvalidFlow("the water outline covers no cell centre of the grid")
-    r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-    seeds = {}
-    for bank in banks:
-        x, y = grid.from_lonlat(bank.lon, bank.lat)
-        row, col = (round(float(k)) for k in grid.fractional_index(x, y))
-        if not (r0 <= row < r1 and c0 <= col < c1):
-            raise InvalidFlow(
-                f"bank point ({bank.lon}, {bank.lat}) lies outside the modelled reach; put it "
-                "on the land next to the water"
-            )
-        seeds[(row - r0, col - c0)] = bank.fraction
-    cells: float | np.ndarray | ChannelDepth = depth if depth_model is None else depth_model
-    if depth_points:
-        if depth_model is not None:
-            raise InvalidFlow("give a depth model or depth points, not both")
-        x, y = grid.from_lonlat(
-            np.array([p.lon for p in depth_points]), np.array([p.lat for p in depth_points])
-        )
-        rows_, cols_ = grid.fractional_index(x, y)
-        for k, p in enumerate(depth_points):
-            if not (r0 - 0.5 <= rows_[k] <= r1 - 0.5 and c0 - 0.5 <= cols_[k] <= c1 - 0.5):
-                raise InvalidFlow(
-                    f"depth point {k} ({p.lon}, {p.lat}) lies outside the modelled reach"
-                )
-        cells = depth_from_points(
-            water[r0:r1, c0:c1],
-            grid.spacing,
-            rows_ - r0,
-            cols_ - c0,
-            np.array([p.depth for p in depth_points], dtype=float),
-        )
-    block = stream_function_flow(water[r0:r1, c0:c1], grid.spacing, discharge, cells, seeds)
-    u = np.zeros(grid.shape)
-    v = np.zeros(grid.shape)
-    u[r0:r1, c0:c1] = block.u
-    v[r0:r1, c0:c1] = block.v
-    psi = np.full((grid.ny + 1, grid.nx + 1), np.nan)
-    psi[r0 : r1 + 1, c0 : c1 + 1] = block.psi
-    cells = None
-    if block.depth is not None:
-        cells = np.full(grid.shape, np.nan)
-        cells[r0:r1, c0:c1] = block.depth
-    return StreamFlow(psi, u, v, grid.dx, grid.dy, cells, block.reference_depth)
 
 
 @dataclass(frozen=True, eq=False)
@@ -263,8 +157,6 @@ class Mission:
         cls, scenario: Scenario, *, resolution: float | None = None, max_cells: int | None = None
     ) -> Mission:
         """Project a shipped scenario and compute its synthetic current for every window."""
-        from app.core.spec import build_mission, scenario_spec  # spec builds on this module
-
         spec = scenario_spec(scenario)
         if resolution is not None:
             spec["mission"]["resolution_m"] = resolution
@@ -322,3 +214,140 @@ def _launch_line(feature: Mapping[str, Any], grid: Grid) -> tuple[tuple[float, f
     (lon0, lat0), (lon1, lat1) = feature["geometry"]["coordinates"][:2]
     x, y = grid.from_lonlat(np.array([lon0, lon1]), np.array([lat0, lat1]))
     return (float(x[0]), float(y[0])), (float(x[1]), float(y[1]))
+
+
+def _reach_bounds(
+    mission: Mapping[str, Any], geometry: MissionGeometry
+) -> tuple[float, float, float, float]:
+    reach = mission.get("reach")
+    if reach is None:
+        return geometry.water.bounds
+    return project(parse_outline(reach, name="modelled reach"), geometry.epsg).bounds
+
+
+def mission_grid(
+    mission: Mapping[str, Any], *, max_cells: int | None = None
+) -> tuple[MissionGeometry, tuple[float, float, float, float], Grid]:
+    """Parsed geometry, modelled rectangle (metres) and grid of a mission spec.
+
+    Raises the geometry and grid errors (:class:`~app.core.errors.GridTooLarge` names the
+    coarsest resolution that would fit ``max_cells``), and :class:`InvalidInput` for
+    unusable speeds or thresholds.
+    """
+    check_name(mission.get("name"), "mission")
+    a_max, b_max, _ = check_speeds(
+        mission.get("a_max"), mission.get("b_max"), mission.get("a_push")
+    )
+    check_model_error(mission.get("model_error", 0.0), a_max, b_max)
+    parse_epoch(mission.get("tidal_epoch", EPOCH_ZERO))
+    for key in ("center_s", "shore_s"):
+        value = mission.get(key)
+        if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+            raise InvalidInput(f"{key} must be a positive number of seconds, got {value!r}")
+    geometry = MissionGeometry.from_geojson(mission["water"], mission.get("regions"))
+    reach = _reach_bounds(mission, geometry)
+    grid = Grid.covering(
+        reach,
+        mission["resolution_m"],
+        mission.get("padding_m", 0.0),
+        geometry.epsg,
+        max_cells=max_cells,
+    )
+    return geometry, reach, grid
+
+
+def build_mission(
+    mission: Mapping[str, Any],
+    choices: Sequence[Mapping[str, Any]],
+    windows: Sequence[Mapping[str, Any]],
+    *,
+    flow_files: Mapping[str, bytes] | None = None,
+    max_cells: int | None = None,
+) -> Mission:
+    """The :class:`Mission` of a spec with the given path choices and tidal windows.
+
+    A solve passes one choice and one window; the flow of every window given is computed.
+    """
+    geometry, reach, grid = mission_grid(mission, max_cells=max_cells)
+    path_choices = {}
+    for c in choices:
+        name = check_name(c.get("name"), "path_choice")
+        path_choices[name] = PathChoice(name, tuple(c["shore"]), tuple(c["center"]))
+        geometry.targets(path_choices[name], grid)  # names unknown regions, empty targets
+    unit_flows: dict[str, Any] = {}
+    return Mission(
+        name=mission["name"],
+        geometry=geometry,
+        reach=reach,
+        grid=grid,
+        path_choices=path_choices,
+        windows=[
+            build_window(w, geometry, grid, reach, flow_files or {}, unit_flows) for w in windows
+        ],
+        a_max=float(mission["a_max"]),
+        b_max=float(mission["b_max"]),
+        a_push=float(mission["a_push"]),
+        center_s=float(mission["center_s"]),
+        shore_s=float(mission["shore_s"]),
+        model_error=float(mission.get("model_error", 0.0)),
+        tidal_epoch=parse_epoch(mission.get("tidal_epoch", EPOCH_ZERO)),
+    )
+
+
+def check_model_error(model_error: Any, a_max: float, b_max: float) -> float:
+    """The model error bound (m/s), checked: finite, ``≥ 0``, and small enough that the
+    drifter still outruns wind plus model error (``b̄ + δ < ā``)."""
+    if isinstance(model_error, bool) or not isinstance(model_error, int | float):
+        raise InvalidInput(f"model_error must be a speed in m/s, got {model_error!r}")
+    if not (np.isfinite(model_error) and model_error >= 0.0):
+        raise InvalidInput(f"model_error must be a finite speed ≥ 0 m/s, got {model_error!r}")
+    if not b_max + model_error < a_max:
+        raise InvalidInput(
+            f"b_max + model_error ({b_max} + {model_error} m/s) must be below a_max ({a_max} "
+            "m/s): the drifter must outrun the wind and the model's error to reach the centre"
+        )
+    return float(model_error)
+
+
+def scenario_spec(scenario: Any) -> dict[str, Any]:
+    """A shipped :class:`~app.core.scenarios.Scenario` as ``{"mission", "choices",
+    "windows"}`` specs: how the service seeds the demo, and what ``Mission.from_scenario``
+    builds from."""
+    flow = scenario.flow
+    return {
+        "mission": {
+            "name": scenario.name,
+            "water": scenario.water,
+            "reach": scenario.reach,
+            "regions": scenario.regions,
+            "resolution_m": scenario.resolution,
+            "padding_m": 0.0,
+            "a_max": scenario.a_max,
+            "b_max": scenario.b_max,
+            "a_push": scenario.a_push,
+            "model_error": scenario.model_error,
+            "center_s": scenario.center_threshold,
+            "shore_s": scenario.shore_threshold,
+            "tidal_epoch": scenario.tidal_epoch,
+        },
+        "choices": [
+            {"name": name, "shore": list(c["shore"]), "center": list(c["center"])}
+            for name, c in scenario.path_choices.items()
+        ],
+        "windows": [
+            {
+                "name": w["name"],
+                "validity": w.get("validity")
+                or {"kind": "time_of_day", "start": w["start_s"], "end": w["end_s"]},
+                "flow": {
+                    "kind": "synthetic",
+                    "discharge": flow["discharge"],
+                    "tidal_amplitude": flow["tidal_amplitude"],
+                    "phase": w["phase"],
+                    "depth": flow["depth"],
+                    "banks": flow["banks"],
+                },
+            }
+            for w in scenario.tidal_windows
+        ],
+    }
