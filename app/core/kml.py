@@ -27,7 +27,7 @@ import numpy as np
 from defusedxml import DefusedXmlException
 
 from app.core.errors import InvalidGeometry, InvalidInput, UnreadableKml
-from app.core.geometry import DEFAULT_MAX_VERTICES, MAX_LABEL_LENGTH, _Budget, parse_regions
+from app.core.geometry.geojson import DEFAULT_MAX_VERTICES, MAX_LABEL_LENGTH, Budget, parse_regions
 
 __all__ = [
     "DEFAULT_MAX_BYTES",
@@ -110,7 +110,7 @@ def kml_to_geojson(
     if not isinstance(data, bytes | bytearray | memoryview):
         raise UnreadableKml(f"a KML upload is the file's bytes, got {type(data).__name__}")
     limit = _positive_int(max_bytes, "max_bytes")
-    budget = _Budget(max_vertices)
+    budget = Budget(max_vertices)
     data = bytes(data)
     if len(data) > limit:
         raise UnreadableKml(
@@ -204,7 +204,7 @@ def _parse_xml(data: bytes) -> tuple[Element, str]:
 # Placemarks
 
 
-def _feature(placemark: Element, k: int, prefix: str, budget: _Budget) -> dict[str, Any]:
+def _feature(placemark: Element, k: int, prefix: str, budget: Budget) -> dict[str, Any]:
     label = _name(placemark, k, prefix)
     where = f"placemark {label!r}"
     geometries = [c for c in placemark if _kml_name(c, prefix) in _GEOMETRY_TAGS]
@@ -292,7 +292,7 @@ def _multi_polygon(multi: Element, where: str, prefix: str) -> list[Element]:
     return polygons
 
 
-def _polygon(polygon: Element, where: str, prefix: str, budget: _Budget) -> list[list[list[float]]]:
+def _polygon(polygon: Element, where: str, prefix: str, budget: Budget) -> list[list[list[float]]]:
     """GeoJSON rings of a KML Polygon: the outer boundary first, then the holes."""
     outer = polygon.findall(f"{prefix}outerBoundaryIs")
     if len(outer) != 1:
@@ -308,7 +308,7 @@ def _polygon(polygon: Element, where: str, prefix: str, budget: _Budget) -> list
     return [shell, *holes]
 
 
-def _ring(boundary: Element, where: str, prefix: str, budget: _Budget) -> list[list[float]]:
+def _ring(boundary: Element, where: str, prefix: str, budget: Budget) -> list[list[float]]:
     """``[lon, lat]`` positions of a boundary's LinearRing, in file order."""
     rings = boundary.findall(f"{prefix}LinearRing")
     if len(rings) != 1:
