@@ -109,23 +109,32 @@ def test_onboard_modules_import_only_the_standard_library():
 
 
 def test_onboard_decodes_and_steers_with_numpy_unimportable(tmp_path, sample):
-    """Run in a fresh interpreter where ``import numpy`` fails; ``app.core``'s own package
-    initializer (which loads the numpy solvers) is bypassed, as a firmware port would."""
+    """Run in a fresh interpreter where ``import numpy`` fails, as on a firmware port's
+    Python: ``app.core.onboard`` and the package initializers above it import without it."""
     data = sample[0]
     path = tmp_path / "policy.bin"
     path.write_bytes(data)
     x, y = X0 + 20.3, Y0 + 12.7
     code = f"""
-import sys, types
-sys.modules["numpy"] = None
-core = types.ModuleType("app.core")
-core.__path__ = [{str(ONBOARD.parent)!r}]
-sys.modules["app.core"] = core
+import sys
+
+class NoNumpy:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] == "numpy":
+            raise ModuleNotFoundError(f"No module named {{name!r}}", name=name)
+
+sys.meta_path.insert(0, NoNumpy())
+try:
+    import numpy
+except ModuleNotFoundError:
+    pass
+else:
+    raise AssertionError("numpy is still importable")
 from app.core.onboard import Controller, OnboardPolicy
 policy = OnboardPolicy.decode(open({str(path)!r}, "rb").read())
 mode, heading = Controller(policy).step(({x!r}, {y!r}), "actuate", t=0.0)
 print(policy.v_shore_at({x!r}, {y!r}), mode, heading)
-assert not any(m == "numpy" or m.startswith("numpy.") for m in sys.modules if sys.modules[m])
+assert not any(m.split(".")[0] == "numpy" for m in sys.modules)
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
