@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Awaitable, Callable
 from typing import Any
 
 from fastapi import FastAPI, Request, status
@@ -12,13 +13,15 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import IntegrityError, InterfaceError, OperationalError
 
 from app.core.errors import CoreError
+from app.jobs.states import IllegalTransition
 from app.services.errors import Busy, Conflict, Forbidden, NotFound
 from app.store import CorruptBlob, StorageFull
 from app.telemetry import MalformedTelemetry
 
 __all__ = [
-    "DATABASE_FULL", "DATABASE_UNAVAILABLE", "MAX_REPORTED_ERRORS", "RETRY_AFTER_S", "Conflict",
-    "NotFound", "disk_full", "install", "reported_errors",
+    "DATABASE_FULL", "DATABASE_UNAVAILABLE", "DEFAULT_STATUS_CODES", "MAX_REPORTED_ERRORS",
+    "RETRY_AFTER_BY_ERROR", "RETRY_AFTER_S", "Conflict", "NotFound", "add_exception_handlers",
+    "disk_full", "install", "reported_errors",
 ]  # fmt: skip
 
 MAX_REPORTED_ERRORS = 10
@@ -91,64 +94,80 @@ def reported_errors(errors: list[dict[str, Any]]) -> tuple[str, list[dict[str, A
     return "; ".join(problems), _finite(jsonable_encoder(shown))
 
 
+DEFAULT_STATUS_CODES: dict[type[Exception], int] = {
+    NotFound: status.HTTP_404_NOT_FOUND,
+    Conflict: status.HTTP_409_CONFLICT,
+    IllegalTransition: status.HTTP_409_CONFLICT,
+    Forbidden: status.HTTP_403_FORBIDDEN,
+    Busy: status.HTTP_429_TOO_MANY_REQUESTS,
+    MalformedTelemetry: status.HTTP_400_BAD_REQUEST,
+    CoreError: status.HTTP_422_UNPROCESSABLE_CONTENT,
+    CorruptBlob: status.HTTP_500_INTERNAL_SERVER_ERROR,
+    StorageFull: status.HTTP_507_INSUFFICIENT_STORAGE,
+}
+"""Domain errors answered ``{"detail": str(error)}`` with this status; a subclass answers
+as its nearest listed base."""
+
+RETRY_AFTER_BY_ERROR: dict[type[Exception], str] = {Busy: "10"}
+"""The ``Retry-After`` seconds some of them send: a full queue or solver frees up shortly."""
+
+
+def exception_handler(
+    status_code: int, retry_after: str | None = None
+) -> Callable[[Request, Exception], Awaitable[JSONResponse]]:
+    """A handler answering the error's message as ``detail`` with ``status_code``."""
+    headers = None if retry_after is None else {"Retry-After": retry_after}
+
+    async def handler(request: Request, exc: Exception) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=status_code, headers=headers)
+
+    return handler
+
+
+def add_exception_handlers(
+    app: FastAPI,
+    status_codes: dict[type[Exception], int],
+    retry_after: dict[type[Exception], str] = RETRY_AFTER_BY_ERROR,
+) -> None:
+    for error, status_code in status_codes.items():
+        app.add_exception_handler(error, exception_handler(status_code, retry_after.get(error)))
+
+
+async def database_down(request: Request, exc: Exception) -> JSONResponse:
+    """The database server is down, refused the connection or dropped it mid-transaction
+    (or SQLite stayed locked): a 503 with ``Retry-After``, not a 500; its disk full: 507."""
+    if isinstance(exc, OperationalError) and disk_full(exc):
+        return JSONResponse(
+            {"detail": DATABASE_FULL}, status_code=status.HTTP_507_INSUFFICIENT_STORAGE
+        )
+    return JSONResponse(
+        {"detail": DATABASE_UNAVAILABLE},
+        status_code=status.HTTP_503_SERVICE_UNAVAILABLE,
+        headers={"Retry-After": RETRY_AFTER_S},
+    )
+
+
+async def invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
+    """One sentence per problem, naming the field; the structured list stays in ``errors``
+    (both cut at :data:`MAX_REPORTED_ERRORS`)."""
+    detail, shown = reported_errors(list(exc.errors()))
+    return JSONResponse(
+        {"detail": detail, "errors": shown}, status_code=status.HTTP_422_UNPROCESSABLE_CONTENT
+    )
+
+
+async def integrity(request: Request, exc: IntegrityError) -> JSONResponse:
+    """A 409 that never echoes the database's message (it quotes SQL and stored values)."""
+    return JSONResponse(
+        {"detail": "that conflicts with a stored record (a name already in use?)"},
+        status_code=status.HTTP_409_CONFLICT,
+    )
+
+
 def install(app: FastAPI) -> None:
-    def reply(code: int):
-        async def handler(request: Request, exc: Exception) -> JSONResponse:
-            return JSONResponse({"detail": str(exc)}, status_code=code)
-
-        return handler
-
-    app.add_exception_handler(NotFound, reply(status.HTTP_404_NOT_FOUND))
-    app.add_exception_handler(Conflict, reply(status.HTTP_409_CONFLICT))
-    app.add_exception_handler(Forbidden, reply(status.HTTP_403_FORBIDDEN))
-    app.add_exception_handler(MalformedTelemetry, reply(status.HTTP_400_BAD_REQUEST))
-    app.add_exception_handler(CoreError, reply(status.HTTP_422_UNPROCESSABLE_CONTENT))
-    app.add_exception_handler(CorruptBlob, reply(status.HTTP_500_INTERNAL_SERVER_ERROR))
-
-    async def busy(request: Request, exc: Exception) -> JSONResponse:
-        return JSONResponse(
-            {"detail": str(exc)},
-            status_code=status.HTTP_429_TOO_MANY_REQUESTS,
-            headers={"Retry-After": "10"},
-        )
-
-    app.add_exception_handler(Busy, busy)
-
-    async def storage_full(request: Request, exc: Exception) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_507_INSUFFICIENT_STORAGE)
-
-    app.add_exception_handler(StorageFull, storage_full)
-
-    async def database_down(request: Request, exc: OperationalError) -> JSONResponse:
-        """The database server is down, refused the connection or dropped it mid-transaction
-        (or SQLite stayed locked): a 503 with ``Retry-After``, not a 500; its disk full: 507."""
-        if isinstance(exc, OperationalError) and disk_full(exc):
-            return JSONResponse(
-                {"detail": DATABASE_FULL}, status_code=status.HTTP_507_INSUFFICIENT_STORAGE
-            )
-        return JSONResponse(
-            {"detail": DATABASE_UNAVAILABLE},
-            status_code=status.HTTP_503_SERVICE_UNAVAILABLE,
-            headers={"Retry-After": RETRY_AFTER_S},
-        )
-
+    """The table's handlers, and those that need more than a status code."""
+    add_exception_handlers(app, DEFAULT_STATUS_CODES)
     app.add_exception_handler(OperationalError, database_down)
     app.add_exception_handler(InterfaceError, database_down)
-
-    async def invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
-        """One sentence per problem, naming the field; the structured list stays in ``errors``
-        (both cut at :data:`MAX_REPORTED_ERRORS`)."""
-        detail, shown = reported_errors(list(exc.errors()))
-        return JSONResponse(
-            {"detail": detail, "errors": shown}, status_code=status.HTTP_422_UNPROCESSABLE_CONTENT
-        )
-
     app.add_exception_handler(RequestValidationError, invalid_request)
-
-    async def integrity(request: Request, exc: IntegrityError) -> JSONResponse:
-        return JSONResponse(
-            {"detail": "that conflicts with a stored record (a name already in use?)"},
-            status_code=status.HTTP_409_CONFLICT,
-        )
-
     app.add_exception_handler(IntegrityError, integrity)

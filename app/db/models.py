@@ -26,8 +26,9 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
+from app.jobs.states import JobStatus, JobTransitions
+
 __all__ = [
-    "JOB_STATUSES",
     "ROLES",
     "ApiToken",
     "Base",
@@ -49,9 +50,6 @@ __all__ = [
 
 ROLES = ("viewer", "planner", "admin")
 """Operator roles, each allowed what the previous one is plus more."""
-
-JOB_STATUSES = ("accepted", "running", "successful", "failed", "dismissed")
-"""Job states, named as in OGC API - Processes."""
 
 NAMING = {
     "ix": "ix_%(column_0_label)s",
@@ -206,9 +204,10 @@ class Policy(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
-class Job(Base):
+class Job(JobTransitions, Base):
     """One solve (tidal window × path choice). The row is the queue: workers claim it by a
-    conditional update, renew a lease while running, and a lapsed lease means orphaned."""
+    conditional update, renew a lease while running, and a lapsed lease means orphaned. Its
+    states and the moves between them are in ``app.jobs.states``."""
 
     __tablename__ = "jobs"
     id: Mapped[int] = mapped_column(primary_key=True)
@@ -218,7 +217,7 @@ class Job(Base):
     method: Mapped[str] = mapped_column(String(16))
     inputs_hash: Mapped[str] = mapped_column(String(64), index=True)
     spec: Mapped[dict[str, Any]]
-    status: Mapped[str] = mapped_column(String(16), index=True, default="accepted")
+    status: Mapped[str] = mapped_column(String(16), index=True, default=JobStatus.ACCEPTED)
     progress: Mapped[int] = mapped_column(Integer, default=0)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     max_attempts: Mapped[int] = mapped_column(Integer, default=3)

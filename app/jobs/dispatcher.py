@@ -29,6 +29,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.core.errors import CoreError
 from app.db.models import FlowFile, Job, Policy
 from app.jobs.executors import Executor
+from app.jobs.states import JobStatus
 from app.store import BlobStore, StorageFull, sha256_hex
 
 __all__ = ["Dispatcher", "json_safe"]
@@ -117,25 +118,13 @@ class Dispatcher:
     def _reclaim_orphans(self) -> None:
         now = self.clock()
         with self.sessions.begin() as s:
-            query = select(Job).where(Job.status == "running", Job.lease_expires_at < now)
+            query = select(Job).where(Job.status == JobStatus.RUNNING, Job.lease_expires_at < now)
             if self._running:
                 query = query.where(Job.id.not_in(list(self._running)))
             orphans = s.scalars(query.with_for_update()).all()
             for job in orphans:
                 log.warning("job %s: lease of %s lapsed; re-queued", job.id, job.worker)
-                self._requeue_or_fail(job, f"worker {job.worker} was lost", now)
-
-    def _requeue_or_fail(self, job: Job, error: str, now: datetime) -> None:
-        job.worker = None
-        job.lease_expires_at = None
-        if job.attempts >= job.max_attempts:
-            job.status = "failed"
-            job.error = f"gave up after {job.attempts} attempts: {error}"
-            job.finished_at = now
-        else:
-            job.status = "accepted"
-            job.error = error
-            job.progress = 0
+                job.requeue_or_fail(f"worker {job.worker} was lost", now)
 
     def _apply_events(self) -> None:
         events = self.executor.events()
@@ -152,7 +141,9 @@ class Dispatcher:
         with self.sessions.begin() as s:
             for job_id, values in latest.items():
                 s.execute(
-                    update(Job).where(Job.id == job_id, Job.status == "running").values(**values)
+                    update(Job)
+                    .where(Job.id == job_id, Job.status == JobStatus.RUNNING)
+                    .values(**values)
                 )
 
     def _collect(self) -> None:
@@ -170,29 +161,28 @@ class Dispatcher:
         message = str(exc) or type(exc).__name__
         with self.sessions.begin() as s:
             job = s.get(Job, job_id, with_for_update=True)
-            if job is None or job.status != "running" or job.attempts != attempt:
+            if job is None or not job.is_run(attempt):
                 return  # dismissed or re-queued meanwhile
             if isinstance(exc, CoreError):  # bad input: the same inputs fail the same way
-                job.status, job.error, job.finished_at = "failed", message, now
-                job.worker = job.lease_expires_at = None
+                job.fail(message, now)
                 return
             log.warning(
                 "job %s attempt %s failed: %s",
                 job_id, attempt, "".join(traceback.format_exception_only(exc)).strip(),
             )  # fmt: skip
-            self._requeue_or_fail(job, f"{type(exc).__name__}: {message}", now)
+            job.requeue_or_fail(f"{type(exc).__name__}: {message}", now)
 
     def _succeeded(self, job_id: int, attempt: int, result: dict[str, Any]) -> None:
         with self.sessions() as s:
             job = s.get(Job, job_id)
-            if job is None or job.status != "running" or job.attempts != attempt:
+            if job is None or not job.is_run(attempt):
                 return
         # Files first, each written whole; the rows that point at them come after.
         sha = self._store_files(result)
         now = self.clock()
         with self.sessions.begin() as s:
             job = s.get(Job, job_id, with_for_update=True)
-            if job is None or job.status != "running" or job.attempts != attempt:
+            if job is None or not job.is_run(attempt):
                 return
             policy = Policy(
                 mission_id=job.mission_id,
@@ -209,11 +199,7 @@ class Dispatcher:
             )
             s.add(policy)
             s.flush()
-            job.policy_id = policy.id
-            job.status, job.progress, job.error = "successful", 100, None
-            job.finished_at = now
-            job.lease_expires_at = None
-            job.timings = json_safe(result["timings"])
+            job.succeed(policy.id, json_safe(result["timings"]), now)
 
     def _store_files(self, result: dict[str, Any]) -> str:
         """Write a result's policy file, contours and previews; returns the policy's SHA-256.
@@ -243,7 +229,7 @@ class Dispatcher:
         with self.sessions.begin() as s:
             s.execute(
                 update(Job)
-                .where(Job.id.in_(list(self._running)), Job.status == "running")
+                .where(Job.id.in_(list(self._running)), Job.status == JobStatus.RUNNING)
                 .values(lease_expires_at=self.clock() + self.lease)
             )
 
@@ -253,26 +239,14 @@ class Dispatcher:
             return
         with self.sessions() as s:
             candidates = s.scalars(
-                select(Job.id).where(Job.status == "accepted").order_by(Job.id).limit(free)
+                select(Job.id).where(Job.status == JobStatus.ACCEPTED).order_by(Job.id).limit(free)
             ).all()
         for job_id in candidates:
             now = self.clock()
             with self.sessions.begin() as s:
-                claimed = s.execute(
-                    update(Job)
-                    .where(Job.id == job_id, Job.status == "accepted")
-                    .values(
-                        status="running",
-                        attempts=Job.attempts + 1,
-                        worker=self.name,
-                        lease_expires_at=now + self.lease,
-                        started_at=now,
-                        progress=0,
-                    )
-                ).rowcount
-                if claimed != 1:
+                job = Job.claim(s, job_id, worker=self.name, now=now, lease_until=now + self.lease)
+                if job is None:
                     continue  # another dispatcher took it
-                job = s.get(Job, job_id)
                 attempt, spec = job.attempts, job.spec
                 shas = _flow_shas(spec)
                 files = s.scalars(
@@ -299,7 +273,7 @@ class Dispatcher:
             ).all()
         current = {job_id: (status, attempts) for job_id, status, attempts in rows}
         for job_id, (attempt, future) in list(self._running.items()):
-            if current.get(job_id) != ("running", attempt):
+            if current.get(job_id) != (JobStatus.RUNNING, attempt):
                 del self._running[job_id]
                 future.cancel()
 

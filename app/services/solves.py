@@ -10,6 +10,7 @@ from sqlalchemy.orm import Session
 
 from app.core.spec import inputs_hash
 from app.db.models import FlowFile, Job, Mission, PathChoice, Policy, TidalWindow, utcnow
+from app.jobs.states import ACTIVE, JobStatus
 from app.services.errors import Busy, Conflict, NotFound
 from app.services.missions import choice_spec, mission_spec, window_spec
 from app.store import BlobStore, CorruptBlob
@@ -22,8 +23,6 @@ __all__ = [
     "pick",
     "retry_job",
 ]
-
-ACTIVE = ("accepted", "running")
 
 
 def pick(items: Sequence, names: Sequence[str] | None, what: str) -> list:
@@ -99,12 +98,12 @@ def enqueue_solves(
             )
             stored = _stored_policy(session, digest, window, choice, store)
             if stored is not None:
-                job.status, job.progress, job.reused = "successful", 100, True
+                job.status, job.progress, job.reused = JobStatus.SUCCESSFUL, 100, True
                 job.policy_id, job.finished_at = stored.id, job.created_at
                 job.timings = stored.timings
             jobs.append(job)
     new = [job for job in jobs if job.id is None]
-    check_queue(session, sum(job.status != "successful" for job in new), max_queued)
+    check_queue(session, sum(job.status != JobStatus.SUCCESSFUL for job in new), max_queued)
     session.add_all(new)
     session.flush()
     return jobs
@@ -135,8 +134,7 @@ def retry_job(session: Session, job: Job, *, max_queued: int | None = None) -> J
     mission, window or path choice changed since it was enqueued (its result would then be
     the newest policy of that window, for inputs no longer current) or when another job is
     solving the same inputs. The caller commits."""
-    if job.status not in ("failed", "dismissed"):
-        raise Conflict(f"job {job.id} is {job.status}; only failed or dismissed jobs retry")
+    job.check_retry()
     window = session.get(TidalWindow, job.window_id)
     choice = session.get(PathChoice, job.path_choice_id)
     if current_inputs_hash(session, window, choice, job.method) != job.inputs_hash:
@@ -148,8 +146,7 @@ def retry_job(session: Session, job: Job, *, max_queued: int | None = None) -> J
     if active is not None:
         raise Conflict(f"job {active.id} is solving the same inputs already")
     check_queue(session, 1, max_queued)
-    job.status, job.attempts, job.progress = "accepted", 0, 0
-    job.error = job.finished_at = job.started_at = job.worker = None
+    job.retry()
     return job
 
 

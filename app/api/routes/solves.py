@@ -10,6 +10,7 @@ from sqlalchemy import select
 from app.api.deps import DB, Planner, Viewer
 from app.api.schemas import JobOut, PathId, QueryId, SolveRequest, SolveResponse
 from app.db.models import Job, PathChoice, TidalWindow, utcnow
+from app.jobs.states import JobStatus
 from app.services.errors import Conflict, NotFound
 from app.services.missions import get_mission
 from app.services.solves import enqueue_solves, pick
@@ -76,7 +77,8 @@ def list_jobs(
     session: DB,
     _: Viewer,
     mission_id: QueryId = None,
-    status_: Literal["accepted", "running", "successful", "failed", "dismissed"] | None = Query(
+    # The values, not the members, so a 422 lists plain strings, not <JobStatus.RUNNING: …>.
+    status_: Literal[tuple(status.value for status in JobStatus)] | None = Query(
         None, alias="status"
     ),
     limit: int = Query(200, ge=1, le=1000),
@@ -98,9 +100,7 @@ def get_job(job_id: PathId, session: DB, _: Viewer) -> JobOut:
 def cancel_job(request: Request, job_id: PathId, session: DB, _: Planner) -> JobOut:
     """Dismiss a queued or running job; a result that still arrives is dropped."""
     job = _job(session, job_id)
-    if job.status not in ("accepted", "running"):
-        raise Conflict(f"job {job_id} is {job.status}; only accepted or running jobs cancel")
-    job.status, job.finished_at, job.lease_expires_at = "dismissed", utcnow(), None
+    job.dismiss(utcnow())
     session.commit()
     request.app.state.dispatcher.wake()
     return job_out(session, job)
