@@ -7,22 +7,59 @@ describes the same layout byte by byte for firmware authors.
 A file is a 248-byte fixed header (with its own CRC32) followed by four sections in a fixed
 order, each a 20-byte section header and a payload that is optionally row-delta filtered and
 zlib compressed. Arrays are row-major ``[row, col] = [y, x]`` with row 0 the southern-most.
+
+The modules, by concern: :mod:`~app.core.onboard.header` (the layout's constants and the
+header's fields, checked), :mod:`~app.core.onboard.codec` (payload encodings: time codes, row
+deltas, names, the heading and safe-set checks); :func:`build` and :func:`parse` lay out and
+check whole files here. Every name is importable from ``app.core.onboard.format``.
 """
 
 from __future__ import annotations
 
 import hashlib
-import math
 import struct
-import sys
 import zlib
 from array import array
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
-from itertools import accumulate
 
 from app.core.errors import InvalidInput, PolicyFormatError
-from app.core.onboard.utm import utm_zone
+from app.core.onboard.codec import check_heading as _check_heading
+from app.core.onboard.codec import check_safe as _check_safe
+from app.core.onboard.codec import codes_from_le as _codes_from_le
+from app.core.onboard.codec import codes_to_le as _codes_to_le
+from app.core.onboard.codec import decode_time
+from app.core.onboard.codec import delta_decode as _delta_decode
+from app.core.onboard.codec import delta_encode as _delta_encode
+from app.core.onboard.codec import pack_name as _pack_name
+from app.core.onboard.codec import raw_length as _raw_length
+from app.core.onboard.codec import unpack_name as _unpack_name
+from app.core.onboard.header import CRC as _CRC
+from app.core.onboard.header import (
+    FLAG_DELTA,
+    FLAG_ZLIB,
+    HEADER_SIZE,
+    HEADING_SCALE,
+    HEADING_UNDEFINED,
+    MAGIC,
+    MAX_CELLS,
+    NAME_BYTES,
+    SECTION_HEADER_SIZE,
+    SECTION_TAGS,
+    TIME_INF,
+    TIME_MAX_CODE,
+    TIME_SCALE,
+    VALIDITY_PERIODS,
+    VERSION,
+    GridRef,
+    PolicyMeta,
+    Validity,
+    check_speeds,
+)
+from app.core.onboard.header import HEADER as _HEADER
+from app.core.onboard.header import SECTION as _SECTION
+from app.core.onboard.header import TIME_TAGS as _TIME_TAGS
+from app.core.onboard.header import VALIDITY_CODES as _VALIDITY_CODES
 
 __all__ = [
     "FLAG_DELTA",
@@ -51,231 +88,11 @@ __all__ = [
     "policy_id",
 ]
 
-MAGIC = b"DNPF"
-VERSION = 1
-MAX_CELLS = 1 << 24
-"""Largest ``nx·ny`` a v1 reader accepts (4096², 32 MiB per time array): checked before any
-allocation so a hostile header cannot make the reader reserve gigabytes."""
-
-TIME_SCALE = 10
-"""Time codes count tenths of a second."""
-TIME_INF = 0xFFFF
-"""Time code for ∞ (never reaches the set)."""
-TIME_MAX_CODE = 0xFFFE
-"""Largest finite time code, 6553.4 s. ``V_shore`` saturates here (a lower bound stays a lower
-bound); a ``V_center`` above it is stored as ∞ (an upper bound stays an upper bound)."""
-
-HEADING_SCALE = 127
-"""Heading components are stored as ``round(127·h)`` in int8."""
-HEADING_UNDEFINED = -128
-"""Both int8 components equal to this mark a cell without a heading."""
-
-FLAG_ZLIB = 0x01
-"""Section flag: the stored payload is a zlib stream."""
-FLAG_DELTA = 0x02
-"""Section flag (time sections only): codes are row differences modulo 2¹⁶."""
-
-SECTION_TAGS = (b"VSHR", b"VCTR", b"HEAD", b"SAFE")
-"""The v1 sections, in file order: V_shore, V_center (uint16 time codes), heading (int8 east,
-north pairs), safe set C (one bit per cell, LSB first)."""
-_TIME_TAGS = (b"VSHR", b"VCTR")
-
-VALIDITY_PERIODS = {"time_of_day": 86400.0, "tidal_phase": 360.0}
-"""Validity kinds and the length of their cycle: UTC seconds of the day, tidal phase degrees."""
-_VALIDITY_CODES = tuple(VALIDITY_PERIODS)
-
-NAME_BYTES = {"window": 32, "path_choice": 32, "mission": 64}
-"""UTF-8 bytes available to each name in the header (NUL padded)."""
 
 _EPOCH = datetime(1970, 1, 1, tzinfo=UTC)
+
+
 _MICROSECOND = timedelta(microseconds=1)
-
-_HEADER = struct.Struct("<4sHHIHH11dqBBH32s32s64s")
-_CRC = struct.Struct("<I")
-_SECTION = struct.Struct("<4sB3sII")
-HEADER_SIZE = _HEADER.size + _CRC.size
-SECTION_HEADER_SIZE = _SECTION.size + _CRC.size
-
-
-def _finite(value: float, name: str, *, positive: bool = False, minimum: float | None = None):
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise InvalidInput(f"{name} must be a finite number, got {value!r}")
-    if positive and not value > 0:
-        raise InvalidInput(f"{name} must be > 0, got {value!r}")
-    if minimum is not None and value < minimum:
-        raise InvalidInput(f"{name} must be ≥ {minimum}, got {value!r}")
-    return float(value)
-
-
-def check_speeds(a_max: float, b_max: float, a_push: float) -> tuple[float, float, float]:
-    """``(ā, b̄, ā_push)`` as floats, checked: ``ā, ā_push > 0`` and ``0 ≤ b̄ < ā`` (m/s)."""
-    a_max = _finite(a_max, "a_max", positive=True)
-    a_push = _finite(a_push, "a_push", positive=True)
-    b_max = _finite(b_max, "b_max", minimum=0.0)
-    if not b_max < a_max:
-        raise InvalidInput(
-            f"b_max ({b_max} m/s) must be below a_max ({a_max} m/s): the drifter must "
-            "outrun the disturbance to reach the centre"
-        )
-    return a_max, b_max, a_push
-
-
-@dataclass(frozen=True)
-class GridRef:
-    """Georeference of the policy arrays.
-
-    Attributes
-    ----------
-    epsg : int
-        WGS84 / UTM code of the metric CRS.
-    x0, y0 : float
-        Centre of cell ``[0, 0]`` (south-west corner cell), metres.
-    dx, dy : float
-        Cell size along x (columns, east) and y (rows, north), metres, > 0.
-    nx, ny : int
-        Columns and rows, each ≥ 2 (bilinear interpolation needs a 2×2 stencil) and
-        ``nx·ny ≤ MAX_CELLS``.
-    """
-
-    epsg: int
-    x0: float
-    y0: float
-    dx: float
-    dy: float
-    nx: int
-    ny: int
-
-    def __post_init__(self) -> None:
-        utm_zone(self.epsg)
-        for name in ("x0", "y0", "dx", "dy"):
-            positive = name in ("dx", "dy")
-            object.__setattr__(self, name, _finite(getattr(self, name), name, positive=positive))
-        for name in ("nx", "ny"):
-            n = getattr(self, name)
-            if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= 0xFFFF:
-                raise InvalidInput(f"{name} must be an integer in [2, 65535], got {n!r}")
-        if self.nx * self.ny > MAX_CELLS:
-            raise InvalidInput(
-                f"grid of {self.nx} × {self.ny} = {self.nx * self.ny} cells exceeds the v1 "
-                f"limit of {MAX_CELLS} cells"
-            )
-
-    @property
-    def cells(self) -> int:
-        return self.nx * self.ny
-
-
-@dataclass(frozen=True)
-class Validity:
-    """When a policy applies: a range on a cycle (UTC time of day, or tidal phase).
-
-    ``start ≤ value < end``; when ``end < start`` the range wraps past the end of the cycle
-    (e.g. 22:00–02:00 UTC); ``start == end`` means the whole cycle.
-
-    Attributes
-    ----------
-    kind : {"time_of_day", "tidal_phase"}
-        ``"time_of_day"``: UTC seconds since midnight in ``[0, 86400)``;
-        ``"tidal_phase"``: degrees in ``[0, 360)``.
-    start, end : float
-        Range bounds in the unit of ``kind``.
-    """
-
-    kind: str
-    start: float
-    end: float
-
-    def __post_init__(self) -> None:
-        if self.kind not in VALIDITY_PERIODS:
-            raise InvalidInput(f"validity kind must be one of {_VALIDITY_CODES}, got {self.kind!r}")
-        for name in ("start", "end"):
-            value = _finite(getattr(self, name), f"validity {name}", minimum=0.0)
-            if not value < self.period:
-                raise InvalidInput(
-                    f"validity {name} must be < {self.period:g} for {self.kind}, got {value!r}"
-                )
-            object.__setattr__(self, name, value)
-
-    @property
-    def period(self) -> float:
-        """Length of the cycle: 86400 s or 360°."""
-        return VALIDITY_PERIODS[self.kind]
-
-    def distance(self, value: float) -> float:
-        """How far ``value`` lies outside the range along the cycle; 0 inside it."""
-        value %= self.period
-        if self.start == self.end or (value - self.start) % self.period < (
-            (self.end - self.start) % self.period
-        ):
-            return 0.0
-        return min((self.start - value) % self.period, (value - self.end) % self.period)
-
-    def since_start(self, value: float) -> float:
-        """Time (or phase) elapsed since the range last opened, in ``[0, period)``."""
-        return (value - self.start) % self.period
-
-
-@dataclass(frozen=True)
-class PolicyMeta:
-    """Everything in the header besides the arrays.
-
-    Attributes
-    ----------
-    grid : GridRef
-    a_max : float
-        Maximum propulsion speed ā, m/s.
-    b_max : float
-        Maximum disturbance speed b̄, m/s, ``0 ≤ b_max < a_max`` (V_center uses ā − b̄).
-    a_push : float
-        Worst-case push speed towards the bank used for V_shore, m/s.
-    validity : Validity
-        When the policy applies.
-    window, path_choice, mission : str
-        Names of the tidal window, the path choice and the mission (UTF-8, at most
-        ``NAME_BYTES`` bytes, no NUL).
-    created : datetime
-        Timezone-aware creation time; kept in UTC to the microsecond.
-    center_s : float
-        Target region threshold: ``L = {V_center ≤ center_s} ∩ C``, seconds (paper: 8 s).
-    shore_s : float
-        Danger region threshold: ``D = {V_shore ≤ shore_s} \\ L``, seconds (paper: 300 s).
-    """
-
-    grid: GridRef
-    a_max: float
-    b_max: float
-    a_push: float
-    validity: Validity
-    window: str
-    path_choice: str
-    mission: str
-    created: datetime
-    center_s: float = 8.0
-    shore_s: float = 300.0
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.grid, GridRef):
-            raise InvalidInput(f"grid must be a GridRef, got {type(self.grid).__name__}")
-        if not isinstance(self.validity, Validity):
-            raise InvalidInput(f"validity must be a Validity, got {type(self.validity).__name__}")
-        a_max, b_max, a_push = check_speeds(self.a_max, self.b_max, self.a_push)
-        object.__setattr__(self, "a_max", a_max)
-        object.__setattr__(self, "b_max", b_max)
-        object.__setattr__(self, "a_push", a_push)
-        for name in ("center_s", "shore_s"):
-            object.__setattr__(self, name, _finite(getattr(self, name), name, minimum=0.0))
-        for name, limit in NAME_BYTES.items():
-            value = getattr(self, name)
-            if not isinstance(value, str) or "\0" in value:
-                raise InvalidInput(f"{name} must be a string without NUL, got {value!r}")
-            size = len(value.encode("utf-8"))
-            if size > limit:
-                raise InvalidInput(
-                    f"{name} {value!r} is {size} bytes in UTF-8; format v1 stores at most {limit}"
-                )
-        if not isinstance(self.created, datetime) or self.created.utcoffset() is None:
-            raise InvalidInput(f"created must be a timezone-aware datetime, got {self.created!r}")
-        object.__setattr__(self, "created", self.created.astimezone(UTC))
 
 
 @dataclass(frozen=True)
@@ -303,57 +120,6 @@ class ParsedFile:
 def policy_id(data: bytes) -> str:
     """The policy's identity: SHA-256 of the whole file, hex (not stored inside the file)."""
     return hashlib.sha256(data).hexdigest()
-
-
-def decode_time(code: int) -> float:
-    """Seconds represented by a time code: ``code / 10``, or ``inf`` for ``TIME_INF``."""
-    return math.inf if code == TIME_INF else code / TIME_SCALE
-
-
-def _raw_length(tag: bytes, cells: int) -> int:
-    """Uncompressed payload size: 2 bytes per cell, or one bit per cell for SAFE."""
-    return (cells + 7) // 8 if tag == b"SAFE" else 2 * cells
-
-
-def _codes_from_le(raw: bytes) -> array:
-    codes = array("H", raw)
-    if sys.byteorder == "big":
-        codes.byteswap()
-    return codes
-
-
-def _codes_to_le(codes: array) -> bytes:
-    if sys.byteorder == "big":
-        codes = array("H", codes)
-        codes.byteswap()
-    return codes.tobytes()
-
-
-def _delta_encode(codes: array, nx: int) -> array:
-    previous = array("H", [0]) + codes[:-1]
-    previous[::nx] = array("H", [0]) * (len(codes) // nx)
-    return array("H", [(c - p) & 0xFFFF for c, p in zip(codes, previous, strict=True)])
-
-
-def _delta_decode(deltas: array, nx: int) -> array:
-    codes = array("H")
-    for start in range(0, len(deltas), nx):
-        codes.extend(c & 0xFFFF for c in accumulate(deltas[start : start + nx]))
-    return codes
-
-
-def _pack_name(value: str, limit: int) -> bytes:
-    return value.encode("utf-8").ljust(limit, b"\0")
-
-
-def _unpack_name(raw: bytes, name: str) -> str:
-    text, _, padding = raw.partition(b"\0")
-    if padding.strip(b"\0"):
-        raise PolicyFormatError(f"header: {name} has bytes after its NUL terminator")
-    try:
-        return text.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise PolicyFormatError(f"header: {name} is not valid UTF-8 ({e.reason})") from e
 
 
 def build(
@@ -575,28 +341,3 @@ def _inflate(stored: memoryview, expected: int, where: str) -> bytes:
     if not inflater.eof or inflater.unconsumed_tail or inflater.unused_data:
         raise PolicyFormatError(f"{where}: zlib stream does not end after {expected} bytes")
     return raw
-
-
-_UNDEFINED_MASK = bytes(1 if b == HEADING_UNDEFINED & 0xFF else 0 for b in range(256))
-_ZERO_MASK = bytes(1 if b == 0 else 0 for b in range(256))
-
-
-def _check_heading(heading: bytes, nx: int) -> None:
-    """Both components undefined or neither, and no defined (0, 0) pair."""
-    east, north = heading[0::2], heading[1::2]
-    undefined = east.translate(_UNDEFINED_MASK) == north.translate(_UNDEFINED_MASK)
-    zero = int.from_bytes(east.translate(_ZERO_MASK)) & int.from_bytes(north.translate(_ZERO_MASK))
-    if undefined and not zero:
-        return
-    for k in range(len(east)):
-        e, n = (c - 256 if c > 127 else c for c in (east[k], north[k]))
-        if (e == HEADING_UNDEFINED) != (n == HEADING_UNDEFINED) or e == n == 0:
-            raise PolicyFormatError(
-                f"section HEAD: cell row {k // nx}, col {k % nx} holds ({e}, {n}), neither a "
-                f"direction nor the undefined pair ({HEADING_UNDEFINED}, {HEADING_UNDEFINED})"
-            )
-
-
-def _check_safe(safe: bytes, cells: int) -> None:
-    if cells % 8 and safe[-1] >> (cells % 8):
-        raise PolicyFormatError("section SAFE: padding bits after the last cell must be zero")
