@@ -189,3 +189,55 @@ print(sorted(app.core.__all__))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "['min_time_to_reach', 'optimal_heading']"
+
+
+# Module size (issue 14: no non-kernel module over ~500 lines) --------------------------------
+
+APP = CORE.parent
+MAX_MODULE_LINES = 500
+
+COMPILED_KERNELS = {
+    # numba kernels: one @njit routine per step of the sweep, long by nature and kept apart
+    # from their Python drivers (reach/levelset.py, reach/fast.py). Other modules with a
+    # jitted helper (certificate.py, geometry/raster.py) are not exempt.
+    "core/reach/_levelset_kernel.py",
+    "core/reach/_fast_kernel.py",
+}
+
+PENDING_SPLIT = {
+    # Outside app/core, owned by other layers' work on issue 14; each entry goes once split.
+    "api/schemas.py": "every operation's pydantic schemas in one module (item 6 adds more)",
+    "cli.py": "every driftnav subcommand's parser and handler in one module",
+    "services/telemetry.py": "telemetry storage, queries and hand-shaped JSON (item 6)",
+}
+
+
+def module_lines(path: Path) -> int:
+    return len(path.read_text().splitlines())
+
+
+def oversized_modules(root: Path, limit: int) -> dict[str, int]:
+    """``root``-relative path → line count of every module under ``root`` over ``limit``."""
+    sizes = {str(p.relative_to(root)): module_lines(p) for p in sorted(root.rglob("*.py"))}
+    return {name: n for name, n in sizes.items() if n > limit}
+
+
+def test_no_module_is_over_500_lines_but_the_compiled_kernels():
+    oversized = oversized_modules(APP, MAX_MODULE_LINES)
+    assert sorted(set(oversized) - COMPILED_KERNELS - set(PENDING_SPLIT)) == []
+
+
+@pytest.mark.parametrize("name", sorted(COMPILED_KERNELS | set(PENDING_SPLIT)))
+def test_every_size_allowance_names_a_module_that_needs_it(name):
+    """A kernel or pending module that was renamed, removed or split must leave the lists."""
+    path = APP / name
+    assert path.is_file()
+    if name in PENDING_SPLIT:
+        assert module_lines(path) > MAX_MODULE_LINES, f"{name} is split: drop it from PENDING_SPLIT"
+
+
+def test_size_checker_counts_lines(tmp_path):
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "pkg" / "big.py").write_text("x = 1\n" * 11)
+    (tmp_path / "pkg" / "small.py").write_text("x = 1\n" * 10)
+    assert oversized_modules(tmp_path, 10) == {"pkg/big.py": 11}
