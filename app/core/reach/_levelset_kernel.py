@@ -4,14 +4,24 @@ Level-set values live in arrays padded with ``GHOST`` cells on every side, index
 ``[row, col] = [y, x]`` like the rest of ``app.core``. The ghost cells hold the upper clip
 level, the never-reached level, for all time: the caller fills them once and nothing here
 writes them (a path that leaves the grid has left the problem, see :mod:`.levelset`). The
-grid is cut into tiles of ``TILE_ROWS × TILE_COLS`` cells; a tile is *flat* when all its
-values equal the lower clip level or all equal the upper one. A cell whose whole stencil is
-flat has ``∇φ = 0`` and no update, so each Runge–Kutta stage computes rates only on the
-tiles near a non-flat one (the band), recomputed every stage; what the band skips is exactly
-what a full-grid pass would leave unchanged. That holds on the grid's edge too: an upper
-tile's stencil meets ghosts at its own level, so it is flat; a lower tile's stencil meets
-the jump to the ghosts, but its rate ``−max(0, Ĥ)`` is never positive, so its cells stay
-clipped at the lower level.
+grid is cut into tiles of ``TILE_ROWS × TILE_COLS`` cells. A tile is *active* when one of
+its cells fell by more than the stall threshold (``stall_rate·dt``) at the last step, and
+*fixed* once all its cells sit at the lower clip level or their obstacle floor, which they
+never leave (rates are never positive). Each step computes the tiles within one ring of an
+active tile (one ring covers the three cells a stencil reaches), fixed ones left out: a
+cell none of whose stencil moved keeps its rate, so the band skips what the scheme would
+leave unchanged, apart from falls below the stall threshold, the same creeps the global
+stall rule ignores (:data:`.levelset.STALL_FRACTION`). That drops the stalled flanks of a
+strong current's cone and the wisps the scheme smears ahead of the front, which a band of
+non-flat tiles (the earlier rule) kept computing. The first step's band comes from the
+tiles' flatness (:func:`initial_activity`).
+
+Values, rates and the current are ``float32`` (``F``): it doubles the SIMD width and halves
+the memory traffic, which measured 1.7–1.8× faster per cell on the disk cases, and the
+scheme's own error (1e-4–1e-3 s on them) is far above what the rounding costs: one unit in
+the last place of the clip level (2e-6 m at β = 30 m) is 2e-6 s at 1 m/s. Every literal in
+the hot functions is a ``float32`` so that numba does not promote the arithmetic to
+``float64``; crossing times are interpolated and stored in ``float64``.
 
 The column loops are branch-free so LLVM vectorizes them: ``error_model="numpy"`` drops the
 zero-division branch, indices are unsigned (no wraparound select), float extrema, which
@@ -35,6 +45,7 @@ __all__ = [
     "TILE_ROWS",
     "advance",
     "band_tiles",
+    "initial_activity",
     "snap_levels",
     "tile_states",
 ]
@@ -61,6 +72,13 @@ _1, _2, _3 = np.uint64(1), np.uint64(2), np.uint64(3)  # unsigned stencil offset
 NOT_REACHED = -1.0
 """Crossing time held by cells not reached yet (the kernel assumes finite numbers)."""
 
+F = np.float32
+"""Precision of the level set (see the module docstring)."""
+
+FLAT_SLOPE2 = F(1e-30)
+"""``|p̄|²`` below which ``_llf_rate`` takes the slope as zero (float32's normal range ends at
+1.2e-38)."""
+
 LOW, HIGH, MIXED = 0, 1, 2  # tile states: all −β, all +β, anything else
 
 
@@ -70,30 +88,32 @@ def _weno_correction(a, b, c, d):
 
     The weights ``αk = γk / (ε + ISk)²`` are normalized with a single division.
     """
-    is0 = 13.0 * (a - b) * (a - b) + 3.0 * (a - 3.0 * b) * (a - 3.0 * b)
-    is1 = 13.0 * (b - c) * (b - c) + 3.0 * (b + c) * (b + c)
-    is2 = 13.0 * (c - d) * (c - d) + 3.0 * (3.0 * c - d) * (3.0 * c - d)
-    e0 = EPS_WENO + is0
-    e1 = EPS_WENO + is1
-    e2 = EPS_WENO + is2
+    is0 = F(13.0) * (a - b) * (a - b) + F(3.0) * (a - F(3.0) * b) * (a - F(3.0) * b)
+    is1 = F(13.0) * (b - c) * (b - c) + F(3.0) * (b + c) * (b + c)
+    is2 = F(13.0) * (c - d) * (c - d) + F(3.0) * (F(3.0) * c - d) * (F(3.0) * c - d)
+    e0 = F(EPS_WENO) + is0
+    e1 = F(EPS_WENO) + is1
+    e2 = F(EPS_WENO) + is2
     q0, q1, q2 = e0 * e0, e1 * e1, e2 * e2
-    inv = 1.0 / (q1 * q2 + 6.0 * q0 * q2 + 3.0 * q0 * q1)
+    inv = F(1.0) / (q1 * q2 + F(6.0) * q0 * q2 + F(3.0) * q0 * q1)
     w0 = q1 * q2 * inv
-    w2 = 3.0 * q0 * q1 * inv
-    return w0 * (a - 2.0 * b + c) * (1.0 / 3.0) + (w2 - 0.5) * (b - 2.0 * c + d) * (1.0 / 6.0)
+    w2 = F(3.0) * q0 * q1 * inv
+    return w0 * (a - F(2.0) * b + c) * (F(1.0) / F(3.0)) + (w2 - F(0.5)) * (b - F(2.0) * c + d) * (
+        F(1.0) / F(6.0)
+    )
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _weno_pair(fm3, fm2, fm1, f0, fp1, fp2, fp3, inv_h):
     """Left- and right-biased fifth-order derivatives at the centre of seven samples."""
-    central = (-(fm1 - fm2) + 7.0 * (f0 - fm1) + 7.0 * (fp1 - f0) - (fp2 - fp1)) * (
-        inv_h * (1.0 / 12.0)
+    central = (-(fm1 - fm2) + F(7.0) * (f0 - fm1) + F(7.0) * (fp1 - f0) - (fp2 - fp1)) * (
+        inv_h * (F(1.0) / F(12.0))
     )
-    sm2 = (fm1 - 2.0 * fm2 + fm3) * inv_h
-    sm1 = (f0 - 2.0 * fm1 + fm2) * inv_h
-    s0 = (fp1 - 2.0 * f0 + fm1) * inv_h
-    sp1 = (fp2 - 2.0 * fp1 + f0) * inv_h
-    sp2 = (fp3 - 2.0 * fp2 + fp1) * inv_h
+    sm2 = (fm1 - F(2.0) * fm2 + fm3) * inv_h
+    sm1 = (f0 - F(2.0) * fm1 + fm2) * inv_h
+    s0 = (fp1 - F(2.0) * f0 + fm1) * inv_h
+    sp1 = (fp2 - F(2.0) * fp1 + f0) * inv_h
+    sp2 = (fp3 - F(2.0) * fp2 + fp1) * inv_h
     return central - _weno_correction(sm2, sm1, s0, sp1), central + _weno_correction(
         sp2, sp1, s0, sm1
     )
@@ -108,20 +128,24 @@ def _llf_rate(pxm, pxp, pym, pyp, speed, wx, wy, inv_hx, inv_hy):
     local box of one-sided derivatives, bounded in closed form (a square root and a division
     per cell, against eight for the exact box maximum) and never above ``s + |wx|``.
     """
-    px = 0.5 * (pxm + pxp)
-    py = 0.5 * (pym + pyp)
-    norm = math.sqrt(px * px + py * py)
+    px = F(0.5) * (pxm + pxp)
+    py = F(0.5) * (pym + pyp)
+    norm2 = px * px + py * py
+    norm = math.sqrt(norm2)
     ham = speed * norm - wx * px - wy * py
     # ∂H/∂p = s·p/|p| − w. Over the box of one-sided derivatives, whose half-diagonal is at
     # most d = (|Δpx| + |Δpy|)/2 from p̄, the unit vector p/|p| moves by at most 2d/|p̄|.
-    inv = 1.0 / norm if norm > 0.0 else 0.0
-    spread = speed * min(abs(pxp - pxm) + abs(pyp - pym), 2.0 * norm) * inv
-    spread = spread if norm > 0.0 else 2.0 * speed
+    # A slope whose square is below float32's normal range counts as none: flushed to zero
+    # (fastmath), it made 0·∞ in 1/|p̄|.
+    flat = norm2 < FLAT_SLOPE2
+    inv = F(0.0) if flat else F(1.0) / max(norm, F(1e-15))
+    spread = speed * min(abs(pxp - pxm) + abs(pyp - pym), F(2.0) * norm) * inv
+    spread = F(2.0) * speed if flat else spread
     alpha_x = min(abs(speed * px * inv - wx) + spread, speed + abs(wx))
     alpha_y = min(abs(speed * py * inv - wy) + spread, speed + abs(wy))
-    ham -= 0.5 * (alpha_x * (pxp - pxm) + alpha_y * (pyp - pym))
+    ham -= F(0.5) * (alpha_x * (pxp - pxm) + alpha_y * (pyp - pym))
     # φ_τ = −max(0, Ĥ): the reached set never shrinks (paper eq. 9).
-    return -max(ham, 0.0), alpha_x * inv_hx + alpha_y * inv_hy
+    return -max(ham, F(0.0)), alpha_x * inv_hx + alpha_y * inv_hy
 
 
 @njit(cache=True)
@@ -238,13 +262,14 @@ def _rate_pass(P, R, Q, Qbits, U, V, tiles, n_tiles, ntx, ny, nx, hx, hy, speed,
 
     The column loop is branch-free so that it vectorizes; flat cells cost as much as others.
     Tiles on the grid edge then redo their edge cells (:func:`_edge_rates`).
-    The CFL sums go to the scratch ``Q`` and are reduced through ``Qbits``, its int64 view:
-    the bit patterns of non-negative doubles sort like the numbers, and integer maxima
-    vectorize (float ones do not, in numba). ``alpha_bits`` is likewise the int64 view of
+    The CFL sums go to the scratch ``Q`` and are reduced through ``Qbits``, its int32 view:
+    the bit patterns of non-negative floats sort like the numbers, and integer maxima
+    vectorize (float ones do not, in numba). ``alpha_bits`` is likewise the int32 view of
     the per-tile maxima. Views are made by the caller: numba's parfors lose a view taken
     inside them.
     """
-    inv_hx, inv_hy = 1.0 / hx, 1.0 / hy
+    inv_hx, inv_hy = F(1.0 / hx), F(1.0 / hy)
+    speed32 = F(speed)
     for k in prange(n_tiles):
         tile = tiles[k]
         r0 = (tile // ntx) * TILE_ROWS
@@ -259,12 +284,12 @@ def _rate_pass(P, R, Q, Qbits, U, V, tiles, n_tiles, ntx, ny, nx, hx, hy, speed,
                 j, cj = np.uint64(c + GHOST), np.uint64(c)
                 pxm, pxp, pym, pyp = _slopes(P, i, j, weno, inv_hx, inv_hy)
                 rate, asum = _llf_rate(
-                    pxm, pxp, pym, pyp, speed, U[ri, cj], V[ri, cj], inv_hx, inv_hy
+                    pxm, pxp, pym, pyp, speed32, U[ri, cj], V[ri, cj], inv_hx, inv_hy
                 )
                 R[i, j] = rate
                 Q[i, j] = asum
         if r0 == 0 or c0 == 0 or r1 == ny or c1 == nx:
-            _edge_rates(P, R, Q, U, V, r0, r1, c0, c1, ny, nx, speed, weno, inv_hx, inv_hy)
+            _edge_rates(P, R, Q, U, V, r0, r1, c0, c1, ny, nx, speed32, weno, inv_hx, inv_hy)
         bits = 0
         for r in range(r0, r1):
             i = np.uint64(r + GHOST)
@@ -284,32 +309,32 @@ def _combine_pass(
     ntx,
     ny,
     nx,
+    h,
     dt,
     weight,
     low,
     high,
     floor,
     has_floor,
-    has_rate,
     final,
     T,
     t,
     still,
-    state,
     tile_moving,
     tile_crossed,
+    tile_fixed,
 ):
-    """One Shu–Osher stage ``OUT = U0 + weight·(UK − U0 + dt·R)``, clipped and constrained.
+    """One Shu–Osher stage ``OUT = U0 + weight·(UK − U0 + h·R)``, clipped and constrained.
 
-    ``R`` counts as zero on tiles without ``has_rate`` (their stencils are flat this stage).
     The result is clipped to ``[low, high]`` and raised to ``floor`` (the clipped
     ``−obstacle_sdf``), the state constraint. Written as an increment of ``U0``, a cell with
     no rate keeps its value bit for bit. On the ``final`` stage ``OUT`` may be ``U0`` itself
-    (a pointwise update): the first zero crossing of each cell is interpolated linearly into
-    ``T`` (finite: ``NOT_REACHED`` marks cells not reached yet), and each tile reports how
-    many of its cells fell by more than ``still`` and its crossings. Every stage updates the
-    tiles' flatness. Counts rather than float extrema keep the loop vectorizable.
-    """
+    (a pointwise update): the first zero crossing of each cell in the step ``dt`` is
+    interpolated linearly into ``T`` (finite: ``NOT_REACHED`` marks cells not reached yet),
+    and each tile reports how many of its cells fell by more than ``still`` over the step, its
+    crossings, and whether all its cells sit at ``low`` or their floor. Counts rather than
+    float extrema keep the loop vectorizable.
+    """  # fmt: skip
     for k in prange(n_tiles):
         tile = tiles[k]
         r0 = (tile // ntx) * TILE_ROWS
@@ -317,39 +342,37 @@ def _combine_pass(
         c1 = min(c0 + TILE_COLS, nx)
         moving = 0
         crossed = 0
-        n_low = 0
-        n_high = 0
-        rate_scale = dt if has_rate[tile] else 0.0
+        fixed = 0
         snap_low, snap_high = snap_levels(low, high)
+        snap_low, snap_high = F(snap_low), F(snap_high)
+        low32, high32, h32, w32 = F(low), F(high), F(h), F(weight)
         r1 = min(r0 + TILE_ROWS, ny)
         for r in range(r0, r1):
             i, ri = np.uint64(r + GHOST), np.uint64(r)  # unsigned, as in _rate_pass
             for c in range(c0, c1):
                 j, cj = np.uint64(c + GHOST), np.uint64(c)
                 old = U0[i, j]
-                new = min(max(old + weight * (UK[i, j] - old + rate_scale * R[i, j]), low), high)
+                new = min(max(old + w32 * (UK[i, j] - old + h32 * R[i, j]), low32), high32)
                 if has_floor:
                     new = max(new, floor[ri, cj])
                 drop = old - new
                 if final:  # branch-free, so the loop stays vectorized
-                    hit = (old > 0.0) & (new <= 0.0)
-                    when = t + dt * old / max(drop, 1e-300)
+                    hit = (old > F(0.0)) & (new <= F(0.0))
+                    when = t + dt * np.float64(old) / max(np.float64(drop), 1e-300)
                     T[ri, cj] = when if hit else T[ri, cj]
                     crossed += hit
-                new = low if new < snap_low else (high if new > snap_high else new)
+                new = low32 if new < snap_low else (high32 if new > snap_high else new)
                 if has_floor:
                     new = max(new, floor[ri, cj])  # the floor is snapped alike (snap_levels)
                 # Motion is a real fall, not a snap: the snap down is not the scheme's, and
                 # a wisp snapped back up has not moved.
-                moving += (drop > still) & (new != old)
-                n_low += new == low
-                n_high += new == high
+                moving += (drop > F(still)) & (new != old)
+                fixed += (new == low32) | (has_floor & (new == floor[ri, cj]))
                 OUT[i, j] = new
-        size = (r1 - r0) * (c1 - c0)
-        state[tile] = LOW if n_low == size else (HIGH if n_high == size else MIXED)
         if final:
             tile_moving[k] = moving
             tile_crossed[k] = crossed
+            tile_fixed[k] = fixed == (r1 - r0) * (c1 - c0)
 
 
 @njit(cache=True)
@@ -387,25 +410,34 @@ def _ring_max(grid, out):
 
 
 @njit(cache=True)
-def band_tiles(state, nty, ntx, tiles):
-    """List into ``tiles`` the tiles whose stencils may be non-flat; return how many.
+def initial_activity(state, nty, ntx, active):
+    """Mark in ``active`` the tiles that may move at the first step, from their flatness.
 
-    A tile is a seed when it is mixed or its 3 × 3 neighbourhood holds both flat states:
-    every non-constant stencil then holds a cell within one tile of a seed, and the band is
-    every tile within one ring of a seed (one ring covers the three cells a stencil reaches).
+    A tile may move when it is mixed or its 3 × 3 neighbourhood holds both flat states:
+    every non-constant stencil then holds a cell within one tile of such a tile.
     """
     grid = state.reshape(nty, ntx)
     near_low = np.empty((nty, ntx), dtype=np.int8)
     near_high = np.empty((nty, ntx), dtype=np.int8)
     _ring_max((grid == LOW).astype(np.int8), near_low)
     _ring_max((grid == HIGH).astype(np.int8), near_high)
-    seed = ((grid == MIXED) | ((near_low > 0) & (near_high > 0))).astype(np.int8)
+    seed = (grid == MIXED) | ((near_low > 0) & (near_high > 0))
+    active[:] = seed.ravel().astype(np.int8)
+
+
+@njit(cache=True)
+def band_tiles(active, fixed, nty, ntx, tiles):
+    """List into ``tiles`` every tile within one ring of an active one; return how many.
+
+    One ring covers the three cells a stencil reaches, so every cell whose stencil holds a
+    cell that moved at the last step is listed.
+    """
     band = np.empty((nty, ntx), dtype=np.int8)
-    _ring_max(seed, band)
+    _ring_max(active.reshape(nty, ntx), band)
     n = 0
     flat = band.ravel()
     for tile in range(flat.size):
-        if flat[tile]:
+        if flat[tile] and not fixed[tile]:
             tiles[n] = tile
             n += 1
     return n
@@ -422,126 +454,103 @@ def _copy_tile(src, dst, tile, ntx, ny, nx):
 
 @njit(cache=True)
 def advance(
-    fields, U, V, floor, has_floor, T, state, params, weno, t, t_end, max_steps, stall_steps, calm
+    fields,
+    U,
+    V,
+    floor,
+    has_floor,
+    T,
+    active,
+    fixed,
+    params,
+    weno,
+    t,
+    t_end,
+    max_steps,
+    stall_steps,
+    calm,
 ):
     """Advance the level set from time ``t`` by up to ``max_steps`` CFL-limited steps.
 
     ``fields = (A, B, C, R, Q)``, padded: ``A`` holds φ; ``B`` and ``C`` are stage buffers
     equal to ``A`` between steps (``A`` itself for forward Euler), their ghost cells all at
-    ``high``; ``R`` and ``Q`` are scratch (rates, CFL sums). ``state`` is the tiles' flatness and
-    ``params = (hx, hy, speed, low, high, cfl, stall_rate)``. WENO5 uses the three stages of
-    the TVD Runge–Kutta scheme of Shu & Osher (1988), first order one forward Euler stage.
-    Each stage computes rates on the tiles whose stencils may be non-flat and updates every
-    tile changed so far in the step (a Runge–Kutta stage also moves cells whose rate is zero
-    now but was not at an earlier stage).
+    ``high``; ``R`` and ``Q`` are scratch (rates, CFL sums). ``active`` marks the tiles with a
+    cell that fell by more than ``stall_rate·dt`` at the last step and ``fixed`` the tiles that
+    can no longer change (both tile-major, updated here); ``params = (hx, hy, speed, low,
+    high, cfl, stall_rate)``, ``cfl`` the Courant number of one forward Euler stage. WENO5
+    uses the four-stage, third-order strong-stability-preserving Runge–Kutta scheme
+    SSPRK(4,3) (Spiteri & Ruuth 2002), whose stages are forward Euler steps of ``dt/2``: at
+    the same Courant number per stage it takes four rate passes per ``2·Δ`` where the
+    three-stage TVD scheme of Shu & Osher (1988) takes six. First order is one forward Euler
+    stage. Every stage of a step computes the band of :func:`band_tiles`.
 
     Returns ``(t, crossed, calm, done, work)``: the time reached, cells newly crossed, the
-    count of consecutive steps in which no value fell faster than ``stall_rate`` (m/s),
-    whether the run is over (horizon reached, nothing left to move, or the front stalled for
+    count of consecutive steps in which no value fell faster than ``stall_rate`` (m/s; the
+    band stays put while they are counted), whether the run is over (horizon reached, nothing left to move, or the front stalled for
     ``stall_steps`` steps), and the tile-stages computed.
-    """
+    """  # fmt: skip
     A, B, C, R, Q = fields
     hx, hy, speed, low, high, cfl, stall_rate = params
     ny, nx = T.shape
     ntx = -(-nx // TILE_COLS)
     nty = -(-ny // TILE_ROWS)
     n_all = nty * ntx
-    Qbits = Q.view(np.int64)
-    rate_tiles = np.empty(n_all, dtype=np.int64)
-    step_tiles = np.empty(n_all, dtype=np.int64)
-    has_rate = np.zeros(n_all, dtype=np.bool_)
-    in_step = np.zeros(n_all, dtype=np.bool_)
-    tile_alpha = np.empty(n_all)
-    alpha_bits = tile_alpha.view(np.int64)
+    Qbits = Q.view(np.int32)
+    tiles = np.empty(n_all, dtype=np.int64)
+    tile_alpha = np.empty(n_all, dtype=np.float32)
+    alpha_bits = tile_alpha.view(np.int32)
     tile_moving = np.zeros(n_all, dtype=np.int64)
     tile_crossed = np.zeros(n_all, dtype=np.int64)
+    tile_fixed = np.zeros(n_all, dtype=np.bool_)
     crossed_total = 0
     work = 0
-    weights = np.array([1.0, 0.25, 2.0 / 3.0]) if weno else np.array([1.0])
+    # Shu–Osher weights of each stage; every stage is a forward Euler step of dt / 2 (SSP
+    # RK(4,3)) or dt (forward Euler), see the module docstring.
+    weights = np.array([1.0, 1.0, 1.0 / 3.0, 1.0]) if weno else np.array([1.0])
+    stage_dt = 0.5 if weno else 1.0
     n_stages = weights.size
     for _ in range(max_steps):
         if t >= t_end:
             return t, crossed_total, calm, True, work
+        n = band_tiles(active, fixed, nty, ntx, tiles)
+        if n == 0:
+            return t, crossed_total, calm, True, work
         dt = 0.0
-        n_step = 0
         src = A
         for stage in range(n_stages):
             final = stage == n_stages - 1
-            n_rate = band_tiles(state, nty, ntx, rate_tiles)
-            if stage == 0 and n_rate == 0:
-                return t, crossed_total, calm, True, work
-            work += n_rate
-            for k in range(n_rate):
-                tile = rate_tiles[k]
-                has_rate[tile] = True
-                if not in_step[tile]:
-                    in_step[tile] = True
-                    step_tiles[n_step] = tile
-                    n_step += 1
+            work += n
             _rate_pass(
-                src,
-                R,
-                Q,
-                Qbits,
-                U,
-                V,
-                rate_tiles,
-                n_rate,
-                ntx,
-                ny,
-                nx,
-                hx,
-                hy,
-                speed,
-                weno,
-                alpha_bits,
+                src, R, Q, Qbits, U, V, tiles, n, ntx, ny, nx, hx, hy, speed, weno, alpha_bits
             )
             if stage == 0:
-                amax = tile_alpha[:n_rate].max()
+                amax = np.float64(tile_alpha[:n].max())
                 if amax == 0.0:
                     return t, crossed_total, calm, True, work
-                dt = min(cfl / amax, t_end - t)
-            dst = A if final else (B if stage == 0 else C)
+                dt = min(cfl / amax / stage_dt, t_end - t)
+            dst = A if final else (B if stage % 2 == 0 else C)
             _combine_pass(
-                A,
-                src,
-                R,
-                dst,
-                step_tiles,
-                n_step,
-                ntx,
-                ny,
-                nx,
-                dt,
-                weights[stage],
-                low,
-                high,
-                floor,
-                has_floor,
-                has_rate,
-                final,
-                T,
-                t,
-                stall_rate * dt,
-                state,
-                tile_moving,
-                tile_crossed,
-            )
-            for k in range(n_rate):
-                has_rate[rate_tiles[k]] = False
+                A, src, R, dst, tiles, n, ntx, ny, nx, dt * stage_dt, dt, weights[stage], low, high,
+                floor, has_floor, final, T, t, stall_rate * dt, tile_moving, tile_crossed,
+                tile_fixed,
+            )  # fmt: skip
             src = dst
-        for k in range(n_step):
-            tile = step_tiles[k]
-            in_step[tile] = False
-            if n_stages > 1:
-                _copy_tile(A, B, tile, ntx, ny, nx)
-                _copy_tile(A, C, tile, ntx, ny, nx)
+        if n_stages > 1:
+            for k in range(n):
+                _copy_tile(A, B, tiles[k], ntx, ny, nx)
+                _copy_tile(A, C, tiles[k], ntx, ny, nx)
         t += dt
-        crossed_total += tile_crossed[:n_step].sum()
-        if tile_moving[:n_step].sum() == 0:
-            calm += 1
+        crossed_total += tile_crossed[:n].sum()
+        if tile_moving[:n].sum() == 0:
+            calm += 1  # the band stays where it was while the stall is confirmed
             if calm >= stall_steps:
                 return t, crossed_total, calm, True, work
         else:
             calm = 0
+            active[:] = 0
+            for k in range(n):
+                active[tiles[k]] = tile_moving[k] > 0
+        for k in range(n):
+            if tile_fixed[k]:
+                fixed[tiles[k]] = True
     return t, crossed_total, calm, t >= t_end, work

@@ -20,9 +20,13 @@ The MTTR of a cell is the first time its ``φ`` crosses zero, interpolated linea
 
 Numerics (Osher & Fedkiw, *Level Set Methods*, ch. 5): local Lax–Friedrichs flux with
 dissipation bounded over the local box of one-sided derivatives, Jiang–Peng WENO5 derivatives
-with three-stage TVD Runge–Kutta (``scheme="weno5"``) or first-order one-sided differences
-with forward Euler (``scheme="first"``, monotone and cheaper), CFL-limited steps from the
-largest ``αx/dx + αy/dy`` found. Obstacles are a state constraint ``φ ← max(φ, −obstacle_sdf)``
+with the four-stage, third-order strong-stability-preserving Runge–Kutta scheme SSPRK(4,3)
+(``scheme="weno5"``; Spiteri & Ruuth 2002: every stage a forward Euler step of half the
+step, so at the same Courant number per stage it needs two thirds of the rate evaluations of
+the three-stage TVD scheme, for mean errors within 25 % of it on the disk cases) or
+first-order one-sided differences with forward Euler (``scheme="first"``, monotone and
+cheaper), CFL-limited steps from the largest ``αx/dx + αy/dy`` found. The kernel computes
+in ``float32`` (see :mod:`._levelset_kernel`). Obstacles are a state constraint ``φ ← max(φ, −obstacle_sdf)``
 after every stage.
 
 Grid edge: a path that leaves the grid has left the problem and never reaches the target, so
@@ -53,7 +57,9 @@ zero, numerical dissipation can take it below zero over a long run.
 Narrow band: a nondecreasing ``g`` commutes with the min over trajectories and times and with
 the obstacle max, so clipping ``φ`` to ``[−β, β]`` leaves its zero sublevel set, hence the
 MTTR, unchanged; where a cell's whole stencil is clipped flat ``∇φ = 0`` and nothing changes,
-so only tiles near the front are computed. That is exact for the PDE, not for the scheme:
+so only tiles near the front are computed: those next to a tile that moved at the last step
+(:mod:`._levelset_kernel`), which also leaves out the stalled flanks of a strong current's
+cone. That is exact for the PDE, not for the scheme:
 WENO5 stencils and the Lax–Friedrichs flux reach a few cells downwind, so the smeared kinks
 at ``±β`` leak into the front with a weight that falls geometrically with ``β``. On the disk
 cases at 401² (2.5 m cells) ``β`` = 6 cells moves the MTTR by 5e-3 s on average, 12 cells by
@@ -91,8 +97,9 @@ __all__ = ["SCHEMES", "solve"]
 SCHEMES = ("weno5", "first")
 
 CFL = {"weno5": 0.75, "first": 0.9}
-"""Courant numbers. WENO5: hj_reachability's 0.75; the disk-case errors move by under 10 %
-between 0.5 and 0.9. First order: forward Euler is monotone up to 1."""
+"""Courant numbers of one forward Euler stage. WENO5: hj_reachability's 0.75 (per stage of
+SSPRK(4,3), whose step is twice that); the disk-case errors moved by under 10 % between 0.5
+and 0.9 with the three-stage scheme. First order: forward Euler is monotone up to 1."""
 
 STALL_FRACTION = 1e-4
 """The front counts as stopped when no value falls faster than this fraction of the speed
@@ -153,6 +160,7 @@ def solve(
         raise InvalidInput(f"band must be ≥ 3 cells (the WENO5 stencil) or inf, got {band}")
     beta = band * max(problem.dx, problem.dy) if math.isfinite(band) else _unclipped(problem)
 
+    beta = float(kernel.F(beta))  # the clip levels are exact in the kernel's precision
     ny, nx = problem.shape
     g = kernel.GHOST
     phi0 = np.clip(problem.target_sdf, -beta, beta)
@@ -169,14 +177,18 @@ def solve(
     else:
         floor = np.zeros((1, 1))
     # The ghost cells hold the never-reached level +β for good (see the module docstring).
-    A = np.full((ny + 2 * g, nx + 2 * g), beta)
+    A = np.full((ny + 2 * g, nx + 2 * g), beta, dtype=kernel.F)
     A[g:-g, g:-g] = phi0
     weno = scheme == "weno5"
     B, C = (A.copy(), A.copy()) if weno else (A, A)
     fields = (A, B, C, np.zeros_like(A), np.zeros_like(A))
-    T = np.where(phi0 <= 0.0, 0.0, kernel.NOT_REACHED)
+    T = np.where(A[g:-g, g:-g] <= 0.0, 0.0, kernel.NOT_REACHED)
+    u, v, floor = (a.astype(kernel.F) for a in (problem.u, problem.v, floor))
     state = np.empty(-(-ny // kernel.TILE_ROWS) * -(-nx // kernel.TILE_COLS), dtype=np.int8)
     kernel.tile_states(A, ny, nx, -beta, beta, state)
+    active = np.empty_like(state)
+    kernel.initial_activity(state, -(-ny // kernel.TILE_ROWS), -(-nx // kernel.TILE_COLS), active)
+    fixed = state == kernel.LOW
     params = (
         problem.dx,
         problem.dy,
@@ -188,7 +200,7 @@ def solve(
     )
 
     free = int(np.count_nonzero(~obstacle))
-    reached = int(np.count_nonzero(phi0 <= 0.0))
+    reached = int(np.count_nonzero(T == 0.0))
     horizon = problem.horizon
     t, calm, done, reported = 0.0, 0, reached >= free, 0.0
     threads = _Threads()
@@ -198,12 +210,13 @@ def solve(
             start = time.perf_counter()
             t, crossed, calm, done, work = kernel.advance(
                 fields,
-                problem.u,
-                problem.v,
+                u,
+                v,
                 floor,
                 has_floor,
                 T,
-                state,
+                active,
+                fixed,
                 params,
                 weno,
                 t,
