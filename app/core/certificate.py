@@ -189,12 +189,15 @@ def _unit_field(f: np.ndarray, dx: float, dy: float) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def _bilinear(a, fx, fy, ny, nx):
-    """``a`` at fractional index ``(fx, fy) = (col, row)``, clamped to the grid."""
+def _cell(fx, fy, ny, nx):
+    """Bilinear weights at fractional index ``(fx, fy) = (col, row)``, clamped to the grid."""
     i = min(max(math.floor(fx), 0), nx - 2)
     j = min(max(math.floor(fy), 0), ny - 2)
-    tx = min(max(fx - i, 0.0), 1.0)
-    ty = min(max(fy - j, 0.0), 1.0)
+    return i, j, min(max(fx - i, 0.0), 1.0), min(max(fy - j, 0.0), 1.0)
+
+
+@njit(cache=True, inline="always")
+def _lerp(a, i, j, tx, ty):
     top = a[j + 1, i] + tx * (a[j + 1, i + 1] - a[j + 1, i])
     bottom = a[j, i] + tx * (a[j, i + 1] - a[j, i])
     return bottom + ty * (top - bottom)
@@ -203,11 +206,12 @@ def _bilinear(a, fx, fy, ny, nx):
 @njit(cache=True, inline="always")
 def _rate(fx, fy, ui, vi, fields, s, bx, by, apx, apy, ny, nx):
     """``ẋ`` in cells per second under strategy ``s`` (< 2: a field; else bearing ``bx, by``)."""
-    wx = _bilinear(ui, fx, fy, ny, nx)
-    wy = _bilinear(vi, fx, fy, ny, nx)
+    i, j, tx, ty = _cell(fx, fy, ny, nx)
+    wx = _lerp(ui, i, j, tx, ty)
+    wy = _lerp(vi, i, j, tx, ty)
     if s < 2:
-        px = _bilinear(fields[s, 0], fx, fy, ny, nx)
-        py = _bilinear(fields[s, 1], fx, fy, ny, nx)
+        px = _lerp(fields[s, 0], i, j, tx, ty)
+        py = _lerp(fields[s, 1], i, j, tx, ty)
         n = math.sqrt(px * px + py * py)
         if n > 1e-12:
             px /= n
@@ -219,16 +223,21 @@ def _rate(fx, fy, ui, vi, fields, s, bx, by, apx, apy, ny, nx):
     return wx + apx * px, wy + apy * py
 
 
+LANES = 64
+"""Interleaved shares of the cells, so that threads get like amounts of work whatever the
+river's shape (rows of the grid hold very different numbers of safe cells)."""
+
+
 @njit(cache=True, parallel=True)
 def _integrate(V, sdf, ui, vi, fields, bearings, exited, dx, dy, a_push, horizon, step, inv_fast):
     ny, nx = V.shape
     out = np.full((ny, nx), np.inf)
     apx, apy = a_push / dx, a_push / dy
     n_strategies = 2 + bearings.shape[0]
-    for j in prange(ny):
-        for i in range(nx):
-            if sdf[j, i] <= 0.0 or exited[j, i]:
-                continue
+    cells = np.flatnonzero((sdf > 0.0) & ~exited)
+    for lane in prange(LANES):
+        for k in range(lane, cells.size, LANES):
+            j, i = divmod(cells[k], nx)
             best = min(V[j, i], horizon)
             for s in range(n_strategies):
                 bx = by = 0.0
@@ -250,7 +259,8 @@ def _integrate(V, sdf, ui, vi, fields, bearings, exited, dx, dy, a_push, horizon
                         break  # left the grid
                     if exited[int(fy + 0.5), int(fx + 0.5)]:
                         break  # left the reach
-                    d_new = _bilinear(sdf, fx, fy, ny, nx)
+                    ci, cj, tx, ty = _cell(fx, fy, ny, nx)
+                    d_new = _lerp(sdf, ci, cj, tx, ty)
                     if d_new <= 0.0:
                         hit = t + dt * d / (d - d_new)
                         if hit < best:
