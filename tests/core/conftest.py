@@ -1,9 +1,9 @@
 """Fixtures shared by the core tests."""
 
 import pytest
-from missions import channel_scenario
 
 from app.core.mission import Mission
+from tests.support.missions import channel_scenario
 
 
 @pytest.fixture(scope="session")

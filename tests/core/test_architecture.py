@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.support.imports import imported_modules
+
 CORE = Path(__file__).resolve().parents[2] / "app" / "core"
 FORBIDDEN = {
     "fastapi",
@@ -20,17 +22,6 @@ FORBIDDEN = {
     "httpx",
     "requests",
 }
-
-
-def imported_modules(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text(), filename=str(path))
-    names = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names.add(node.module)
-    return names
 
 
 def layer_violations(path: Path) -> list[str]:

@@ -126,7 +126,7 @@ def test_achieved_times_are_the_exact_times_in_a_rotating_basin():
 
 def test_achieved_times_in_a_straight_channel_never_beat_the_exact_time(channel):
     """Current along the banks: the push straight across is optimal, time (54 − |x|)/ā."""
-    from missions import local_xy
+    from tests.support.missions import local_xy
 
     window = channel.windows[0]
     targets = channel.targets(channel.path_choices["only"], window)

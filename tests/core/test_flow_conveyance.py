@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
-from missions import channel_scenario
-from test_flow_synthetic import branch_rows, fork
 
 from app.core import errors
 from app.core.flow import ChannelDepth, channel_depth, depth_from_points, stream_function_flow
 from app.core.spec import build_mission, inputs_hash, scenario_spec
+from tests.support.flows import branch_rows, fork
+from tests.support.missions import channel_scenario
 
 Q = 120.0  # m³/s
 

@@ -8,21 +8,10 @@ import pytest
 from app.core import errors
 from app.core.flow import T_M2, TidalDischarge, stream_function_flow, uniform_flow
 from app.core.flow.tide import format_epoch, parse_epoch, tidal_phase
+from tests.support.flows import branch_rows, fork
 
 DX = 10.0
 Q, DEPTH = 300.0, 3.0  # m³/s, m → 100 m²/s per metre of depth
-
-
-def fork(ny=90, nx=150):
-    """A wavy channel flowing east that splits around a widening tongue from column 80 on."""
-    j, i = np.mgrid[0:ny, 0:nx]
-    south = 20 + 6 * np.sin(2 * np.pi * i / nx)
-    north = 70 + 4 * np.cos(2 * np.pi * i / 75)
-    water = (j > south) & (j < north)
-    tongue = (i >= 80) & (np.abs(j - 45 - 0.1 * (i - 80)) < 2 + 0.08 * (i - 80))
-    water &= ~tongue
-    banks = {(0, 0): 0.0, (ny - 1, 0): 1.0, (46, nx - 1): 0.8}
-    return water, banks
 
 
 def column_flux(flow, water, col, rows):
@@ -30,13 +19,6 @@ def column_flux(flow, water, col, rows):
     sel = np.zeros(water.shape[0], dtype=bool)
     sel[rows] = True
     return float(np.sum(flow.u[sel & water[:, col], col]) * flow.dy)
-
-
-def branch_rows(water, col):
-    """Row slices of the southern and northern branch in a column that crosses the tongue."""
-    land = np.flatnonzero(~water[:, col])
-    tongue = land[(land > 30) & (land < 65)]
-    return slice(0, tongue.min()), slice(tongue.max() + 1, None)
 
 
 @pytest.fixture(scope="module")

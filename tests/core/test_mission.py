@@ -4,10 +4,10 @@ import dataclasses
 
 import numpy as np
 import pytest
-from missions import channel_scenario
 
 from app.core.errors import GridTooLarge, InvalidFlow, InvalidGeometry
 from app.core.mission import Mission
+from tests.support.missions import channel_scenario
 
 
 def test_bank_point_outside_the_reach_is_named():

@@ -6,12 +6,12 @@ import json
 
 import numpy as np
 import pytest
-from missions import channel_scenario, local_xy
 
 from app.core.errors import InvalidInput
 from app.core.mission import Mission
 from app.core.policy import build_policy
 from app.core.policyfile import decode
+from tests.support.missions import channel_scenario, local_xy
 
 NOW = dt.datetime(2026, 12, 12, tzinfo=dt.UTC)
 

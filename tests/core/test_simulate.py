@@ -4,22 +4,15 @@ import datetime as dt
 
 import numpy as np
 import pytest
-from missions import ORIGIN, channel_scenario
 
 from app.core.errors import InvalidInput
 from app.core.mission import Mission
 from app.core.policy import build_policy
 from app.core.simulate import FleetConfig, simulate_fleet
+from tests.support.missions import ORIGIN, channel_scenario
+from tests.support.policies import files
 
 NOW = dt.datetime(2026, 12, 12, tzinfo=dt.UTC)
-
-
-def files(mission):
-    window = mission.windows[0]
-    return {
-        name: build_policy(mission, window, choice, created=NOW).encode()
-        for name, choice in mission.path_choices.items()
-    }
 
 
 def run(mission, *, launch=None, controlled=True, **options):

@@ -9,7 +9,6 @@ import math
 
 import numpy as np
 import pytest
-from missions import channel_fleet
 from scipy import ndimage
 
 from app.core.errors import InvalidInput
@@ -28,6 +27,7 @@ from app.core.simulate import (
     stream_perturbation,
     true_current,
 )
+from tests.support.missions import channel_fleet
 
 NOW = dt.datetime(2026, 12, 12, tzinfo=dt.UTC)
 

@@ -10,8 +10,6 @@ import math
 
 import numpy as np
 import pytest
-from missions import channel_fleet, channel_scenario
-from test_simulate import files
 
 from app.core.errors import InvalidInput
 from app.core.flow.tide import T_M2, TidalDischarge, parse_epoch, tidal_phase
@@ -19,6 +17,8 @@ from app.core.mission import Mission
 from app.core.planner import simulate_mission, through_tide_start, tide_current
 from app.core.policy import build_policy
 from app.core.simulate import TideCurrent, robustness_margin, simulate_fleet
+from tests.support.missions import channel_fleet, channel_scenario
+from tests.support.policies import files
 
 NOW = dt.datetime(2026, 12, 12, tzinfo=dt.UTC)
 EPOCH = "2026-12-01T00:00:00Z"

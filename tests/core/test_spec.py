@@ -4,11 +4,11 @@ import copy
 
 import numpy as np
 import pytest
-from missions import channel_scenario
 
 from app.core.errors import GridTooLarge, InvalidFlow, InvalidGeometry, InvalidInput
 from app.core.mission import Mission
 from app.core.spec import build_mission, inputs_hash, mission_grid, scenario_spec
+from tests.support.missions import channel_scenario
 
 
 @pytest.fixture(scope="module")

@@ -20,7 +20,6 @@ import pytest
 import xarray as xr
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from missions import ORIGIN
 from shapely.geometry import box
 
 from app.core.errors import InvalidInput
@@ -47,6 +46,7 @@ from app.core.track import (
     velocities_csv,
     velocities_geojson,
 )
+from tests.support.missions import ORIGIN
 
 EPSG = 32610
 T0 = datetime(2026, 5, 1, 10, 0, tzinfo=UTC)

@@ -30,7 +30,6 @@ import httpx
 import pytest
 from sqlalchemy import create_engine, func, select, text
 from sqlalchemy.engine import make_url
-from webtools import DASK_ENV, POSTGRES_ENV
 
 from app.db import make_engine, make_sessionmaker, upgrade
 from app.db.models import FleetEvent, Job, Mission, Policy, TelemetryFix
@@ -38,6 +37,7 @@ from app.emulator import EmulatorOptions, emulate
 from app.jobs.dispatcher import Dispatcher
 from app.settings import Settings
 from app.store import BlobStore
+from tests.support.webtools import DASK_ENV, POSTGRES_ENV
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "bench"))

@@ -21,7 +21,6 @@ from datetime import UTC, datetime
 
 import numpy as np
 import pytest
-from serverproc import BackgroundFleet, Server
 
 from app.cli import main
 from app.core.flow.tide import T_M2, parse_epoch
@@ -32,6 +31,7 @@ from app.core.spec import scenario_spec
 from app.emulator import EmulatorError, EmulatorOptions, emulate, latest_start
 from app.emulator.client import parse_reply
 from app.emulator.fleet import Tide, launch_line, mission_from_api, upstream_launch
+from tests.support.serverproc import BackgroundFleet, Server
 
 # -- the emulator's rules, no server ------------------------------------------------------
 

@@ -11,9 +11,9 @@ import time
 import httpx
 import psutil
 import pytest
-from serverproc import API, Server
 
 from app.jobs.executors import WORKER_NICENESS
+from tests.support.serverproc import API, Server
 
 FORGED = [f"198.51.100.{i}" for i in range(1, 41)]
 

@@ -1,8 +1,8 @@
 """The API process killed with SIGKILL (issue 7): no corrupt or partial file is ever served.
 
 Each test runs ``driftnav serve`` as a subprocess on SQLite in its own data directory
-(``serverproc.Server``: a free loopback port, its own process group, so a kill takes the
-embedded solver processes too) and restarts it on the same data after each kill. Files are
+(``tests.support.serverproc.Server``: a free loopback port, its own process group, so a kill
+takes the embedded solver processes too) and restarts it on the same data after each kill. Files are
 written to a temporary name, fsynced and renamed (``app.store``); a download hashes the file
 again and refuses one that does not match its SHA-256, ranges included; a start removes the
 temporary files a killed writer left.
@@ -20,12 +20,12 @@ from pathlib import Path
 
 import httpx
 import numpy as np
-from missions import ORIGIN
 from pyproj import Transformer
-from serverproc import API, Server
-from webtools import create_channel_mission
 
 from app.core.policyfile import decode
+from tests.support.missions import ORIGIN
+from tests.support.serverproc import API, Server
+from tests.support.webtools import create_channel_mission
 
 _TO_LONLAT = Transformer.from_crs(32610, 4326, always_xy=True)
 QUIET = {"DRIFTNAV_SEED_DEMO": "false"}

@@ -21,18 +21,18 @@ from pathlib import Path
 import pytest
 from distributed import Client
 from sqlalchemy import func, select
-from webtools import (
+
+from app.core.policyfile import decode
+from app.db.models import Job, Policy
+from app.jobs.executors import DaskExecutor
+from app.store import sha256_hex
+from tests.support.webtools import (
     channel_spec,
     create_channel_mission,
     start_service,
     wait_for_jobs,
     window_body,
 )
-
-from app.core.policyfile import decode
-from app.db.models import Job, Policy
-from app.jobs.executors import DaskExecutor
-from app.store import sha256_hex
 
 API = "/api/v1"
 DASK = str(Path(sys.executable).with_name("dask"))

@@ -2,11 +2,11 @@
 drifters buffer and resend, and once the database is back the stored fixes are exactly the
 fixes sent.
 
-A private PostgreSQL server (``pgserver.PgServer``; the shared cluster of ``.ci/services`` is
-never stopped) backs a real ``driftnav serve`` subprocess, which solves the demo. The drifter
-emulator runs its fleet over REST while the test crashes PostgreSQL (``pg_ctl stop -m
-immediate``, so connections die mid-transaction), probes the API during the outage, and starts
-PostgreSQL again. The API process is never restarted: it must reconnect on its own.
+A private PostgreSQL server (``tests.support.pgserver.PgServer``; the shared cluster of
+``.ci/services`` is never stopped) backs a real ``driftnav serve`` subprocess, which solves the
+demo. The drifter emulator runs its fleet over REST while the test crashes PostgreSQL
+(``pg_ctl stop -m immediate``, so connections die mid-transaction), probes the API during the
+outage, and starts PostgreSQL again. The API process is never restarted: it must reconnect on its own.
 """
 
 from __future__ import annotations
@@ -18,8 +18,6 @@ from datetime import UTC, datetime, timedelta
 
 import httpx
 import pytest
-from pgserver import PgServer
-from serverproc import API, BackgroundFleet, Server
 from sqlalchemy import create_engine, func, select, text
 from sqlalchemy.pool import NullPool
 
@@ -27,6 +25,8 @@ from app.core.fixes import Fix
 from app.db.models import Drifter, TelemetryFix
 from app.emulator import EmulatorOptions
 from app.telemetry import decode_lines, encode_line
+from tests.support.pgserver import PgServer
+from tests.support.serverproc import API, BackgroundFleet, Server
 
 OUTAGE_S = 4.0
 UNAVAILABLE = "the database is unavailable"

@@ -17,21 +17,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from missions import ORIGIN
 from pyproj import Transformer
 from sqlalchemy import func, select
-from webtools import (
+
+from app.core.fixes import Fix
+from app.db.models import FlowFile, Job, Policy
+from app.store import sha256_hex
+from app.telemetry import encode_line
+from tests.support.missions import ORIGIN
+from tests.support.webtools import (
     channel_spec,
     create_channel_mission,
     mission_body,
     start_service,
     wait_for_jobs,
 )
-
-from app.core.fixes import Fix
-from app.db.models import FlowFile, Job, Policy
-from app.store import sha256_hex
-from app.telemetry import encode_line
 
 API = "/api/v1"
 PAGE = 4096

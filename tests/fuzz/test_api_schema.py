@@ -48,10 +48,10 @@ from schemathesis.specs.openapi.checks import (
     response_schema_conformance,
     status_code_conformance,
 )
-from webtools import add_tokens, create_channel_mission, make_settings, wait_for_jobs
 
 from app.api.app import API_PREFIX, create_app
 from app.api.responses import DEVICE_INGEST
+from tests.support.webtools import add_tokens, create_channel_mission, make_settings, wait_for_jobs
 
 SEED = 20261216
 MAX_EXAMPLES = 25

@@ -30,13 +30,13 @@ from functools import cache
 import numpy as np
 from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
-from missions import channel_scenario
 
 from app.core.errors import PolicyFormatError
 from app.core.mission import Mission
 from app.core.onboard import GridRef, OnboardPolicy, PolicyMeta, Validity
 from app.core.policy import build_policy
 from app.core.policyfile import PolicyData, decode, encode
+from tests.support.missions import channel_scenario
 
 CREATED = datetime(2026, 5, 17, 6, 30, tzinfo=UTC)
 FUZZ = settings(

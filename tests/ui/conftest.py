@@ -16,7 +16,8 @@ from pathlib import Path
 
 import httpx
 import pytest
-from uitools import CHROMIUM, CHROMIUM_ARGS, DIST, LAPTOP, PageWatch, Server, UiServer
+
+from tests.support.uitools import CHROMIUM, CHROMIUM_ARGS, DIST, LAPTOP, PageWatch, Server, UiServer
 
 # The dashboard tests want fleet events derived promptly.
 SERVER_ENV = {"DRIFTNAV_DERIVE_INTERVAL_S": "0.5", "DRIFTNAV_SEED_DEMO": "true"}

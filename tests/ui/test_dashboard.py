@@ -19,7 +19,8 @@ from datetime import UTC, datetime, timedelta
 
 import httpx
 import pytest
-from uitools import ROOT, open_app, poll, screenshot
+
+from tests.support.uitools import ROOT, open_app, poll, screenshot
 
 DRIFTERS = {"main": 3, "side": 3}
 SPEEDUP = 60.0

@@ -5,7 +5,8 @@ the tablet, where the panel goes under the map), and the main controls visible."
 from __future__ import annotations
 
 import pytest
-from uitools import LAPTOP, TABLET, open_app, screenshot
+
+from tests.support.uitools import LAPTOP, TABLET, open_app, screenshot
 
 SIZES = {"laptop": LAPTOP, "tablet": TABLET}
 

@@ -8,7 +8,8 @@ import re
 
 import pytest
 from playwright.sync_api import expect
-from uitools import open_step, screenshot, upstream_row
+
+from tests.support.uitools import open_step, screenshot, upstream_row
 
 
 @pytest.fixture(scope="module")

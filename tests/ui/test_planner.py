@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 from playwright.sync_api import expect
-from uitools import ROOT, TABLET, open_app, open_step, poll, screenshot, upstream_row
+
+from tests.support.uitools import ROOT, TABLET, open_app, open_step, poll, screenshot, upstream_row
 
 DOCS = ROOT / "docs" / "screenshots"
 WEST = {"name": "west", "shore": ["R1", "R4", "R5"], "center": ["R3", "R6"]}

@@ -9,7 +9,8 @@ import re
 
 import pytest
 from playwright.sync_api import expect
-from uitools import open_step, screenshot
+
+from tests.support.uitools import open_step, screenshot
 
 OUTDATED = "outdated — inputs changed since this solve"
 

@@ -17,7 +17,8 @@ import pytest
 from sqlalchemy import create_engine, text
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import ProgrammingError
-from webtools import POSTGRES_ENV, start_service, wait_for_jobs
+
+from tests.support.webtools import POSTGRES_ENV, start_service, wait_for_jobs
 
 
 def postgres_server_url() -> str:

@@ -15,9 +15,9 @@ from pathlib import Path
 
 from fastapi.routing import APIRoute, iter_route_contexts
 from sqlalchemy import select
-from webtools import channel_spec, create_channel_mission
 
 from app.db.models import ApiToken, FlowFile, Job, Region
+from tests.support.webtools import channel_spec, create_channel_mission
 
 API = "/api/v1"
 # /config: the tile URL and input limits, which the page needs before login (test_config_api.py).

@@ -4,15 +4,15 @@ A drifter's secret identifies it: it posts fixes for itself only, reads its own 
 fixes, exports and policy files and nothing of another drifter, and opens no operator route.
 Rotating the secret retires the old one at once. Signed requests (HMAC-SHA256 over the
 timestamp, method, path with query and body hash, keyed by the SHA-256 of the secret) are
-computed here from the recipe in docs/telemetry-protocol.md, not with the server's code.
+computed by tests/support/telemetry.py from the recipe in docs/telemetry-protocol.md, not with
+the server's code.
 """
 
 import hashlib
-import hmac
 import time
 from datetime import timedelta
 
-from test_telemetry_api import (
+from tests.support.telemetry import (
     API,
     as_json,
     as_lines,
@@ -22,53 +22,22 @@ from test_telemetry_api import (
     lonlat,
     post_json,
     post_text,
-    register,
     seconds_ago,
-    solve,
+    signed,
     statuses,
     stored,
     text_reply,
     track,
+    two_drifters,
 )
-from webtools import create_channel_mission
 
 WINDOW_S = 300
-
-
-def signed(secret: str, name: str, method: str, target: str, body: bytes, *, at=None, key=None):
-    """Headers signing a request for ``target`` (path and query as sent) with ``body``; the key
-    is the hex SHA-256 of the secret unless ``key`` is given."""
-    timestamp = str(int(time.time() if at is None else at))
-    key = hashlib.sha256(secret.encode()).hexdigest().encode() if key is None else key
-    message = "\n".join([timestamp, method, target, hashlib.sha256(body).hexdigest()])
-    signature = hmac.new(key, message.encode(), hashlib.sha256).hexdigest()
-    return {
-        "X-Driftnav-Drifter": name,
-        "X-Driftnav-Timestamp": timestamp,
-        "X-Driftnav-Signature": signature,
-    }
 
 
 def anonymous(service):
     """The test client without an operator token."""
     service.client.headers.pop("Authorization", None)
     return service.client
-
-
-def two_drifters(service, **solved) -> tuple[dict, dict, dict]:
-    """The channel mission with path choices 'only' and 'alt', drifters 'a' (only) and 'b'
-    (alt)."""
-    client = service.as_("planner")
-    mission = create_channel_mission(client)
-    choice = {"name": "alt", "shore": ["R1"], "center": ["C"]}
-    assert (
-        client.post(f"{API}/missions/{mission['id']}/path-choices", json=choice).status_code == 201
-    )
-    if solved:
-        solve(service, mission["id"])
-    a = register(service, mission["id"], "a", "only")
-    b = register(service, mission["id"], "b", "alt")
-    return mission, a, b
 
 
 def test_a_device_posts_only_its_own_fixes(service):

@@ -3,10 +3,15 @@
 import copy
 import hashlib
 
-from webtools import channel_spec, create_channel_mission, mission_body, wait_for_jobs, window_body
-
 from app.core.policyfile import decode
 from app.db.models import Policy
+from tests.support.webtools import (
+    channel_spec,
+    create_channel_mission,
+    mission_body,
+    wait_for_jobs,
+    window_body,
+)
 
 API = "/api/v1"
 

@@ -15,7 +15,13 @@ import threading
 from datetime import timedelta
 
 import pytest
-from test_telemetry_api import (
+
+from app.core.track import fix_key
+from app.jobs.deriver import EventDeriver
+from app.services import telemetry as telemetry_service
+from app.services.policyfiles import LRU
+from app.services.telemetry import fixes_from, fleet_summary, tails_from
+from tests.support.telemetry import (
     API,
     as_json,
     derive,
@@ -31,13 +37,7 @@ from test_telemetry_api import (
     statuses,
     track,
 )
-from webtools import channel_spec, create_channel_mission, window_body
-
-from app.core.track import fix_key
-from app.jobs.deriver import EventDeriver
-from app.services import telemetry as telemetry_service
-from app.services.policyfiles import LRU
-from app.services.telemetry import fixes_from, fleet_summary, tails_from
+from tests.support.webtools import channel_spec, create_channel_mission, window_body
 
 
 def box(x0: float, y0: float, x1: float, y1: float) -> dict:

@@ -11,18 +11,18 @@ from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
-from webtools import (
+
+from app.api.app import create_app
+from app.api.errors import MAX_REPORTED_ERRORS
+from app.api.schemas import MissionIn, SolveRequest, TokenIn
+from app.settings import Settings
+from tests.support.webtools import (
     channel_spec,
     create_channel_mission,
     mission_body,
     wait_for_jobs,
     window_body,
 )
-
-from app.api.app import create_app
-from app.api.errors import MAX_REPORTED_ERRORS
-from app.api.schemas import MissionIn, SolveRequest, TokenIn
-from app.settings import Settings
 
 API = "/api/v1"
 ERROR_BODY_BOUND = 16 * 1024

@@ -9,12 +9,12 @@ import time
 from datetime import UTC, datetime, timedelta
 
 from sqlalchemy import event, func, select, text
-from test_telemetry_api import fix_at, register, seconds_ago
-from webtools import create_channel_mission
 
 from app.db import make_sessionmaker
 from app.db.models import TelemetryFix
 from app.jobs.ingest import IngestWriter
+from tests.support.telemetry import fix_at, register, seconds_ago
+from tests.support.webtools import create_channel_mission
 
 REQUESTS = 10
 

@@ -6,13 +6,13 @@ import time
 
 import pytest
 from sqlalchemy import func, select
-from webtools import DASK_ENV, create_channel_mission, start_service, wait_for_jobs
 
 from app.core.policyfile import decode
 from app.db import make_engine, make_sessionmaker
 from app.db.models import Job, Mission, Policy, utcnow
 from app.services.missions import get_mission
 from app.services.solves import enqueue_solves
+from tests.support.webtools import DASK_ENV, create_channel_mission, start_service, wait_for_jobs
 
 API = "/api/v1"
 

@@ -3,7 +3,8 @@
 from pathlib import Path
 
 import pytest
-from test_architecture import imported_modules
+
+from tests.support.imports import imported_modules
 
 APP = Path(__file__).resolve().parents[2] / "app"
 WEB = ("fastapi", "starlette", "uvicorn", "app.api")

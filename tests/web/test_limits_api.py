@@ -4,9 +4,9 @@ import json
 
 import pytest
 from sqlalchemy import select
-from webtools import channel_spec, create_channel_mission, mission_body
 
 from app.db.models import FlowFile, Mission
+from tests.support.webtools import channel_spec, create_channel_mission, mission_body
 
 API = "/api/v1"
 BODY_LIMIT = 2048

@@ -12,12 +12,12 @@ from alembic.autogenerate import compare_metadata
 from alembic.config import Config
 from alembic.migration import MigrationContext
 from sqlalchemy import create_engine, inspect, text
-from test_telemetry_api import as_json, post_json, register, seconds_ago, track
-from webtools import create_channel_mission
 
 from app.db import upgrade
 from app.db.models import Base, Publication, utcnow
 from app.settings import MIGRATIONS_DIR
+from tests.support.telemetry import as_json, post_json, register, seconds_ago, track
+from tests.support.webtools import create_channel_mission
 
 
 def test_migrations_match_models(database_url):

@@ -2,7 +2,7 @@
 
 import copy
 
-from webtools import channel_spec, create_channel_mission, mission_body, window_body
+from tests.support.webtools import channel_spec, create_channel_mission, mission_body, window_body
 
 API = "/api/v1"
 

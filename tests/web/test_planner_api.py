@@ -13,9 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from missions import ORIGIN
 from pyproj import Transformer
-from webtools import channel_spec, create_channel_mission, wait_for_jobs
 
 from app.core.onboard import OnboardPolicy, grid_to_true_bearing
 from app.core.planner import water_cells
@@ -23,6 +21,8 @@ from app.core.policy import MAX_PLACES
 from app.core.scenarios import DEMO
 from app.core.spec import build_mission, scenario_spec
 from app.services import planner as planner_service
+from tests.support.missions import ORIGIN
+from tests.support.webtools import channel_spec, create_channel_mission, wait_for_jobs
 
 API = "/api/v1"
 LAUNCH = DEMO.launch["geometry"]["coordinates"][:2]

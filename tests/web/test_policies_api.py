@@ -5,11 +5,11 @@ import hashlib
 import io
 
 from PIL import Image
-from webtools import create_channel_mission, wait_for_jobs
 
 from app.core.policyfile import decode
 from app.core.reach import DEFAULT_METHOD
 from app.jobs.task import PREVIEW_LAYERS
+from tests.support.webtools import create_channel_mission, wait_for_jobs
 
 API = "/api/v1"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -13,13 +13,19 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from sqlalchemy import func, select
-from test_telemetry_api import as_json, derive, events, post_json, register, seconds_ago, track
-from webtools import channel_spec, create_channel_mission, mission_body, wait_for_jobs, window_body
 
 from app.core.onboard.format import Validity
 from app.db.models import Mission, PathChoice, Policy, Publication, PublicationEntry, TidalWindow
 from app.services.manifest import uncovered
 from app.services.solves import current_inputs_hash
+from tests.support.telemetry import as_json, derive, events, post_json, register, seconds_ago, track
+from tests.support.webtools import (
+    channel_spec,
+    create_channel_mission,
+    mission_body,
+    wait_for_jobs,
+    window_body,
+)
 
 API = "/api/v1"
 PASSED = {

@@ -23,13 +23,21 @@ import h5netcdf
 import httpx
 import numpy as np
 from sqlalchemy import func, select
-from test_device_auth import signed, two_drifters
-from test_telemetry_api import API, as_lines, device, seconds_ago, solve, track
-from webtools import channel_spec, create_channel_mission, mission_body
 
 from app.api.ratelimit import RateLimits
 from app.api.security import redact_target
 from app.db.models import Job, PathChoice, TidalWindow, utcnow
+from tests.support.telemetry import (
+    API,
+    as_lines,
+    device,
+    seconds_ago,
+    signed,
+    solve,
+    track,
+    two_drifters,
+)
+from tests.support.webtools import channel_spec, create_channel_mission, mission_body
 
 ROOT = Path(__file__).resolve().parents[2]
 HEADERS = {

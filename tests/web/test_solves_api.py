@@ -6,10 +6,16 @@ import time
 from datetime import datetime
 
 from sqlalchemy import func, select
-from webtools import TERMINAL, channel_spec, create_channel_mission, wait_for_jobs, window_body
 
 from app.core.reach import DEFAULT_METHOD
 from app.db.models import Job, Policy, utcnow
+from tests.support.webtools import (
+    TERMINAL,
+    channel_spec,
+    create_channel_mission,
+    wait_for_jobs,
+    window_body,
+)
 
 API = "/api/v1"
 

@@ -10,13 +10,13 @@ from xml.sax.saxutils import escape
 import numpy as np
 import pytest
 import shapely
-from missions import ORIGIN
 from pyproj import Transformer
 from shapely.geometry import shape
 from sqlalchemy import func, select
-from webtools import channel_spec, create_channel_mission, wait_for_jobs
 
 from app.db.models import FlowFile, Job, Region
+from tests.support.missions import ORIGIN
+from tests.support.webtools import channel_spec, create_channel_mission, wait_for_jobs
 
 API = "/api/v1"
 KML_NS = "http://www.opengis.net/kml/2.2"

@@ -7,13 +7,13 @@ from dataclasses import dataclass
 from typing import Any
 
 from fastapi.testclient import TestClient
-from missions import channel_scenario
 
 from app.api.app import create_app
 from app.core.spec import scenario_spec
 from app.db import make_engine, make_sessionmaker, upgrade
 from app.services.tokens import create_token
 from app.settings import Settings
+from tests.support.missions import channel_scenario
 
 POSTGRES_ENV = "DRIFTNAV_TEST_POSTGRES_URL"
 DASK_ENV = "DRIFTNAV_TEST_DASK_SCHEDULER"

@@ -17,7 +17,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from serverproc import free_port
+from tests.support.serverproc import free_port
 
 __all__ = ["PgServer", "pg_bin"]
 

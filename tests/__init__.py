@@ -1,0 +1,1 @@
+"""driftnav's tests; the helpers they share are in tests.support."""
