@@ -62,13 +62,14 @@ SHORE_MARGIN = (0.01, 4.0)
 solver misplaces its front by a distance of the order of a cell, which costs the time to cross
 that distance *where the cell is*, hence the local speed ``|w(x)| + ā_push`` (a bound of the
 front's speed there) rather than the fastest anywhere. Measured against the certificate's
-achieved beaching times with ``relative`` alone (horizon 600 s, 4 m cells): the raw values
-exceed them by at most 0.6–1.4 cells crossed at the local speed on the six demo policies and
-3.6 on the ``oxbow``'s ebb/north policy, its worst (the pier and bend corners, where paths
-graze a corner of the bank; its other five were not measured this way); 4 cells leave no
-violation on any policy of either river, where 2 cells at the *fastest* speed (the earlier rule)
-left 11–78 per oxbow policy. It moves ``D``'s edge out by 3–6 % of its area on the demo. The
-certificate repairs whatever a strategy still beats."""
+achieved beaching times with ``relative`` alone (horizon 600 s, 4 m cells, every window and
+path choice of the shipped design): the raw values exceed them by at most 0.5–2.2 cells
+crossed at the local speed on the eight demo policies and 1.8–1.9 on the eight ``oxbow``
+ones (the pier and bend corners, where paths graze a corner of the bank; 3.6 on its ebb/north
+policy with the three-stage time scheme and ``float64`` before SSPRK(4,3)); 4 cells leave no
+violation on any policy of either river, where 2 cells at the *fastest* speed (the earlier
+rule) left 11–78 per oxbow policy. It moves ``D``'s edge out by 3–6 % of its area on the demo.
+The certificate repairs whatever a strategy still beats."""
 
 _FOUR = ndimage.generate_binary_structure(2, 1)
 _EIGHT = ndimage.generate_binary_structure(2, 2)
