@@ -15,7 +15,7 @@ FRONTEND_SOURCES := $(shell find $(FRONTEND) \( -name node_modules -o -name dist
                       -o -type f -print)
 endif
 
-.PHONY: install frontend run test lint bench clean
+.PHONY: install frontend run test test-core lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -57,6 +57,13 @@ test: lint
 	@trap 'status=$$?; .ci/services down || [ $$status -ne 0 ] || status=1; exit $$status' EXIT; \
 	trap 'exit 130' INT TERM; \
 	.ci/services up && eval "$$(.ci/services env)" && $(BIN)/python -m pytest
+
+# The quick loop: the lint and the core tests (tests/core: no services, no browser, no
+# frontend build) on both cores with pytest-xdist.
+test-core: $(STAMP)
+	$(BIN)/ruff check app tests bench
+	$(BIN)/ruff format --check app tests bench
+	$(BIN)/python -m pytest -n 2 tests/core
 
 bench: install
 	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'

@@ -11,6 +11,7 @@ import json
 
 import pytest
 
+from app import cli
 from app.cli import main
 from app.core.mission import Mission
 from app.core.planner import fleet_config, simulate_mission, through_tide_start, tide_current
@@ -18,6 +19,26 @@ from app.core.policy import build_policy
 from app.core.scenarios import DEMO
 
 NOW = dt.datetime(2026, 12, 20, tzinfo=dt.UTC)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def policies_built_once():
+    """Each ``simulate`` call builds its window's policies (the costly solves); the demo's are
+    the same on every call, so the CLI's builder is asked once per mission grid, window and
+    method in this module and later calls get what it built. Everything else the CLI does, from
+    the scenario to the JSON, still runs on every call."""
+    build, built = cli._build, {}
+
+    def build_once(mission, window, method):
+        g = mission.grid
+        key = (mission.name, g.epsg, g.x0, g.y0, g.dx, g.dy, g.nx, g.ny, window.name, method)
+        if key not in built:
+            built[key] = build(mission, window, method)
+        return built[key]
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(cli, "_build", build_once)
+        yield
 
 
 def simulate(capsys, *args):
