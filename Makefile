@@ -42,7 +42,7 @@ install: $(STAMP) frontend
 run: install
 	$(BIN)/driftnav serve --local-admin
 
-lint: install
+lint: $(STAMP)
 	$(BIN)/ruff check app tests bench
 	$(BIN)/ruff format --check app tests bench
 
@@ -50,7 +50,7 @@ lint: install
 # tests (tests/ui) and Debian's nginx for the scale-out test (tests/deploy). The services are
 # stopped again whatever happens; the target's status is that of the tests (or 1 if only
 # stopping the services failed).
-test: lint
+test: install lint
 	.ci/ensure-chromium
 	.ci/ensure-nginx
 	$(if $(FRONTEND_BUILD),npm test --prefix $(FRONTEND))
@@ -60,9 +60,7 @@ test: lint
 
 # The quick loop: the lint and the core tests (tests/core: no services, no browser, no
 # frontend build) on both cores with pytest-xdist.
-test-core: $(STAMP)
-	$(BIN)/ruff check app tests bench
-	$(BIN)/ruff format --check app tests bench
+test-core: lint
 	$(BIN)/python -m pytest -n 2 tests/core
 
 bench: install

@@ -334,7 +334,7 @@ def _combine_pass(
     and each tile reports how many of its cells fell by more than ``still`` over the step, its
     crossings, and whether all its cells sit at ``low`` or their floor. Counts rather than
     float extrema keep the loop vectorizable.
-    """  # fmt: skip
+    """
     for k in prange(n_tiles):
         tile = tiles[k]
         r0 = (tile // ntx) * TILE_ROWS
@@ -486,9 +486,10 @@ def advance(
 
     Returns ``(t, crossed, calm, done, work)``: the time reached, cells newly crossed, the
     count of consecutive steps in which no value fell faster than ``stall_rate`` (m/s; the
-    band stays put while they are counted), whether the run is over (horizon reached, nothing left to move, or the front stalled for
-    ``stall_steps`` steps), and the tile-stages computed.
-    """  # fmt: skip
+    band stays put while they are counted), whether the run is over (horizon reached,
+    nothing left to move, or the front stalled for ``stall_steps`` steps), and the
+    tile-stages computed.
+    """
     A, B, C, R, Q = fields
     hx, hy, speed, low, high, cfl, stall_rate = params
     ny, nx = T.shape

@@ -26,8 +26,8 @@ step, so at the same Courant number per stage it needs two thirds of the rate ev
 the three-stage TVD scheme, for mean errors within 25 % of it on the disk cases) or
 first-order one-sided differences with forward Euler (``scheme="first"``, monotone and
 cheaper), CFL-limited steps from the largest ``αx/dx + αy/dy`` found. The kernel computes
-in ``float32`` (see :mod:`._levelset_kernel`). Obstacles are a state constraint ``φ ← max(φ, −obstacle_sdf)``
-after every stage.
+in ``float32`` (see :mod:`._levelset_kernel`). Obstacles are a state constraint
+``φ ← max(φ, −obstacle_sdf)`` after every stage.
 
 Grid edge: a path that leaves the grid has left the problem and never reaches the target, so
 the ghost cells beyond the edge hold the never-reached level ``+β`` for all time (``φ`` of a
@@ -77,10 +77,10 @@ on a quiet machine (errors 2.2e-4 / 2.3e-4 / 1.7e-3 s); the work fell from 2.55 
 to 1.47 / 2.47 / 0.88 million tile-stages. First order errs by 1.3 / 1.7 / 1.7 s at 401² in
 0.2–0.3 s. Peak RSS growth of a warm call is 8 MiB at 401² (about 55 MiB more on the first
 call of a process: numba loading the kernel). Compiling the kernel on a fresh checkout takes
-about 20 s. Two threads ran a 401²
-solve 1.6× faster than one while the other core was free and 14× slower while another
-process held it, hence the measured choice in :class:`_Threads`. Behind convex obstacle
-corners arrivals are about one cell-crossing time late (first order in the cell size).
+about 20 s. Two threads ran a 401² solve 1.6× faster than one while the other core was
+free and 14× slower while another process held it, hence the measured choice in
+:class:`_Threads`. Behind convex obstacle corners arrivals are about one cell-crossing time
+late (first order in the cell size).
 """
 
 from __future__ import annotations
@@ -162,8 +162,8 @@ def solve(
     if not band >= 3.0:
         raise InvalidInput(f"band must be ≥ 3 cells (the WENO5 stencil) or inf, got {band}")
     beta = band * max(problem.dx, problem.dy) if math.isfinite(band) else _unclipped(problem)
-
     beta = float(kernel.F(beta))  # the clip levels are exact in the kernel's precision
+
     ny, nx = problem.shape
     g = kernel.GHOST
     phi0 = np.clip(problem.target_sdf, -beta, beta)
@@ -187,10 +187,11 @@ def solve(
     fields = (A, B, C, np.zeros_like(A), np.zeros_like(A))
     T = np.where(A[g:-g, g:-g] <= 0.0, 0.0, kernel.NOT_REACHED)
     u, v, floor = (a.astype(kernel.F) for a in (problem.u, problem.v, floor))
-    state = np.empty(-(-ny // kernel.TILE_ROWS) * -(-nx // kernel.TILE_COLS), dtype=np.int8)
+    nty, ntx = -(-ny // kernel.TILE_ROWS), -(-nx // kernel.TILE_COLS)
+    state = np.empty(nty * ntx, dtype=np.int8)
     kernel.tile_states(A, ny, nx, -beta, beta, state)
     active = np.empty_like(state)
-    kernel.initial_activity(state, -(-ny // kernel.TILE_ROWS), -(-nx // kernel.TILE_COLS), active)
+    kernel.initial_activity(state, nty, ntx, active)
     fixed = state == kernel.LOW
     params = (
         problem.dx,
