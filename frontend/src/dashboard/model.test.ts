@@ -1,23 +1,27 @@
 import { describe, expect, it } from "vitest";
-import { applyMessage, fleetFromSummary, insertFix, parseEvents, parseFix, parseStreamMessage, withHistory, type Fix, type FleetState } from "./model";
+import { applyMessage, eventFromApi, fixFromApi, fleetFromSummary, insertFix, parseFix, parseStreamMessage, withHistory, type Fix, type FleetState } from "./model";
+import type { FixOut, FleetEntryOut } from "./types";
 
 const T0 = Date.parse("2026-12-16T12:00:00+00:00");
-function fix(s: number, extra: Partial<Record<string, unknown>> = {}): Record<string, unknown> {
-  return { t: new Date(T0 + s * 1000).toISOString(), lat: 38.24 + s * 1e-5, lon: -121.52, mode: "drift", seq: s, policy_sha: "abc", battery_v: 12.1, hdop: 1, sats: 9, ...extra };
+function fix(s: number, extra: Partial<Record<keyof FixOut, unknown>> = {}): FixOut {
+  return { t: new Date(T0 + s * 1000).toISOString(), lat: 38.24 + s * 1e-5, lon: -121.52, mode: "drift", seq: s, policy_sha: "abc", battery_v: 12.1, hdop: 1, sats: 9, ...extra } as FixOut; // extra may be wrong on purpose (the stream is checked)
 }
 const F = (s: number, extra = {}) => parseFix(fix(s, extra))!;
 
-function summary(): unknown[] {
+function summary(): FleetEntryOut[] {
   return [
     { drifter_id: 1, name: "e-001", mission_id: 1, path_choice: "main", fixes: 3, last_fix: fix(4), mode: "drift", battery_v: 12.1, branch_reached: null, actuated_fraction: 0.25, alerts: { stale: 1 } },
     { drifter_id: 2, name: "e-002", mission_id: 1, path_choice: "side", fixes: 0, last_fix: null, mode: null, battery_v: null, branch_reached: null, actuated_fraction: null, alerts: {} },
-    { name: "no id" },
-    "junk",
   ];
 }
 
-describe("parseFix", () => {
-  it("reads fix_json and refuses what is not a fix", () => {
+describe("fixes", () => {
+  it("are read from the API's fix_json", () => {
+    expect(fixFromApi(fix(0))).toEqual({ t: fix(0).t, tMs: T0, lat: 38.24, lon: -121.52, mode: "drift", seq: 0, policySha: "abc", batteryV: 12.1 });
+    expect(fixFromApi(fix(0, { mode: "actuate", seq: null, policy_sha: null, battery_v: null }))).toMatchObject({ mode: "actuate", seq: null, policySha: null, batteryV: null });
+  });
+
+  it("from the stream are checked: what is not a fix is refused", () => {
     expect(F(0)).toMatchObject({ tMs: T0, lat: 38.24, mode: "drift", seq: 0, policySha: "abc", batteryV: 12.1 });
     for (const bad of [null, [], fix(0, { mode: "sail" }), fix(0, { lat: 91 }), fix(0, { lon: "x" }), fix(0, { t: "yesterday" }), fix(0, { lat: Number.NaN })]) {
       expect(parseFix(bad)).toBeNull();
@@ -27,7 +31,7 @@ describe("parseFix", () => {
 });
 
 describe("fleet state", () => {
-  it("is built from the summary, skipping entries that are not drifters", () => {
+  it("is built from the summary", () => {
     const fleet = fleetFromSummary(summary());
     expect([...fleet.drifters.keys()]).toEqual([1, 2]);
     const d = fleet.drifters.get(1)!;
@@ -35,12 +39,12 @@ describe("fleet state", () => {
     expect(d.last?.seq).toBe(4);
     expect(d.track.map((f) => f.seq)).toEqual([4]);
     expect(fleet.drifters.get(2)!.last).toBeNull();
-    expect(fleetFromSummary({ not: "a list" }).drifters.size).toBe(0);
+    expect(fleetFromSummary([]).drifters.size).toBe(0);
   });
 
   it("keeps loaded tracks across a summary reload", () => {
     let fleet = fleetFromSummary(summary());
-    fleet.drifters.set(1, withHistory(fleet.drifters.get(1)!, [fix(1), fix(2), fix(3), fix(4), { bad: 1 }]));
+    fleet.drifters.set(1, withHistory(fleet.drifters.get(1)!, [fix(1), fix(2), fix(3), fix(4)]));
     fleet = fleetFromSummary(summary(), fleet);
     expect(fleet.drifters.get(1)!.track.map((f) => f.seq)).toEqual([1, 2, 3, 4]);
   });
@@ -96,13 +100,9 @@ describe("insertFix", () => {
   });
 });
 
-describe("parseEvents", () => {
-  it("reads /events and skips malformed entries", () => {
-    const events = parseEvents([
-      { id: 3, drifter_id: 1, kind: "stale", t: "2026-12-16T12:00:00+00:00", detail: { age_s: 700 }, acknowledged_at: null, acknowledged_by: null },
-      { id: "x", drifter_id: 1, kind: "stale", t: "t" },
-      null,
-    ]);
-    expect(events).toEqual([{ id: 3, drifterId: 1, kind: "stale", t: "2026-12-16T12:00:00+00:00", detail: { age_s: 700 }, acknowledgedAt: null }]);
+describe("events", () => {
+  it("are read from /events", () => {
+    const event = eventFromApi({ id: 3, drifter_id: 1, kind: "stale", t: "2026-12-16T12:00:00+00:00", detail: { age_s: 700 }, acknowledged_at: null, acknowledged_by: null });
+    expect(event).toEqual({ id: 3, drifterId: 1, kind: "stale", t: "2026-12-16T12:00:00+00:00", detail: { age_s: 700 }, acknowledgedAt: null });
   });
 });

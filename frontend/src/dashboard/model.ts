@@ -1,6 +1,8 @@
-/** The dashboard's data, read defensively from the fleet endpoints and the live stream (their
- * JSON is not typed in the OpenAPI schema), and the reducer that applies stream messages. */
+/** The dashboard's view of the fleet: drifters with their tracks, fleet events, and the
+ * messages of the live stream, built from the typed API responses (`types.ts`). Only what
+ * arrives over the stream is validated here (`parseStreamMessage`): it is parsed from text. */
 import type { SseMessage } from "./sse";
+import type { EventOut, FixOut, FleetEntryOut } from "./types";
 
 export type Mode = "drift" | "actuate";
 
@@ -56,7 +58,21 @@ const isRecord = (x: unknown): x is Record<string, unknown> => typeof x === "obj
 const num = (x: unknown): number | null => (typeof x === "number" && Number.isFinite(x) ? x : null);
 const str = (x: unknown): string | null => (typeof x === "string" ? x : null);
 
-/** A fix as the API and the stream send it (`fix_json`), or null if it is not one. */
+/** A fix of the API (`fix_json`, typed): fix time parsed, camelCase. */
+export function fixFromApi(f: FixOut): Fix {
+  return {
+    t: f.t,
+    tMs: Date.parse(f.t),
+    lat: f.lat,
+    lon: f.lon,
+    mode: f.mode === "actuate" ? "actuate" : "drift",
+    seq: f.seq,
+    policySha: f.policy_sha,
+    batteryV: f.battery_v,
+  };
+}
+
+/** A fix as the stream sends it (`fix_json` in the message's data), or null if it is not one. */
 export function parseFix(x: unknown): Fix | null {
   if (!isRecord(x)) return null;
   const t = str(x.t);
@@ -78,39 +94,29 @@ export function parseFix(x: unknown): Fix | null {
   };
 }
 
-/** The fleet summary (`GET /fleet`) as dashboard state; entries that are not drifters are
- * skipped. `previous` keeps the tracks already loaded. */
-export function fleetFromSummary(body: unknown, previous?: FleetState): FleetState {
+/** The fleet summary (`GET /fleet`) as dashboard state. `previous` keeps the tracks already
+ * loaded. */
+export function fleetFromSummary(summary: readonly FleetEntryOut[], previous?: FleetState): FleetState {
   const drifters = new Map<number, DrifterState>();
-  if (!Array.isArray(body)) return { drifters };
-  for (const item of body) {
-    if (!isRecord(item)) continue;
-    const id = num(item.drifter_id);
-    const name = str(item.name);
-    if (id === null || name === null) continue;
-    const last = parseFix(item.last_fix);
-    const old = previous?.drifters.get(id);
+  for (const item of summary) {
+    const last = item.last_fix ? fixFromApi(item.last_fix) : null;
+    const old = previous?.drifters.get(item.drifter_id);
     const alerts: Record<string, number> = {};
-    if (isRecord(item.alerts)) {
-      for (const [kind, count] of Object.entries(item.alerts)) {
-        const n = num(count);
-        if (n !== null && n > 0) alerts[kind] = n;
-      }
-    }
+    for (const [kind, count] of Object.entries(item.alerts)) if (count > 0) alerts[kind] = count;
     let state: DrifterState = {
-      id,
-      name,
-      pathChoice: str(item.path_choice) ?? "?",
-      fixCount: num(item.fixes) ?? 0,
+      id: item.drifter_id,
+      name: item.name,
+      pathChoice: item.path_choice,
+      fixCount: item.fixes,
       last: null,
       track: old?.track ?? [],
-      branchReached: str(item.branch_reached),
-      actuatedFraction: num(item.actuated_fraction),
+      branchReached: item.branch_reached,
+      actuatedFraction: item.actuated_fraction,
       alerts,
     };
     state.last = newest(state.track.at(-1) ?? null, last);
     if (last) state = { ...state, track: insertFix(state.track, last) };
-    drifters.set(id, state);
+    drifters.set(state.id, state);
   }
   return { drifters };
 }
@@ -145,10 +151,8 @@ export function insertFix(track: readonly Fix[], fix: Fix, limit = TRACK_LIMIT):
 }
 
 /** Merge a loaded history (`GET /drifters/{id}/fixes`) into a drifter's track. */
-export function withHistory(drifter: DrifterState, fixes: unknown, limit = TRACK_LIMIT): DrifterState {
-  if (!Array.isArray(fixes)) return drifter;
-  const parsed = fixes.map(parseFix).filter((f): f is Fix => f !== null);
-  const merged = [...drifter.track, ...parsed].sort(compareFixes);
+export function withHistory(drifter: DrifterState, fixes: readonly FixOut[], limit = TRACK_LIMIT): DrifterState {
+  const merged = [...drifter.track, ...fixes.map(fixFromApi)].sort(compareFixes);
   const track: Fix[] = [];
   for (const f of merged) {
     const prev = track.at(-1);
@@ -209,18 +213,7 @@ export function applyMessage(state: FleetState, message: StreamMessage): Applied
   return { state: { drifters }, unknown: false, changed: drifter.id };
 }
 
-/** Events (`GET /events`) as dashboard objects; malformed entries are skipped. */
-export function parseEvents(body: unknown): FleetEvent[] {
-  if (!Array.isArray(body)) return [];
-  const out: FleetEvent[] = [];
-  for (const x of body) {
-    if (!isRecord(x)) continue;
-    const id = num(x.id);
-    const drifterId = num(x.drifter_id);
-    const kind = str(x.kind);
-    const t = str(x.t);
-    if (id === null || drifterId === null || !kind || !t) continue;
-    out.push({ id, drifterId, kind, t, detail: isRecord(x.detail) ? x.detail : {}, acknowledgedAt: str(x.acknowledged_at) });
-  }
-  return out;
+/** An event of the API (`GET /events`) as a dashboard object. */
+export function eventFromApi(e: EventOut): FleetEvent {
+  return { id: e.id, drifterId: e.drifter_id, kind: e.kind, t: e.t, detail: e.detail, acknowledgedAt: e.acknowledged_at };
 }

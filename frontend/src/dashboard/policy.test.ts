@@ -1,24 +1,26 @@
 import { describe, expect, it } from "vitest";
-import { inDailyWindow, parseManifest, policyInUse } from "./policy";
+import { inDailyWindow, manifestPolicies, policyInUse } from "./policy";
+import type { Manifest, ManifestEntry } from "./types";
 
-const manifest = {
+const entry = (window: string, start: number, end: number, policy_id: number, sha256: string): ManifestEntry => ({
+  window, validity: { kind: "time_of_day", start, end }, policy_id, sha256, size: 1, url: "/x", created_at: "t", current: true, certified: true, feasible: true, overridden: false,
+});
+const manifest: Manifest = {
   drifter: "e-001",
   mission: "demo",
   path_choice: "side",
-  policies: [
-    { window: "ebb", validity: { kind: "time_of_day", start: 0, end: 21600 }, policy_id: 4, sha256: "AAAA1111", size: 1, url: "/x", created_at: "t" },
-    { window: "night", validity: { kind: "time_of_day", start: 79200, end: 3600 }, policy_id: 5, sha256: "bbbb2222", size: 1, url: "/x", created_at: "t" },
-    { window: "flood", validity: { kind: "time_of_day", start: 21600, end: 43200 }, policy_id: 6, sha256: "cccc3333", size: 1, url: "/x", created_at: "t" },
-    { window: "broken", validity: null, policy_id: 7, sha256: "dd" },
-  ],
+  tidal_reference: { constituent: "M2", epoch: "2026-12-16T00:00:00Z", epoch_unix_s: 1797379200, period_s: 44714 },
+  policies: [entry("ebb", 0, 21600, 4, "AAAA1111"), entry("night", 79200, 3600, 5, "bbbb2222"), entry("flood", 21600, 43200, 6, "cccc3333")],
   missing: [],
+  publication_id: 1,
 };
 
 describe("policy in use", () => {
-  const policies = parseManifest(manifest);
-  it("reads the manifest", () => {
+  const policies = manifestPolicies(manifest);
+  it("reads the manifest, hashes in lower case", () => {
     expect(policies.map((p) => [p.window, p.policyId, p.sha256])).toEqual([["ebb", 4, "aaaa1111"], ["night", 5, "bbbb2222"], ["flood", 6, "cccc3333"]]);
-    expect(parseManifest(null)).toEqual([]);
+    expect(policies[0]!.validity).toEqual({ kind: "time_of_day", start: 0, end: 21600 });
+    expect(manifestPolicies({ ...manifest, policies: [] })).toEqual([]);
   });
   it("follows the fix's hash prefix, else the window in force at the fix time", () => {
     const at = (hhmm: string, policySha: string | null) => ({ tMs: Date.parse(`2026-12-16T${hhmm}:00Z`), policySha });

@@ -1,4 +1,5 @@
 /** Which of a drifter's manifest policies it is running, for drawing that policy's contours. */
+import type { Manifest } from "./types";
 
 export interface ManifestPolicy {
   window: string;
@@ -7,20 +8,9 @@ export interface ManifestPolicy {
   sha256: string;
 }
 
-const isRecord = (x: unknown): x is Record<string, unknown> => typeof x === "object" && x !== null && !Array.isArray(x);
-
-/** The manifest's policy entries (`GET /drifters/{id}/manifest`), malformed ones skipped. */
-export function parseManifest(body: unknown): ManifestPolicy[] {
-  if (!isRecord(body) || !Array.isArray(body.policies)) return [];
-  const out: ManifestPolicy[] = [];
-  for (const p of body.policies) {
-    if (!isRecord(p) || !isRecord(p.validity)) continue;
-    const { kind, start, end } = p.validity;
-    if (typeof p.window !== "string" || typeof p.policy_id !== "number" || typeof p.sha256 !== "string") continue;
-    if (typeof kind !== "string" || typeof start !== "number" || typeof end !== "number") continue;
-    out.push({ window: p.window, validity: { kind, start, end }, policyId: p.policy_id, sha256: p.sha256.toLowerCase() });
-  }
-  return out;
+/** The manifest's policy entries (`GET /drifters/{id}/manifest`), hashes in lower case. */
+export function manifestPolicies(manifest: Manifest): ManifestPolicy[] {
+  return manifest.policies.map((p) => ({ window: p.window, validity: { ...p.validity }, policyId: p.policy_id, sha256: p.sha256.toLowerCase() }));
 }
 
 /** Whether UTC second of day `s` is in [start, end) of a daily window (which may wrap
