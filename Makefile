@@ -46,6 +46,11 @@ lint: $(STAMP)
 	$(BIN)/ruff check app tests bench
 	$(BIN)/ruff format --check app tests bench
 
+# Both test targets run on both cores with pytest-xdist; tests/conftest.py says which tests
+# share a worker (the shared Dask scheduler, the browser tests' server, costly module fixtures)
+# and hands out the longest first, so the order xdist would pick is turned off.
+PYTEST_PARALLEL := -n 2 --dist loadgroup --no-loadscope-reorder
+
 # The tests use a real PostgreSQL and Dask (.ci/services), Debian's chromium for the browser
 # tests (tests/ui) and Debian's nginx for the scale-out test (tests/deploy). The services are
 # stopped again whatever happens; the target's status is that of the tests (or 1 if only
@@ -56,12 +61,12 @@ test: install lint
 	$(if $(FRONTEND_BUILD),npm test --prefix $(FRONTEND))
 	@trap 'status=$$?; .ci/services down || [ $$status -ne 0 ] || status=1; exit $$status' EXIT; \
 	trap 'exit 130' INT TERM; \
-	.ci/services up && eval "$$(.ci/services env)" && $(BIN)/python -m pytest
+	.ci/services up && eval "$$(.ci/services env)" && $(BIN)/python -m pytest $(PYTEST_PARALLEL)
 
 # The quick loop: the lint and the core tests (tests/core: no services, no browser, no
-# frontend build) on both cores with pytest-xdist.
+# frontend build) on both cores.
 test-core: lint
-	$(BIN)/python -m pytest -n 2 tests/core
+	$(BIN)/python -m pytest $(PYTEST_PARALLEL) tests/core
 
 bench: install
 	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'
