@@ -3,21 +3,22 @@
  * branch and a detail panel, kept current by the server-sent-event stream without a reload.
  *
  * This module wires the parts together: the `reducer` holds the state (every change is a
- * `DashboardEvent` dispatched here), the `loaders` fetch it, the stream (`sse`, parsed by
- * `model`) and timers feed it, and the map `layers`, the `panel` and the `AlertList` draw it.
+ * `DashboardEvent` dispatched here), the `Loader` (`loaders`) fetches it, the stream (`sse`,
+ * parsed by `model`) and timers feed it, and the map `layers` and `controls`, the `panel` and
+ * the `AlertList` draw it.
  * The pure parts have their unit tests beside them. */
 import { problemOf } from "../api/client";
 import type { Unmount, ViewContext } from "../context";
-import { L } from "../map";
 import { clear, h } from "../ui/dom";
-import { AlertList, alertLabel } from "./alertList";
+import { AlertList } from "./alertList";
+import { addLegend, addViewButtons } from "./controls";
 import "./dashboard.css";
 import { branchCounts, branchCountText } from "./format";
 import { FleetLayers } from "./layers";
-import { acknowledgeEvent, loadChoiceOrder, loadContours, loadFleet, loadHistory, loadManifest, loadOpenEvents, loadStaleAfter, type Source } from "./loaders";
-import { parseStreamMessage, type FleetEvent } from "./model";
+import { Loader } from "./loaders";
+import { parseStreamMessage } from "./model";
 import { DetailPanel, DrifterList } from "./panel";
-import { alertList, contourView, drifterList, initialState, manifestsToLoad, policyOf, reduce, refreshDue, type DashboardEvent, type DashboardState } from "./reducer";
+import { alertList, contourView, drifterList, initialState, policyOf, reduce, type DashboardEvent, type DashboardState } from "./reducer";
 import { openSseStream, type StreamState } from "./sse";
 
 const STATE_TEXT: Record<StreamState, string> = {
@@ -30,19 +31,16 @@ const STATE_TEXT: Record<StreamState, string> = {
 
 /** Events that change nothing drawn (bookkeeping of requests and timers): no redraw. */
 const QUIET = new Set<DashboardEvent["type"]>(["historyStarted", "manifestRequested", "manifestFailed", "contoursRequested", "contoursFailed", "streamState", "refreshTick"]);
-/** Histories loaded at once. */
-const HISTORY_WORKERS = 3;
 
 export function mountDashboard(el: HTMLElement, ctx: ViewContext): Unmount {
-  const { signal, missionId } = ctx;
-  const source: Source = { api: ctx.api, tokens: ctx.tokens, signal };
+  const { signal } = ctx;
   let state: DashboardState = initialState();
 
   // ---------------------------------------------------------------- skeleton
   const mapEl = h("div", { class: "dn-fleet-map", "data-testid": "fleet-map", role: "region", "aria-label": "Fleet map" });
   const liveEl = h("span", { class: "dn-live", "data-testid": "stream-state", "data-state": "connecting" }, STATE_TEXT.connecting);
   const branchesEl = h("p", { class: "dn-branches", "data-testid": "branch-counts" }, "…");
-  const alerts = new AlertList({ acknowledge: (e) => void acknowledge(e), select: (id) => select(id, true) });
+  const alerts = new AlertList({ acknowledge: (e) => void loader.acknowledge(e), select: (id) => select(id, true) });
   const list = new DrifterList((id) => select(id === state.selected ? null : id, true));
   const detail = new DetailPanel(() => select(null));
   const panel = h(
@@ -110,7 +108,7 @@ export function mountDashboard(el: HTMLElement, ctx: ViewContext): Unmount {
     const d = state.selected === null ? undefined : state.fleet.drifters.get(state.selected);
     detail.update(d ? { drifter: d, inUse: policyOf(state, d), now } : null);
     const contours = contourView(state);
-    for (const policyId of contours.missing) void fetchContours(policyId);
+    loader.contours(contours.missing);
     layers.showContours(contours.shown, contours.focus);
   }
 
@@ -131,114 +129,8 @@ export function mountDashboard(el: HTMLElement, ctx: ViewContext): Unmount {
     if (signal.aborted) return;
     ctx.notify(problemOf(err).message, "error");
   };
-
-  async function fetchFleet(): Promise<void> {
-    dispatch({ type: "fleetLoaded", summary: await loadFleet(source, missionId) });
-    for (const { pathChoice, drifterId } of manifestsToLoad(state)) void fetchManifest(pathChoice, drifterId);
-    // the tracks of drifters seen for the first time load behind it
-    while (historyWorkers < HISTORY_WORKERS && state.history.queue.length && !signal.aborted) void historyWorker();
-  }
-
-  async function fetchEvents(): Promise<void> {
-    dispatch({ type: "eventsLoaded", events: await loadOpenEvents(source) });
-  }
-
-  let historyWorkers = 0;
-  async function historyWorker(): Promise<void> {
-    historyWorkers += 1;
-    try {
-      for (let id = state.history.queue[0]; id !== undefined; id = state.history.queue[0]) {
-        dispatch({ type: "historyStarted", drifterId: id }); // off the queue before anything else
-        if (signal.aborted) break;
-        const last = state.fleet.drifters.get(id)?.last;
-        if (!last) continue;
-        try {
-          dispatch({ type: "historyLoaded", drifterId: id, fixes: await loadHistory(source, id, last.tMs) });
-        } catch (err) {
-          failed(err);
-        }
-      }
-    } finally {
-      historyWorkers -= 1;
-    }
-  }
-
-  async function fetchManifest(pathChoice: string, drifterId: number): Promise<void> {
-    dispatch({ type: "manifestRequested", pathChoice }); // once per path choice: the manifest depends only on it
-    try {
-      dispatch({ type: "manifestLoaded", pathChoice, manifest: await loadManifest(source, drifterId) });
-    } catch (err) {
-      dispatch({ type: "manifestFailed", pathChoice });
-      failed(err);
-    }
-  }
-
-  async function fetchContours(policyId: number): Promise<void> {
-    dispatch({ type: "contoursRequested", policyId });
-    try {
-      dispatch({ type: "contoursLoaded", policyId, contours: await loadContours(source, policyId) });
-    } catch (err) {
-      dispatch({ type: "contoursFailed", policyId });
-      failed(err);
-    }
-  }
-
-  async function fetchSettings(): Promise<void> {
-    let staleAfterS: number | null = null;
-    let choiceOrder: string[] | undefined;
-    try {
-      staleAfterS = await loadStaleAfter(source);
-    } catch {
-      /* the default threshold */
-    }
-    try {
-      choiceOrder = await loadChoiceOrder(source, missionId);
-    } catch {
-      /* order of appearance */
-    }
-    dispatch({ type: "settingsLoaded", staleAfterS, choiceOrder });
-  }
-
-  async function acknowledge(e: FleetEvent): Promise<void> {
-    dispatch({ type: "ackStarted", eventId: e.id });
-    try {
-      await acknowledgeEvent(source, e.id);
-      const name = state.fleet.drifters.get(e.drifterId)?.name ?? e.drifterId;
-      dispatch({ type: "ackDone", event: e });
-      ctx.notify(`${alertLabel(e.kind)} alert of ${name} acknowledged.`);
-    } catch (err) {
-      if (problemOf(err).status === 404) {
-        dispatch({ type: "ackGone", eventId: e.id }); // withdrawn by the server meanwhile
-        reloadEvents();
-      } else {
-        dispatch({ type: "ackFailed", eventId: e.id });
-        failed(err);
-      }
-    }
-  }
-
-  // Reloads asked for by stream messages, coalesced.
-  const timers = new Set<number>();
-  function later(ms: number, fn: () => Promise<void>): () => void {
-    let pending = 0;
-    return () => {
-      if (pending || signal.aborted) return;
-      pending = window.setTimeout(() => {
-        timers.delete(pending);
-        pending = 0;
-        fn().catch(failed);
-      }, ms);
-      timers.add(pending);
-    };
-  }
-  const reloadEvents = later(300, fetchEvents);
-  const reloadFleet = later(500, fetchFleet);
-
-  const start = async () => {
-    await fetchSettings();
-    await Promise.all([fetchFleet(), fetchEvents()]);
-  };
-  start().catch(failed);
+  const loader = new Loader({ api: ctx.api, tokens: ctx.tokens, signal }, ctx.missionId, { get state() { return state; }, dispatch }, failed, (m) => ctx.notify(m));
+  loader.start().catch(failed);
 
   const stream = openSseStream({
     url: "/api/v1/stream",
@@ -250,16 +142,16 @@ export function mountDashboard(el: HTMLElement, ctx: ViewContext): Unmount {
       const reconnected = streamState === "live" && state.stream.wasLive;
       dispatch({ type: "streamState", state: streamState });
       if (reconnected) {
-        reloadFleet(); // catch up with what was missed while disconnected
-        reloadEvents();
+        loader.reloadFleet(); // catch up with what was missed while disconnected
+        loader.reloadEvents();
       }
     },
     onMessage: (raw) => {
       const message = parseStreamMessage(raw);
       if (!message) return;
-      if (message.type === "event") reloadEvents(); // the stream does not carry the event's id
+      if (message.type === "event") loader.reloadEvents(); // the stream does not carry the event's id
       if (!state.fleet.drifters.has(message.drifterId)) {
-        if (message.type === "fix") reloadFleet(); // a drifter registered since (or another mission's)
+        if (message.type === "fix") loader.reloadFleet(); // a drifter registered since (or another mission's)
         return;
       }
       dispatch({ type: "streamMessage", message });
@@ -270,61 +162,16 @@ export function mountDashboard(el: HTMLElement, ctx: ViewContext): Unmount {
   // are reloaded while fixes arrive and twice more after they stop: the server withdraws
   // events without a message (a stale drifter reporting again), once its deriver catches up.
   const tick = window.setInterval(() => render(), 1000);
-  const refresh = window.setInterval(() => {
-    const due = refreshDue(state);
-    dispatch({ type: "refreshTick" });
-    if (!due) return;
-    fetchFleet().catch(failed);
-    fetchEvents().catch(failed);
-  }, 10_000);
+  const refresh = window.setInterval(() => loader.refresh(), 10_000);
 
   return () => {
     stream.close();
     window.clearInterval(tick);
     window.clearInterval(refresh);
-    for (const t of timers) window.clearTimeout(t);
+    loader.close();
     if (frame) cancelAnimationFrame(frame);
     resize.disconnect();
     mm.destroy();
     el.innerHTML = "";
   };
-}
-
-function addLegend(map: L.Map): void {
-  const Legend = L.Control.extend({
-    onAdd: () => {
-      const div = L.DomUtil.create("div", "dn-legend");
-      div.setAttribute("data-testid", "fleet-legend");
-      div.innerHTML =
-        '<span><i class="dn-key dn-key--drift"></i>drifting</span><span><i class="dn-key dn-key--actuate"></i>actuating</span>' +
-        '<span><i class="dn-key dn-key--danger"></i>danger line</span><span><i class="dn-key dn-key--target"></i>target line</span>';
-      return div;
-    },
-  });
-  new Legend({ position: "topright" }).addTo(map);
-}
-
-/** "Fleet" and "Mission" buttons under the zoom control: fit the view to either. */
-function addViewButtons(map: L.Map, fit: { fleet: () => unknown; mission: () => unknown }): void {
-  const Buttons = L.Control.extend({
-    onAdd: () => {
-      const div = L.DomUtil.create("div", "leaflet-bar dn-view-buttons");
-      const button = (text: string, title: string, onClick: () => unknown) => {
-        const b = L.DomUtil.create("button", "dn-view-button", div);
-        b.type = "button";
-        b.textContent = text;
-        b.title = title;
-        b.setAttribute("aria-label", title);
-        L.DomEvent.on(b, "click", (e) => {
-          L.DomEvent.stop(e);
-          onClick();
-        });
-      };
-      button("Fleet", "Show the whole fleet", fit.fleet);
-      button("Mission", "Show the whole mission", fit.mission);
-      L.DomEvent.disableClickPropagation(div);
-      return div;
-    },
-  });
-  new Buttons({ position: "topleft" }).addTo(map);
 }
