@@ -21,8 +21,12 @@ Strategies (time-invariant state feedback, each ``|push| = ā_push``):
   where the others did not.
 
 Integration: classical RK4 of ``ẋ = w(x) + ā_push·σ(x)`` with ``w`` and ``σ`` interpolated
-bilinearly between cell centres (the continuous current the solvers discretize), steps of
-``STEP_CELLS`` cells at the trajectory's speed. A trajectory stops when ``d ≤ 0``
+bilinearly between cell centres (the continuous current the solvers discretize). A step covers
+most of the trajectory's *clearance* (its distance to the bank, to the reach's open ends and to
+the grid edge, less one cell), at least ``STEP_CELLS`` and at most ``MAX_STEP_CELLS`` cells:
+far from anything a trajectory can stop on it strides (a third of the steps of fixed half-cell
+ones on the shipped rivers), and no step can jump over land, out of the reach or out of the
+grid. A trajectory stops when ``d ≤ 0``
 (beached; the crossing time is interpolated within the step), when it leaves the grid or enters
 a cell past the reach's open ends (it has left the reach and cannot beach), or when it can no
 longer beat the stored value: ``t + d(x)/(max|w| + ā_push) ≥ min(V_shore(x₀), best so far)``
@@ -38,9 +42,12 @@ from typing import Any
 
 import numpy as np
 from numba import njit, prange
+from scipy import ndimage
 
 __all__ = [
     "BEARINGS",
+    "CLEARANCE_FRACTION",
+    "MAX_STEP_CELLS",
     "SLACK",
     "STEP_CELLS",
     "STRATEGIES",
@@ -56,9 +63,25 @@ STRATEGIES = 2 + BEARINGS
 """Strategies integrated from every cell: toward the bank, down ``V_shore``, the bearings."""
 
 STEP_CELLS = 0.5
-"""RK4 step, in cells covered at the trajectory's own speed. Against steps of 0.25 cells the
+"""Shortest RK4 step, in cells covered at the trajectory's own speed: the step within a cell
+and a half of the bank, where beaching times are interpolated. Against steps of 0.25 cells the
 demo's achieved times moved by at most 0.41 s (1.56 s with steps of one cell), inside
 :data:`SLACK`."""
+
+MAX_STEP_CELLS = 3.0
+"""Longest RK4 step, in cells.
+
+Against fixed steps of 0.25 cells, the best time over the strategies of the cells beached
+within 300 s moved by 1.2 s at the 99.9th percentile with these strides on the demo's ebb
+policy of the side branch (1.1 s with fixed half-cell steps), 1.6 s (0.6 s) on the oxbow's ebb
+policy of the north branch, for 0.32 and 0.30 of the RK4 steps; no stride made a time lower by
+more than 3.2 s (4.9 s with half-cell steps). The few larger differences, tens of seconds with
+any step, are trajectories grazing a bank tip, where the step decides which side they pass."""
+
+CLEARANCE_FRACTION = 0.9
+"""A step covers at most this fraction of the clearance less one cell: the cell is the slack of
+the interpolated distance, the fraction that of the RK4 stages' speeds against the first's."""
+
 
 SLACK = (0.005, 1.0)
 """``(relative, seconds)``: a stored value counts as a violation when it exceeds an achieved
@@ -172,11 +195,27 @@ def achieved_beaching_times(
     ui = np.asarray(u, np.float64) / dx  # cells per second
     vi = np.asarray(v, np.float64) / dy
     wmax = float(np.sqrt(u * u + v * v).max())
+    exited = np.asarray(exited, np.bool_)
+    clearance = _clearance(sdf, exited, dx, dy) / max(dx, dy)  # cells
     achieved = _integrate(
-        V, sdf, ui, vi, fields, bearings, np.asarray(exited, np.bool_), dx, dy,
-        float(a_push), float(horizon), STEP_CELLS, 1.0 / (wmax + a_push),
+        V, sdf, clearance, ui, vi, fields, bearings, exited, dx, dy,
+        float(a_push), float(horizon), 1.0 / (wmax + a_push),
     )  # fmt: skip
     return achieved, time.perf_counter() - start
+
+
+def _clearance(sdf: np.ndarray, exited: np.ndarray, dx: float, dy: float) -> np.ndarray:
+    """Distance (m) from each cell centre to the nearest place a trajectory stops: the bank
+    (``sdf``), a cell past the reach's open ends, the grid's edge (its outer cell centres)."""
+    ny, nx = sdf.shape
+    rows, cols = np.arange(ny), np.arange(nx)
+    edge = np.minimum.outer(
+        np.minimum(rows, ny - 1 - rows) * dy, np.minimum(cols, nx - 1 - cols) * dx
+    )
+    out = np.minimum(sdf, edge)
+    if exited.any():
+        out = np.minimum(out, ndimage.distance_transform_edt(~exited, sampling=(dy, dx)))
+    return out
 
 
 def _unit_field(f: np.ndarray, dx: float, dy: float) -> np.ndarray:
@@ -228,8 +267,15 @@ LANES = 64
 river's shape (rows of the grid hold very different numbers of safe cells)."""
 
 
+@njit(cache=True, inline="always")
+def _stride(clearance):
+    """RK4 step in cells at a point ``clearance`` cells from where a trajectory stops."""
+    return min(max(CLEARANCE_FRACTION * (clearance - 1.0), STEP_CELLS), MAX_STEP_CELLS)
+
+
 @njit(cache=True, parallel=True)
-def _integrate(V, sdf, ui, vi, fields, bearings, exited, dx, dy, a_push, horizon, step, inv_fast):
+def _integrate(V, sdf, clearance, ui, vi, fields, bearings, exited, dx, dy, a_push, horizon,
+               inv_fast):  # fmt: skip
     ny, nx = V.shape
     out = np.full((ny, nx), np.inf)
     apx, apy = a_push / dx, a_push / dy
@@ -243,10 +289,10 @@ def _integrate(V, sdf, ui, vi, fields, bearings, exited, dx, dy, a_push, horizon
                 bx = by = 0.0
                 if s >= 2:
                     bx, by = bearings[s - 2, 0], bearings[s - 2, 1]
-                fx, fy, t, d = float(i), float(j), 0.0, sdf[j, i]
+                fx, fy, t, d, c = float(i), float(j), 0.0, sdf[j, i], clearance[j, i]
                 while t + d * inv_fast < best:
                     k1x, k1y = _rate(fx, fy, ui, vi, fields, s, bx, by, apx, apy, ny, nx)
-                    dt = step / (abs(k1x) + abs(k1y) + 1e-9)
+                    dt = _stride(c) / (abs(k1x) + abs(k1y) + 1e-9)
                     k2x, k2y = _rate(fx + 0.5 * dt * k1x, fy + 0.5 * dt * k1y, ui, vi,
                                      fields, s, bx, by, apx, apy, ny, nx)  # fmt: skip
                     k3x, k3y = _rate(fx + 0.5 * dt * k2x, fy + 0.5 * dt * k2y, ui, vi,
@@ -261,6 +307,7 @@ def _integrate(V, sdf, ui, vi, fields, bearings, exited, dx, dy, a_push, horizon
                         break  # left the reach
                     ci, cj, tx, ty = _cell(fx, fy, ny, nx)
                     d_new = _lerp(sdf, ci, cj, tx, ty)
+                    c = _lerp(clearance, ci, cj, tx, ty)
                     if d_new <= 0.0:
                         hit = t + dt * d / (d - d_new)
                         if hit < best:

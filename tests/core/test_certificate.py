@@ -142,6 +142,29 @@ def test_achieved_times_in_a_straight_channel_never_beat_the_exact_time(channel)
     np.testing.assert_allclose(achieved[lands_inside], exact[lands_inside], rtol=0.01, atol=1.0)
 
 
+def test_long_strides_never_jump_over_a_thin_pier():
+    """A pier 1.5 cells thick across a 1 m/s current running straight at it: pushing with the
+    current beaches in exactly (distance to the pier) / (|w| + ā), from every cell upstream.
+    Far from it the integrator strides several cells, longer than the pier is thick; if a step
+    could jump over it, the drifter would be carried past and out of the grid."""
+    h = 4.0
+    shape = (9, 121)
+    X, _ = _grid_xy(shape, h)
+    west, east = 300.0, 306.0
+    sdf = np.where(
+        X < west, west - X, np.where(X > east, X - east, -np.minimum(X - west, east - X))
+    )
+    u, v = np.full(shape, 1.0), np.zeros(shape)
+    exact = (west - X) / (1.0 + A_PUSH)
+    upstream = X <= west - 2 * h
+    achieved, _ = achieved_beaching_times(
+        np.where(upstream, exact + 30.0, 0.0), sdf, u, v, A_PUSH, (h, h), horizon=5000.0,
+        exited=np.zeros(shape, bool),
+    )  # fmt: skip
+    assert np.isfinite(achieved[upstream]).all(), "a trajectory passed the pier"
+    np.testing.assert_allclose(achieved[upstream], exact[upstream], rtol=SLACK[0], atol=SLACK[1])
+
+
 def test_a_correct_value_is_left_alone():
     """No strategy beats the exact time, so an exact ``V_shore`` is not touched."""
     h, R = 4.0, 200.0
