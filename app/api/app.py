@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -12,7 +11,6 @@ from fastapi.routing import APIRoute
 
 from app.api import errors, frontend, security
 from app.api.limits import BodySizeLimit
-from app.api.live import Broker, PgRelay
 from app.api.responses import document_errors
 from app.api.routes import (
     config,
@@ -25,16 +23,8 @@ from app.api.routes import (
     telemetry,
     tokens,
 )
-from app.db import exclusive, make_engine, make_sessionmaker, upgrade
-from app.jobs.deriver import EventDeriver
-from app.jobs.dispatcher import Dispatcher
-from app.jobs.executors import make_executor
-from app.jobs.ingest import IngestWriter
-from app.services.demo import seed_demo
-from app.services.policyfiles import LRU
-from app.services.telemetry import TRACK_CACHE_SIZE
+from app.api.runtime import started
 from app.settings import Settings
-from app.store import BlobStore
 
 __all__ = ["API_PREFIX", "create_app", "server_options"]
 
@@ -75,58 +65,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        settings.data_dir.mkdir(parents=True, exist_ok=True)
-        upgrade(settings.url, settings.migrations_dir)
-        engine = make_engine(settings.url)
-        sessions = make_sessionmaker(engine)
-        store = BlobStore(settings.data_dir / "blobs")
-        store.sweep_temporary()  # what a killed process left half-written
-        if settings.seed_demo:  # once, however many processes start together
-            with exclusive(settings.url, "seed-demo"), sessions.begin() as session:
-                if seed_demo(
-                    session, max_cells=settings.max_cells,
-                    max_attempts=settings.job_max_attempts, store=store,
-                ):  # fmt: skip
-                    log.info("seeded the demo mission and queued its solves")
-        dispatcher = Dispatcher(
-            sessions,
-            make_executor(settings.dask_scheduler, settings.workers),
-            store,
-            lease_s=settings.job_lease_s,
-            poll_s=settings.job_poll_s,
-        )
-        broker = Broker()
-        broker.bind(asyncio.get_running_loop())
-        relay = None
-        if engine.dialect.name == "postgresql":  # several API processes may share it
-            relay = PgRelay(settings.url, broker.deliver)
-            relay.start()
-            broker.relay_through(relay)
-        deriver = EventDeriver(
-            sessions, store, interval_s=settings.derive_interval_s,
-            stale_after_s=settings.stale_after_s, publish=broker.publish,
-        )  # fmt: skip
-        ingest = IngestWriter(sessions)
-        app.state.broker = broker
-        app.state.deriver = deriver
-        app.state.ingest = ingest
-        app.state.fleet_tracks = LRU(TRACK_CACHE_SIZE)
-        app.state.settings = settings
-        app.state.sessions = sessions
-        app.state.store = store
-        app.state.dispatcher = dispatcher
-        dispatcher.start()
-        deriver.start()
-        ingest.start()
-        try:
+        with started(settings) as runtime:
+            app.state.runtime = runtime  # the only app state: deps.py reads it
             yield
-        finally:
-            ingest.stop()
-            deriver.stop()
-            dispatcher.stop()
-            if relay is not None:
-                relay.stop()
-            engine.dispose()
 
     app = FastAPI(
         title="driftnav",

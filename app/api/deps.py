@@ -1,31 +1,56 @@
-"""Request dependencies: a database session per request, and role checks on bearer tokens."""
+"""Request dependencies: the app's :class:`~app.api.runtime.Runtime` and its parts as typed
+aliases (``SettingsDep``, ``StoreDep``, ``DB`` …), a database session per request, and role
+checks on bearer tokens. The only module besides ``app.api.app`` that touches ``app.state``."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from app.api.live import Broker
 from app.api.ratelimit import RateLimits
+from app.api.runtime import Runtime
 from app.db.models import ROLES, ApiToken, Drifter
-from app.services.tokens import check_signature, hash_token
+from app.jobs.deriver import EventDeriver
+from app.jobs.dispatcher import Dispatcher
+from app.jobs.ingest import IngestWriter
+from app.services.policyfiles import LRU
+from app.services.tokens import (
+    check_signature,
+    drifter_by_name,
+    drifter_by_secret,
+    operator_by_secret,
+)
+from app.settings import Settings
+from app.store import BlobStore
 
 __all__ = [
     "DB",
     "Admin",
+    "BrokerDep",
+    "DeriverDep",
+    "DispatcherDep",
+    "FleetTracksDep",
+    "IngestDep",
     "Planner",
+    "PolicyUrlDep",
     "RawBody",
     "Reader",
+    "RuntimeDep",
+    "SessionDep",
+    "SettingsDep",
+    "StoreDep",
     "Viewer",
     "authenticate_device",
     "device_by_query_secret",
     "require",
+    "runtime_of",
 ]
 
 _bearer = HTTPBearer(
@@ -33,8 +58,67 @@ _bearer = HTTPBearer(
 )
 
 
+def runtime_of(request: Request) -> Runtime:
+    """The running app's :class:`Runtime` (set by the lifespan, ``app.api.app``)."""
+    return request.app.state.runtime
+
+
+RuntimeDep = Annotated[Runtime, Depends(runtime_of)]
+
+
+def _settings(runtime: RuntimeDep) -> Settings:
+    return runtime.settings
+
+
+def _store(runtime: RuntimeDep) -> BlobStore:
+    return runtime.store
+
+
+def _dispatcher(runtime: RuntimeDep) -> Dispatcher:
+    return runtime.dispatcher
+
+
+def _broker(runtime: RuntimeDep) -> Broker:
+    return runtime.broker
+
+
+def _deriver(runtime: RuntimeDep) -> EventDeriver:
+    return runtime.deriver
+
+
+def _ingest(runtime: RuntimeDep) -> IngestWriter:
+    return runtime.ingest
+
+
+def _fleet_tracks(runtime: RuntimeDep) -> LRU:
+    return runtime.fleet_tracks
+
+
+def _policy_url(request: Request, runtime: RuntimeDep) -> Callable[[int], str]:
+    """The URL of a policy's file from its id: under the configured ``public_url``, else a
+    path relative to the server. Never built from the request's Host header, which the
+    client chooses."""
+    base = runtime.settings.public_url.rstrip("/")
+    url_path_for = request.app.url_path_for
+
+    def policy_url(policy_id: int) -> str:
+        return base + url_path_for("download_policy", policy_id=policy_id)
+
+    return policy_url
+
+
+SettingsDep = Annotated[Settings, Depends(_settings)]
+StoreDep = Annotated[BlobStore, Depends(_store)]
+DispatcherDep = Annotated[Dispatcher, Depends(_dispatcher)]
+BrokerDep = Annotated[Broker, Depends(_broker)]
+DeriverDep = Annotated[EventDeriver, Depends(_deriver)]
+IngestDep = Annotated[IngestWriter, Depends(_ingest)]
+FleetTracksDep = Annotated[LRU, Depends(_fleet_tracks)]
+PolicyUrlDep = Annotated[Callable[[int], str], Depends(_policy_url)]
+
+
 def get_session(request: Request) -> Iterator[Session]:
-    with request.app.state.sessions() as session:
+    with runtime_of(request).sessions() as session:
         yield session
 
 
@@ -45,10 +129,11 @@ never all hold connections while waiting for threads, nor threads wait for conne
 
 # The session ends when the handler returns, before the response is streamed (file downloads).
 DB = Annotated[Session, Depends(get_session, scope="function", max_concurrency=SESSION_CONCURRENCY)]
+SessionDep = DB
 
 
 def _limits(request: Request) -> RateLimits:
-    return request.app.state.limits
+    return runtime_of(request).limits
 
 
 def _address(request: Request) -> str:
@@ -67,11 +152,7 @@ def _refused(request: Request, message: str) -> HTTPException:
 
 
 def _operator(request: Request, session: Session, secret: str) -> ApiToken | None:
-    token = session.scalar(
-        select(ApiToken).where(
-            ApiToken.token_hash == hash_token(secret), ApiToken.revoked_at.is_(None)
-        )
-    )
+    token = operator_by_secret(session=session, secret=secret)
     if token is not None:
         _limits(request).operator_request(token.id, token.name)
     return token
@@ -119,10 +200,6 @@ def _unauthorized(message: str) -> HTTPException:
     )
 
 
-def device_by_secret(session: Session, secret: str) -> Drifter | None:
-    return session.scalar(select(Drifter).where(Drifter.token_hash == hash_token(secret)))
-
-
 async def raw_body(request: Request) -> bytes:
     return await request.body()
 
@@ -134,7 +211,7 @@ def device_by_query_secret(session: Session, request: Request, secret: str) -> D
     """The drifter whose secret is ``secret`` (the OsmAnd protocol's device id), rate-limited
     like any device credential."""
     _before_credentials(request)
-    drifter = device_by_secret(session, secret)
+    drifter = drifter_by_secret(session=session, secret=secret)
     if drifter is None:
         raise _refused(
             request, "unknown device id: set the client's device identifier to the drifter's secret"
@@ -151,12 +228,7 @@ def authenticate_device(session: Session, request: Request, body: bytes) -> Drif
     if "x-driftnav-signature" in headers:
         _before_credentials(request)
         name = headers.get("x-driftnav-drifter", "")
-        # Names are printable (NUL, which PostgreSQL text cannot hold, never reaches a query).
-        drifter = (
-            session.scalar(select(Drifter).where(Drifter.name == name))
-            if name.isprintable()
-            else None
-        )
+        drifter = drifter_by_name(session=session, name=name)
         if drifter is None or drifter.token_hash is None:
             raise _refused(request, "unknown drifter in X-Driftnav-Drifter, or it has no secret")
         query = request.url.query
@@ -172,7 +244,7 @@ def authenticate_device(session: Session, request: Request, body: bytes) -> Drif
     if scheme.lower() != "bearer" or not secret:
         raise _unauthorized("send the drifter's secret as 'Authorization: Bearer <secret>'")
     _before_credentials(request)
-    drifter = device_by_secret(session, secret.strip())
+    drifter = drifter_by_secret(session=session, secret=secret.strip())
     if drifter is None:
         raise _refused(request, "unknown or replaced drifter secret")
     return _device(request, drifter)
@@ -200,7 +272,7 @@ def reader(
     token = _operator(request, session, credentials.credentials)
     if token is not None:
         return Principal(operator=token)
-    drifter = device_by_secret(session, credentials.credentials)
+    drifter = drifter_by_secret(session=session, secret=credentials.credentials)
     if drifter is None:
         raise _refused(request, "unknown or revoked token")
     return Principal(drifter=_device(request, drifter))

@@ -10,7 +10,7 @@ from fastapi import FastAPI, Request, status
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from sqlalchemy.exc import IntegrityError, InterfaceError, OperationalError
+from sqlalchemy.exc import DBAPIError, IntegrityError, InterfaceError, OperationalError
 
 from app.core.errors import CoreError
 from app.jobs.states import IllegalTransition
@@ -20,8 +20,9 @@ from app.telemetry import MalformedTelemetry
 
 __all__ = [
     "DATABASE_FULL", "DATABASE_UNAVAILABLE", "DEFAULT_STATUS_CODES", "MAX_REPORTED_ERRORS",
-    "RETRY_AFTER_BY_ERROR", "RETRY_AFTER_S", "Conflict", "NotFound", "add_exception_handlers",
-    "disk_full", "install", "reported_errors",
+    "RETRY_AFTER_BY_ERROR", "RETRY_AFTER_S", "Conflict", "DatabaseError", "NotFound",
+    "add_exception_handlers", "database_problem", "disk_full", "install", "outage",
+    "reported_errors",
 ]  # fmt: skip
 
 MAX_REPORTED_ERRORS = 10
@@ -43,6 +44,26 @@ def disk_full(error: OperationalError) -> bool:
     orig = error.orig
     return getattr(orig, "sqlite_errorname", None) == "SQLITE_FULL" or (
         getattr(orig, "sqlstate", None) == "53100"
+    )
+
+
+DatabaseError = DBAPIError
+"""Whatever the database refused: what a route that answers every database failure itself
+catches (telemetry ingest answers them all 503, so a drifter resends)."""
+
+
+def outage(error: DatabaseError) -> bool:
+    """Whether the database is down or unreachable (or its disk full), not refusing this
+    request for a fault of the server's."""
+    return isinstance(error, OperationalError | InterfaceError)
+
+
+def database_problem(error: DatabaseError) -> str:
+    """What to tell a client about ``error``: the disk is full, or the database is away."""
+    return (
+        DATABASE_FULL
+        if isinstance(error, OperationalError) and disk_full(error)
+        else (DATABASE_UNAVAILABLE)
     )
 
 

@@ -30,7 +30,6 @@ from starlette.middleware.cors import CORSMiddleware
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.api.frontend import content_security_policy
-from app.api.ratelimit import RateLimits
 
 __all__ = ["SECRET_QUERY_PARAMETERS", "RedactSecrets", "SecurityHeaders", "install"]
 
@@ -128,9 +127,8 @@ class SecurityHeaders:
 
 
 def install(app: FastAPI, settings, *, api_prefix: str) -> None:
-    """Rate limits, CORS (when configured) and the headers; call after every other
+    """CORS (when configured) and the headers; call after every other
     middleware, so the headers and CORS answers cover their responses (a 413) too."""
-    app.state.limits = RateLimits(settings)
     if settings.cors_origin_list:
         app.add_middleware(
             CORSMiddleware,

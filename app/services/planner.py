@@ -58,6 +58,7 @@ __all__ = [
     "policy_failing_cells",
     "policy_sample",
     "prepare_simulation",
+    "prepare_simulation_and_close",
     "run_simulation",
     "window_flow",
 ]
@@ -333,6 +334,15 @@ def prepare_simulation(
         margin=bool(request.get("robustness_margin", False)),
         through_tide=through_tide,
     )
+
+
+def prepare_simulation_and_close(*, session: Session, **options: Any) -> SimulationInputs:
+    """:func:`prepare_simulation`, then the session closed: no connection is held while the
+    fleet rolls out."""
+    try:
+        return prepare_simulation(session=session, **options)
+    finally:
+        session.close()
 
 
 def run_simulation(prepared: SimulationInputs) -> dict[str, Any]:

@@ -4,24 +4,32 @@ a job only while its inputs are still the mission's current ones."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import func, inspect, select
 from sqlalchemy.orm import Session
 
 from app.core.spec import inputs_hash
 from app.db.models import FlowFile, Job, Mission, PathChoice, Policy, TidalWindow, utcnow
 from app.jobs.states import ACTIVE, JobStatus
 from app.services.errors import Busy, Conflict, NotFound
-from app.services.missions import choice_spec, mission_spec, window_spec
+from app.services.missions import choice_spec, get_mission, mission_spec, window_spec
 from app.store import BlobStore, CorruptBlob
 
 __all__ = [
     "built_from_current_inputs",
+    "cancel_job",
     "check_queue",
     "current_inputs_hash",
     "enqueue_solves",
+    "get_job",
+    "job_by_id",
+    "job_record",
+    "list_jobs",
     "pick",
     "retry_job",
+    "retry_job_by_id",
+    "solve_mission",
 ]
 
 
@@ -182,3 +190,76 @@ def _stored_policy(
             continue
         return policy
     return None
+
+
+# -- what the routes call --------------------------------------------------------------------
+
+
+def job_record(session: Session, job: Job) -> dict[str, Any]:
+    """A job's columns with its window's and path choice's names (``window``,
+    ``path_choice``), as the API answers it."""
+    record = {attr.key: getattr(job, attr.key) for attr in inspect(Job).column_attrs}
+    record["window"] = session.get(TidalWindow, job.window_id).name
+    record["path_choice"] = session.get(PathChoice, job.path_choice_id).name
+    return record
+
+
+def get_job(session: Session, job_id: int) -> Job:
+    job = session.get(Job, job_id)
+    if job is None:
+        raise NotFound(f"no job with id {job_id}")
+    return job
+
+
+def solve_mission(
+    *, session: Session, mission_id: int, windows: Sequence[str] | None,
+    path_choices: Sequence[str] | None, method: str, max_attempts: int, max_cells: int,
+    store: BlobStore, max_queued: int | None,
+) -> list[dict[str, Any]]:  # fmt: skip
+    """:func:`enqueue_solves` for the named windows and path choices (None: all), committed;
+    the jobs' records (:func:`job_record`)."""
+    mission = get_mission(session, mission_id)
+    chosen_windows = pick(mission.windows, windows, "tidal windows")
+    choices = pick(mission.path_choices, path_choices, "path choices")
+    if not chosen_windows or not choices:
+        raise Conflict(
+            f"mission {mission.name!r} needs at least one tidal window and one path choice "
+            "before it can be solved"
+        )
+    jobs = enqueue_solves(
+        session, mission, chosen_windows, choices, method=method, max_attempts=max_attempts,
+        max_cells=max_cells, store=store, max_queued=max_queued,
+    )  # fmt: skip
+    session.commit()
+    return [job_record(session, j) for j in jobs]
+
+
+def list_jobs(
+    *, session: Session, mission_id: int | None, status: str | None, limit: int
+) -> list[dict[str, Any]]:
+    """The newest ``limit`` jobs' records, of one mission and in one state when given."""
+    query = select(Job).order_by(Job.id.desc()).limit(limit)
+    if mission_id is not None:
+        query = query.where(Job.mission_id == mission_id)
+    if status is not None:
+        query = query.where(Job.status == status)
+    return [job_record(session, j) for j in session.scalars(query)]
+
+
+def job_by_id(*, session: Session, job_id: int) -> dict[str, Any]:
+    return job_record(session, get_job(session, job_id))
+
+
+def cancel_job(*, session: Session, job_id: int) -> dict[str, Any]:
+    """Dismiss a queued or running job (``JobTransitions.dismiss``), committed."""
+    job = get_job(session, job_id)
+    job.dismiss(utcnow())
+    session.commit()
+    return job_record(session, job)
+
+
+def retry_job_by_id(*, session: Session, job_id: int, max_queued: int | None) -> dict[str, Any]:
+    """:func:`retry_job`, committed."""
+    job = retry_job(session, get_job(session, job_id), max_queued=max_queued)
+    session.commit()
+    return job_record(session, job)

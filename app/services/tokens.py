@@ -8,17 +8,25 @@ import re
 import secrets
 import unicodedata
 
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.core.errors import InvalidInput
-from app.db.models import ROLES, ApiToken, utcnow
+from app.db.models import ROLES, ApiToken, Drifter, utcnow
+from app.services.errors import NotFound
 
 __all__ = [
     "SIGNATURE_WINDOW_S",
+    "add_token",
     "check_signature",
     "create_token",
+    "drifter_by_name",
+    "drifter_by_secret",
     "hash_token",
     "issue_device_token",
+    "list_tokens",
+    "operator_by_secret",
+    "revoke_token",
     "signature",
 ]
 
@@ -50,6 +58,35 @@ def create_token(session: Session, name: str, role: str) -> tuple[ApiToken, str]
     return row, secret
 
 
+def add_token(*, session: Session, name: str, role: str) -> tuple[ApiToken, str]:
+    """:func:`create_token`, committed."""
+    row, secret = create_token(session, name, role)
+    session.commit()
+    return row, secret
+
+
+def list_tokens(*, session: Session) -> list[ApiToken]:
+    return list(session.scalars(select(ApiToken).order_by(ApiToken.id)))
+
+
+def revoke_token(*, session: Session, token_id: int) -> None:
+    """Revoke a token (again is a no-op, keeping the first revocation's time)."""
+    token = session.get(ApiToken, token_id)
+    if token is None:
+        raise NotFound(f"no token with id {token_id}")
+    token.revoked_at = token.revoked_at or utcnow()
+    session.commit()
+
+
+def operator_by_secret(*, session: Session, secret: str) -> ApiToken | None:
+    """The unrevoked operator token whose secret is ``secret``, or None."""
+    return session.scalar(
+        select(ApiToken).where(
+            ApiToken.token_hash == hash_token(secret), ApiToken.revoked_at.is_(None)
+        )
+    )
+
+
 # -- drifter (device) secrets -----------------------------------------------------------
 
 SIGNATURE_WINDOW_S = 300
@@ -57,6 +94,19 @@ SIGNATURE_WINDOW_S = 300
 
 DEVICE_PREFIX = "dd_"
 _UNIX_SECONDS = re.compile(r"[0-9]{1,12}", re.ASCII)
+
+
+def drifter_by_secret(*, session: Session, secret: str) -> Drifter | None:
+    """The drifter whose current device secret is ``secret``, or None."""
+    return session.scalar(select(Drifter).where(Drifter.token_hash == hash_token(secret)))
+
+
+def drifter_by_name(*, session: Session, name: str) -> Drifter | None:
+    """The drifter named ``name``, or None (also for a name that is not printable: NUL,
+    which PostgreSQL text cannot hold, never reaches a query)."""
+    if not name.isprintable():
+        return None
+    return session.scalar(select(Drifter).where(Drifter.name == name))
 
 
 def issue_device_token(drifter) -> str:

@@ -172,7 +172,7 @@ def _check_results(service, jobs: list[dict]) -> None:
     client = service.as_("viewer")
     assert [j["status"] for j in jobs] == ["successful"] * len(jobs), jobs
     assert len({j["policy_id"] for j in jobs}) == len(jobs)
-    with service.client.app.state.sessions() as s:
+    with service.client.app.state.runtime.sessions() as s:
         assert s.scalar(select(func.count()).select_from(Policy)) == len(jobs)
         keys = s.execute(select(Policy.window_id, Policy.path_choice_id)).all()
         assert len(set(keys)) == len(jobs)

@@ -104,7 +104,7 @@ def service(disk, tmp_path):
 
 
 def _rows(service, model, **where) -> int:
-    with service.client.app.state.sessions() as s:
+    with service.client.app.state.runtime.sessions() as s:
         query = select(func.count()).select_from(model).filter_by(**where)
         return s.scalar(query)
 

@@ -115,7 +115,7 @@ def stored(service, drifter_id: int | None = None) -> list[dict]:
     query = select(TelemetryFix).order_by(TelemetryFix.id)
     if drifter_id is not None:
         query = query.where(TelemetryFix.drifter_id == drifter_id)
-    with service.client.app.state.sessions() as s:
+    with service.client.app.state.runtime.sessions() as s:
         return [
             {c: getattr(row, c) for c in (*COLUMNS, "protocol", "drifter_id", "received_at")}
             for row in s.scalars(query)
@@ -164,7 +164,7 @@ def served_sha(service, drifter: dict) -> str:
 
 def derive(service) -> None:
     """Derive every drifter's events now, as the background deriver does."""
-    service.client.app.state.deriver.run_once(sweep=True)
+    service.client.app.state.runtime.deriver.run_once(sweep=True)
 
 
 def events(service, **params) -> list[dict]:

@@ -195,7 +195,7 @@ def test_viewer_cannot_change_regions_or_enqueue_solves(service):
     assert planner.get(base).json()["a_max"] == mission["a_max"]
     assert [c["name"] for c in planner.get(f"{base}/path-choices").json()] == ["only"]
     assert planner.get(f"{API}/jobs").json() == []
-    with service.client.app.state.sessions() as session:
+    with service.client.app.state.runtime.sessions() as session:
         assert session.scalars(select(Job)).all() == []
         assert session.scalars(select(FlowFile)).all() == []
         labels = session.scalars(select(Region.label).order_by(Region.position)).all()
@@ -227,7 +227,7 @@ def test_created_token_is_shown_once_and_stored_hashed(service):
     for value in [secret, *service.tokens.values()]:
         assert value not in r.text
     # The database holds the SHA-256 of the secret, and the secret nowhere.
-    with service.client.app.state.sessions() as session:
+    with service.client.app.state.runtime.sessions() as session:
         row = session.get(ApiToken, created["id"])
         assert row.token_hash == hashlib.sha256(secret.encode()).hexdigest()
         stored = [str(getattr(row, c.key)) for c in ApiToken.__table__.columns]
@@ -313,7 +313,7 @@ def test_cli_token_create_prints_one_working_token(service):
     assert call(service, "GET", f"{API}/missions", bearer).status_code == 200
     r = call(service, "POST", f"{API}/missions", bearer, json={})
     assert r.status_code == 403 and "'cli viewer' has viewer" in r.json()["detail"]
-    with service.client.app.state.sessions() as session:
+    with service.client.app.state.runtime.sessions() as session:
         row = session.scalar(select(ApiToken).where(ApiToken.name == "cli viewer"))
         assert row.role == "viewer"
         assert row.token_hash == hashlib.sha256(lines[0].encode()).hexdigest()

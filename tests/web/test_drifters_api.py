@@ -186,7 +186,7 @@ def test_manifest_follows_the_solves(service):
     assert decode(viewer.get(newest["url"]).content).meta.a_max == 0.5
 
     # A solve of the old inputs that finishes later (a slower worker) does not displace it.
-    with service.client.app.state.sessions.begin() as s:
+    with service.client.app.state.runtime.sessions.begin() as s:
         old = s.get(Policy, first["policy_id"])
         late = Policy(**{c.key: getattr(old, c.key) for c in Policy.__table__.columns
                          if c.key != "id"})  # fmt: skip

@@ -310,7 +310,7 @@ def test_the_live_stream_carries_fixes_and_events(service):
         )
     finally:
         subscriber.close()
-    assert service.client.app.state.broker.subscribers == 0
+    assert service.client.app.state.runtime.broker.subscribers == 0
     # Device secrets cannot subscribe.
     r = service.client.get(f"{API}/stream", headers=device(drifter["token"]))
     assert r.status_code == 401
@@ -319,7 +319,7 @@ def test_the_live_stream_carries_fixes_and_events(service):
 def test_derivation_is_once_per_event_and_a_failing_drifter_holds_up_no_other(service):
     # The service's own deriver would derive (and publish to its broker) some of these events
     # first: only the two derivers below may run.
-    service.client.app.state.deriver.stop()
+    service.client.app.state.runtime.deriver.stop()
     # A mission with a time-of-day window and a tidal-phase one: the event replay (which
     # selects policies from one clock) refuses its drifters.
     client = service.as_("planner")
@@ -338,7 +338,7 @@ def test_derivation_is_once_per_event_and_a_failing_drifter_holds_up_no_other(se
         post_all(service, drifter, rescue)
 
     # Two derivers at once, as two server processes would run them (each with its own lock).
-    app = service.client.app.state
+    app = service.client.app.state.runtime
     published: list[dict] = []
     derivers = [
         EventDeriver(app.sessions, app.store, interval_s=3600.0, stale_after_s=600.0,
@@ -380,7 +380,7 @@ def test_fixes_from_reads_the_tail_only_while_no_fix_arrived_before_it(service):
     a = register(service, mission["id"], "a")
     fixes = track([0.0] * 10, "d" * 10, seconds_ago(300))
     post_all(service, a, fixes[:6])
-    sessions = service.client.app.state.sessions
+    sessions = service.client.app.state.runtime.sessions
 
     def tail(key_fix, count):
         with sessions() as s:
@@ -418,7 +418,7 @@ def test_tails_of_many_drifters_are_read_together_each_judged_alone(
         b["id"]: (fix_key(fixes[3]), 3),
         424242: (fix_key(fixes[0]), 0),
     }
-    with service.client.app.state.sessions() as s:
+    with service.client.app.state.runtime.sessions() as s:
         tails = tails_from(s, cursors)
     assert {k: v and [f.seq for f in v] for k, v in tails.items()} == {
         a["id"]: [3, 4, 5],
@@ -431,7 +431,7 @@ def test_resumed_derivations_and_extended_summaries_equal_ones_from_scratch(serv
     """The deriver resumes each drifter's replay from its checkpoint and the fleet summary
     extends its cached summaries: after timely batches, fixes at a time already stored and a
     late fix, both equal what a deriver and a summary with nothing kept compute."""
-    state = service.client.app.state
+    state = service.client.app.state.runtime
     state.deriver.stop()  # derived below, when each batch is stored
     mission = forked_mission(service)
     a, b = register(service, mission["id"], "a"), register(service, mission["id"], "b")

@@ -85,7 +85,7 @@ def store_behind_a_lock(writer, engine, first, rest) -> list:
 def test_requests_waiting_during_a_commit_share_the_next_one(service):
     mission = create_channel_mission(service.as_("planner"))
     drifter = register(service, mission["id"], "grouped")
-    app = service.client.app.state
+    app = service.client.app.state.runtime
     engine = app.sessions.kw["bind"]
     writer, commits = writer_counting_commits(engine)
     start = seconds_ago(600)
@@ -102,7 +102,7 @@ def test_requests_waiting_during_a_commit_share_the_next_one(service):
 def test_a_request_the_database_refuses_fails_alone(service):
     mission = create_channel_mission(service.as_("planner"))
     drifters = [register(service, mission["id"], f"d{k}") for k in range(3)]
-    app = service.client.app.state
+    app = service.client.app.state.runtime
     engine = app.sessions.kw["bind"]
     writer = IngestWriter(app.sessions)
     writer.start()

@@ -101,7 +101,7 @@ def test_restart_resumes_queued_and_orphaned_jobs(service_factory):
     done = wait_for_jobs(second.as_("viewer"), ids)
     assert [j["status"] for j in done] == ["successful", "successful"]
     assert done[0]["attempts"] == 2 and "dead-host:1:0 was lost" not in (done[0]["error"] or "")
-    with second.client.app.state.sessions() as s:
+    with second.client.app.state.runtime.sessions() as s:
         assert s.scalar(select(func.count()).select_from(Policy)) == 2
 
 
@@ -116,7 +116,7 @@ def test_demo_is_seeded_once_and_solved(service_factory):
     assert {j["status"] for j in done} == {"successful"}
     service.stop()
     again = service_factory(seed_demo=True)
-    with again.client.app.state.sessions() as s:
+    with again.client.app.state.runtime.sessions() as s:
         assert s.scalar(select(func.count()).select_from(Mission)) == 1
         assert s.scalar(select(func.count()).select_from(Job)) == 8
 

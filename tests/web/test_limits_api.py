@@ -86,7 +86,7 @@ def test_streamed_body_without_content_length_is_counted(limited):
     small = padded(mission_body(spec, name="small"), BODY_LIMIT)
     r = client.post(f"{API}/missions", content=chunks(small), headers=headers)
     assert r.status_code == 201, r.text
-    with limited.client.app.state.sessions() as session:
+    with limited.client.app.state.runtime.sessions() as session:
         assert session.scalars(select(Mission.name)).all() == ["small"]
 
 
@@ -159,6 +159,6 @@ def test_uploads_over_the_limit_are_refused_and_leave_nothing(limited):
         assert_too_large(r, UPLOAD_LIMIT)
     assert client.get(f"{base}/regions").json() == regions
     assert client.get(f"{base}/flow-files").json() == []
-    with limited.client.app.state.sessions() as session:
+    with limited.client.app.state.runtime.sessions() as session:
         assert session.scalars(select(FlowFile)).all() == []
     assert stored_blobs(limited) == []

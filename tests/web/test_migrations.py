@@ -72,7 +72,7 @@ def test_publication_overrides_migrate_down_and_up(service):
     """0005 adds ``publications.override_reason`` and ``override_problems``: a downgrade drops
     them and keeps the publications; upgrading again gives the earlier ones no override."""
     mission = create_channel_mission(service.as_("planner"))
-    with service.client.app.state.sessions.begin() as session:
+    with service.client.app.state.runtime.sessions.begin() as session:
         problems = [
             {"kind": "uncovered", "message": "the cycle is not covered from 06:00 to 08:00 UTC"}
         ]

@@ -157,7 +157,7 @@ def test_contours_and_previews(service):
     assert client.get(f"{API}/policies/999/contours").status_code == 404
 
     # Artifacts lost from the data directory are reported, naming what is missing.
-    store = service.client.app.state.store
+    store = service.client.app.state.runtime.store
     store.delete("previews", policy["sha256"], ".heading.png")
     store.delete("contours", policy["sha256"], ".geojson")
     r = client.get(f"{base}/previews/heading.png")
@@ -170,7 +170,7 @@ def test_contours_and_previews(service):
 def test_corrupted_policy_file_is_refused_and_not_reused(service_factory):
     first = service_factory()
     mission, job, policy = solved_policy(first.as_("planner"))
-    path = first.client.app.state.store.path("policies", policy["sha256"])
+    path = first.client.app.state.runtime.store.path("policies", policy["sha256"])
     good = path.read_bytes()
     first.stop()
 

@@ -73,7 +73,7 @@ def publications(service, mission_id) -> list[dict]:
 
 
 def counts(service) -> tuple[int, int]:
-    with service.client.app.state.sessions() as session:
+    with service.client.app.state.runtime.sessions() as session:
         return (
             session.scalar(select(func.count()).select_from(Publication)),
             session.scalar(select(func.count()).select_from(PublicationEntry)),
@@ -94,7 +94,7 @@ def add_policy(service, mission_id, window, choice, feasibility=None) -> int:
     solve (no file: publishing and manifests read only the row); its feasibility report is
     ``feasibility``, by default a feasible one with a certificate that passed."""
     report = {**FEASIBLE, "certificate": PASSED} if feasibility is None else feasibility
-    with service.client.app.state.sessions.begin() as session:
+    with service.client.app.state.runtime.sessions.begin() as session:
         mission = session.get(Mission, mission_id)
         w = session.scalar(
             select(TidalWindow).where(

@@ -72,7 +72,7 @@ class StoppedClock:
 def stop_the_limiters_clock(service) -> StoppedClock:
     """Give ``service`` fresh rate limits, from its own settings, on a stopped clock."""
     clock = StoppedClock()
-    service.client.app.state.limits = RateLimits(service.settings, clock)
+    service.client.app.state.runtime.limits = RateLimits(service.settings, clock)
     return clock
 
 
@@ -184,7 +184,7 @@ def test_solves_beyond_the_queue_cap_are_refused_whole(service_factory):
     base = f"{API}/missions/{mission['id']}"
     alt = {"name": "alt", "shore": ["R1"], "center": ["C"]}
     assert client.post(f"{base}/path-choices", json=alt).status_code == 201
-    sessions = service.client.app.state.sessions
+    sessions = service.client.app.state.runtime.sessions
     with sessions.begin() as s:
         window = s.scalar(select(TidalWindow).where(TidalWindow.mission_id == mission["id"]))
         choice = s.scalar(select(PathChoice).where(PathChoice.name == "only"))
@@ -301,7 +301,7 @@ def test_security_headers_on_every_kind_of_api_response(service_factory):
     (policy,) = service.as_("viewer").get(f"{API}/missions/{mission['id']}/policies").json()
     url = f"{API}/policies/{policy['id']}/file"
     # A 500 (the stored file no longer matches its hash) carries them too.
-    path = service.client.app.state.store.path("policies", policy["sha256"])
+    path = service.client.app.state.runtime.store.path("policies", policy["sha256"])
     original = path.read_bytes()
     mode = path.stat().st_mode
     try:

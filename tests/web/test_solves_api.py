@@ -41,7 +41,7 @@ def solve(client, mission_id: int, **body) -> list[dict]:
 
 
 def policy_count(service) -> int:
-    with service.client.app.state.sessions() as s:
+    with service.client.app.state.runtime.sessions() as s:
         return s.scalar(select(func.count()).select_from(Policy))
 
 
@@ -164,7 +164,7 @@ def _settle(service, ids, until=TERMINAL, timeout=120.0) -> list[dict]:
     """Like wait_for_jobs, for a service whose dispatcher only steps when woken."""
     deadline = time.monotonic() + timeout
     while True:
-        service.client.app.state.dispatcher.wake()
+        service.client.app.state.runtime.dispatcher.wake()
         jobs = [service.client.get(f"{API}/jobs/{i}").json() for i in ids]
         if all(j["status"] in until for j in jobs):
             return jobs
@@ -250,7 +250,7 @@ def test_bad_input_fails_once_with_the_core_error(service):
     (good,) = wait_for_jobs(client, [j["id"] for j in solve(client, mid)])
     assert good["status"] == "successful", good
 
-    sessions = service.client.app.state.sessions
+    sessions = service.client.app.state.runtime.sessions
     with sessions.begin() as s:
         template = s.get(Job, good["id"])
         # A cell limit the channel's grid exceeds: the core refuses it (GridTooLarge), and
@@ -264,7 +264,7 @@ def test_bad_input_fails_once_with_the_core_error(service):
         s.add(too_big)
         s.flush()
         job_id = too_big.id
-    service.client.app.state.dispatcher.wake()
+    service.client.app.state.runtime.dispatcher.wake()
 
     (job,) = wait_for_jobs(client, [job_id])
     assert job["status"] == "failed" and job["attempts"] == 1, job

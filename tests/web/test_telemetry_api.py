@@ -434,7 +434,7 @@ def test_hostile_input_is_refused_and_never_stored(service):
 
     assert accepted == 0 and stored(service) == []
     # The tables the SQL-ish strings named are intact, and a valid fix still goes in.
-    with service.client.app.state.sessions() as s:
+    with service.client.app.state.runtime.sessions() as s:
         assert s.scalar(select(func.count()).select_from(Drifter)) == 1
     assert statuses(post_json(service, secret, [as_json(valid)]).json()) == ["accepted"]
     (row,) = stored(service, did)

@@ -78,7 +78,7 @@ def same_shape(a: dict, b: dict) -> bool:
 def regions_now(service, mission_id: int) -> tuple[dict, int]:
     """The regions through the API, and the number of region rows in the database."""
     collection = service.client.get(f"{API}/missions/{mission_id}/regions").json()
-    with service.client.app.state.sessions() as session:
+    with service.client.app.state.runtime.sessions() as session:
         rows = session.scalar(select(func.count()).select_from(Region))
     return collection, rows
 
@@ -215,7 +215,7 @@ def channel_csv(v: float = -0.4, *, y_max: float = 1020.0) -> bytes:
 
 def stored_flows(service) -> tuple[list, list]:
     """Flow file rows, and the files under the data directory's blob store."""
-    with service.client.app.state.sessions() as session:
+    with service.client.app.state.runtime.sessions() as session:
         rows = session.scalars(select(FlowFile)).all()
     blobs = service.settings.data_dir / "blobs"
     return rows, sorted(p.name for p in blobs.rglob("*") if p.is_file())
@@ -254,7 +254,7 @@ def test_flow_file_upload_dedup_window_and_solve(service):
     assert job["window"] == "from-file" and job["policy_id"] is not None
     policy = client.get(f"{API}/policies/{job['policy_id']}").json()
     assert policy["window"] == "from-file"
-    with service.client.app.state.sessions() as session:
+    with service.client.app.state.runtime.sessions() as session:
         spec = session.get(Job, job["id"]).spec
     assert spec["window"]["flow"] == {"kind": "file", "format": "csv", "sha256": sha,
                                       "time": None, "filename": "flow.csv"}  # fmt: skip

@@ -2,19 +2,19 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter
 
 from app import __version__
+from app.api.deps import SettingsDep
 from app.api.schemas import ConfigOut
 
 router = APIRouter(tags=["config"])
 
 
 @router.get("/config", response_model=ConfigOut)
-def get_config(request: Request) -> ConfigOut:
+def get_config(settings: SettingsDep) -> ConfigOut:
     """Public, and only settings that are no secret: the tile URL, the version, and the
     limits the planner validates against before it sends a request."""
-    settings = request.app.state.settings
     return ConfigOut(
         version=__version__,
         tile_url=settings.tile_url,

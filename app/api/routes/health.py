@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request
-from sqlalchemy import text
+from fastapi import APIRouter
 
-from app.api.deps import DB
+from app.api.deps import DB, DispatcherDep
+from app.services.health import check_database
 
 router = APIRouter(tags=["health"])
 
 
 @router.get("/health")
-def health(request: Request, session: DB) -> dict[str, str]:
-    session.execute(text("SELECT 1"))
-    return {"status": "ok", "executor": request.app.state.dispatcher.executor.name}
+def health(session: DB, dispatcher: DispatcherDep) -> dict[str, str]:
+    check_database(session=session)
+    return {"status": "ok", "executor": dispatcher.executor.name}

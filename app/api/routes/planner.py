@@ -4,43 +4,36 @@ policy set drifters download (app/services/manifest.py)."""
 
 from __future__ import annotations
 
-from dataclasses import asdict
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Query
 from fastapi.concurrency import run_in_threadpool
-from sqlalchemy import select
 
-from app.api.deps import DB, Planner, Viewer
+from app.api.deps import DB, Planner, SettingsDep, StoreDep, Viewer
 from app.api.schemas import (
-    CheckedEntryOut,
     FeasibilityOut,
     FlowArrows,
-    OverrideOut,
     PathId,
     PolicySample,
     PublicationCheckOut,
-    PublicationEntryOut,
     PublicationOut,
     PublishIn,
     SimulationIn,
     SimulationOut,
 )
 from app.core.errors import InvalidInput
-from app.db.models import PathChoice, Policy, Publication, TidalWindow
-from app.services import planner
-from app.services.manifest import CheckedEntry, check_publication, publish
-from app.services.missions import get_mission
+from app.services import planner, publications
 
 router = APIRouter(tags=["planner"])
 
 
 @router.get("/missions/{mission_id}/windows/{name}/flow", response_model=FlowArrows)
 def get_window_flow(
-    request: Request,
     mission_id: PathId,
     name: str,
     session: DB,
+    settings: SettingsDep,
+    store: StoreDep,
     _: Viewer,
     t: Annotated[
         float, Query(ge=0, le=86_400, allow_inf_nan=False, description="Seconds into the window.")
@@ -51,22 +44,21 @@ def get_window_flow(
 ) -> dict[str, Any]:
     """The window's current as GeoJSON Points (lon/lat) with ``u``/``v`` (true east/north,
     m/s), ``speed`` and ``bearing_deg``, on a regular subgrid of the water cells."""
-    settings = request.app.state.settings
     if max_arrows > settings.flow_max_arrows:
         raise InvalidInput(
             f"max_arrows: {max_arrows} is more than the limit of {settings.flow_max_arrows}"
         )
     return planner.window_flow(
-        session, request.app.state.store, mission_id, name,
+        session=session, store=store, mission_id=mission_id, name=name,
         t=t, max_arrows=max_arrows, max_cells=settings.max_cells,
     )  # fmt: skip
 
 
 @router.get("/policies/{policy_id}/sample", response_model=PolicySample)
 def sample_policy(
-    request: Request,
     policy_id: PathId,
     session: DB,
+    store: StoreDep,
     _: Viewer,
     lon: Annotated[float, Query(ge=-180, le=180, allow_inf_nan=False, description="Degrees.")],
     lat: Annotated[float, Query(ge=-90, le=90, allow_inf_nan=False, description="Degrees.")],
@@ -74,21 +66,28 @@ def sample_policy(
     """V_shore, V_center and heading of the cell under a point, and whether the on-board
     controller would be in danger or in the target there. Outside the grid: ``inside_grid``
     false."""
-    return planner.policy_sample(session, request.app.state.store, policy_id, lon, lat)
+    return planner.policy_sample(
+        session=session, store=store, policy_id=policy_id, lon=lon, lat=lat
+    )
 
 
 @router.get("/policies/{policy_id}/feasibility", response_model=FeasibilityOut)
 def get_policy_feasibility(
-    request: Request, policy_id: PathId, session: DB, _: Viewer
+    policy_id: PathId, session: DB, store: StoreDep, _: Viewer
 ) -> dict[str, Any]:
     """The feasibility report and its failing cells as GeoJSON Points (lon/lat), each with
     its times and deficit."""
-    return planner.policy_failing_cells(session, request.app.state.store, policy_id)
+    return planner.policy_failing_cells(session=session, store=store, policy_id=policy_id)
 
 
 @router.post("/missions/{mission_id}/simulations", response_model=SimulationOut)
 async def run_fleet_simulation(
-    request: Request, mission_id: PathId, body: SimulationIn, session: DB, _: Planner
+    mission_id: PathId,
+    body: SimulationIn,
+    session: DB,
+    settings: SettingsDep,
+    store: StoreDep,
+    _: Planner,
 ) -> dict[str, Any]:
     """Roll a fleet out from a launch line with the policies the manifest serves for the
     window, and return per drifter its track (segments by mode) and outcome, with the
@@ -102,68 +101,17 @@ async def run_fleet_simulation(
     ``robustness_margin`` the answer also gives the largest worst-case wind speed at which no
     drifter beaches with these settings (a bisection to 0.005 m/s: about 8 more rollouts, so
     several times the time of the simulation itself)."""
-    settings = request.app.state.settings
-
-    def prepare() -> planner.SimulationInputs:
-        try:
-            return planner.prepare_simulation(
-                session, request.app.state.store, mission_id, body.model_dump(),
-                max_drifters=settings.sim_max_drifters,
-                max_duration_s=settings.sim_max_duration_s, max_cells=settings.max_cells,
-            )  # fmt: skip
-        finally:
-            session.close()  # no connection is held while the fleet rolls out
-
-    prepared = await run_in_threadpool(prepare)
+    prepared = await run_in_threadpool(
+        lambda: planner.prepare_simulation_and_close(
+            session=session, store=store, mission_id=mission_id, request=body.model_dump(),
+            max_drifters=settings.sim_max_drifters, max_duration_s=settings.sim_max_duration_s,
+            max_cells=settings.max_cells,
+        )
+    )  # fmt: skip
     return await run_in_threadpool(planner.run_simulation, prepared)
 
 
 # -- publications ---------------------------------------------------------------------------
-
-
-def publication_out(session, publication) -> PublicationOut:
-    entries = []
-    for entry in publication.entries:
-        policy = session.get(Policy, entry.policy_id)
-        entries.append(
-            PublicationEntryOut(
-                window=session.get(TidalWindow, entry.window_id).name,
-                path_choice=session.get(PathChoice, entry.path_choice_id).name,
-                policy_id=policy.id,
-                sha256=policy.sha256,
-                current=entry.current,
-            )
-        )
-    override = None
-    if publication.override_reason is not None:
-        override = OverrideOut(
-            reason=publication.override_reason,
-            by=publication.created_by,
-            at=publication.created_at,
-            problems=publication.override_problems,
-        )
-    return PublicationOut(
-        id=publication.id,
-        mission_id=publication.mission_id,
-        created_at=publication.created_at,
-        created_by=publication.created_by,
-        entries=entries,
-        override=override,
-    )
-
-
-def checked_entry_out(entry: CheckedEntry) -> CheckedEntryOut:
-    policy, state = entry.policy, entry.state
-    return CheckedEntryOut(
-        window=entry.window,
-        path_choice=entry.path_choice,
-        current_inputs=entry.current_inputs,
-        policy_id=None if policy is None else policy.id,
-        sha256=None if policy is None else policy.sha256,
-        current=None if state is None else state.current,
-        certified=None if state is None else state.certified,
-        feasible=None if state is None else state.feasible,
-    )
 
 
 @router.get(
@@ -175,15 +123,8 @@ def get_publication_check(mission_id: PathId, session: DB, _: Viewer) -> Publica
     (current, certified, feasible), the parts of the cycle no window covers, and every
     problem a publish without an override is refused for (``refusal``: its 409 sentence).
     Changes nothing."""
-    check = check_publication(session, get_mission(session, mission_id))
-    return PublicationCheckOut(
-        mission_id=mission_id,
-        ready=check.refusal is None,
-        blocked=check.blocked,
-        refusal=check.refusal,
-        entries=[checked_entry_out(e) for e in check.entries],
-        uncovered=[{"kind": k, "start": start, "end": end} for k, start, end in check.uncovered],
-        problems=[asdict(p) for p in check.problems],
+    return PublicationCheckOut.model_validate(
+        publications.publication_check(session=session, mission_id=mission_id)
     )
 
 
@@ -203,11 +144,12 @@ def publish_mission(
     ``GET …/publication-check``), unless the body gives an ``override`` with a reason: then
     the set is published and the override (who, when, why, what it overrode) is recorded on
     the publication and marked in the manifests. No body: publish only what nothing refuses."""
-    mission = get_mission(session, mission_id)
     reason = body.override.reason if body and body.override else None
-    publication = publish(session, mission, token.name, override_reason=reason)
-    session.commit()
-    return publication_out(session, publication)
+    return PublicationOut.model_validate(
+        publications.publish_mission(
+            session=session, mission_id=mission_id, created_by=token.name, override_reason=reason
+        )
+    )
 
 
 @router.get(
@@ -216,10 +158,5 @@ def publish_mission(
 )  # fmt: skip
 def list_publications(mission_id: PathId, session: DB, _: Viewer) -> list[PublicationOut]:
     """The mission's publications, newest first; the first is what manifests serve."""
-    get_mission(session, mission_id)
-    rows = session.scalars(
-        select(Publication)
-        .where(Publication.mission_id == mission_id)
-        .order_by(Publication.id.desc())
-    )
-    return [publication_out(session, p) for p in rows]
+    rows = publications.list_publications(session=session, mission_id=mission_id)
+    return [PublicationOut.model_validate(p) for p in rows]

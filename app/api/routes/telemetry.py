@@ -7,20 +7,19 @@ drifter resends and nothing already acknowledged is lost.
 
 from __future__ import annotations
 
-import json
 import logging
-from collections.abc import Mapping
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Query, Request, Response, status
+from fastapi import APIRouter, Depends, Query, Request, Response, status
 from fastapi.responses import JSONResponse, PlainTextResponse, StreamingResponse
-from sqlalchemy import select
-from sqlalchemy.exc import DBAPIError, InterfaceError, OperationalError
-from sqlalchemy.orm import Session
 
 from app.api.deps import (
     DB,
+    BrokerDep,
+    DeriverDep,
+    FleetTracksDep,
+    IngestDep,
     Planner,
     RawBody,
     Reader,
@@ -28,18 +27,12 @@ from app.api.deps import (
     authenticate_device,
     device_by_query_secret,
 )
-from app.api.errors import DATABASE_FULL, DATABASE_UNAVAILABLE, RETRY_AFTER_S, disk_full
+from app.api.errors import RETRY_AFTER_S, DatabaseError, database_problem, outage
 from app.api.schemas import PathId, QueryId
-from app.core.track import (
-    drift_velocities,
-    mode_segments,
-    trajectory_netcdf,
-    velocities_csv,
-    velocities_geojson,
-)
-from app.db.models import Drifter, FleetEvent, utcnow
-from app.services.errors import Forbidden, NotFound
-from app.services.telemetry import drifter_fixes, fix_json, fleet_summary
+from app.services import fleet
+from app.services.errors import Forbidden
+from app.services.ingest import ingest_fixes
+from app.services.telemetry import fleet_summary
 from app.telemetry import MAX_FIXES_PER_REQUEST, decode, decode_osmand
 
 router = APIRouter(tags=["telemetry"])
@@ -49,34 +42,34 @@ TEXT_FORMATS = ("lines", "nmea")
 FORMAT_HEADER = "X-Driftnav-Format"
 
 
-def _unavailable(error: DBAPIError) -> JSONResponse:
+def _unavailable(error: DatabaseError) -> JSONResponse:
     """503 with ``Retry-After`` whatever the database refused, so a drifter keeps its fixes and
     resends them: telemetry is never dropped on a server-side failure. An outage (server down,
     connection lost, disk full) is expected and says so; anything else the database refused is
     a server fault, logged with its traceback for the operator."""
-    if not isinstance(error, OperationalError | InterfaceError):
+    if not outage(error):
         log.error("telemetry not stored: the database refused it", exc_info=error)
-    problem = DATABASE_FULL if isinstance(error, OperationalError) and disk_full(error) else None
     return JSONResponse(
-        {"detail": f"nothing was stored: {problem or DATABASE_UNAVAILABLE}"},
+        {"detail": f"nothing was stored: {database_problem(error)}"},
         status_code=status.HTTP_503_SERVICE_UNAVAILABLE,
         headers={"Retry-After": RETRY_AFTER_S},
     )
 
 
-def _ingest(
-    request: Request, session: Session, drifter: Drifter, items: list, protocol: str
-) -> dict[str, Any]:
-    drifter_id, name = drifter.id, drifter.name
-    session.rollback()  # hold no connection while the writer stores the fixes
-    state = request.app.state
-    result = state.ingest.store(drifter_id, items, protocol=protocol, now=datetime.now(UTC))
-    if result.accepted:
-        state.deriver.mark(drifter_id)
-        for fix in result.accepted[-50:]:  # the live map needs the newest, not a backlog
-            state.broker.publish("fix", {"drifter_id": drifter_id, "drifter": name,
-                                         **fix_json(fix)})  # fmt: skip
-    return {**result.counts(), "results": result.results}
+class Ingest:
+    """What storing a request's fixes needs of the app (one dependency for the handlers)."""
+
+    def __init__(self, writer: IngestDep, deriver: DeriverDep, broker: BrokerDep) -> None:
+        self.writer, self.deriver, self.broker = writer, deriver, broker
+
+    def __call__(self, session, drifter, items: list, protocol: str) -> dict[str, Any]:
+        return ingest_fixes(
+            session=session, writer=self.writer, deriver=self.deriver,
+            publish=self.broker.publish, drifter=drifter, items=items, protocol=protocol,
+        )  # fmt: skip
+
+
+IngestionDep = Annotated[Ingest, Depends(Ingest)]
 
 
 def _text_reply(reply: dict[str, Any]) -> PlainTextResponse:
@@ -135,6 +128,7 @@ TELEMETRY_BODY = {
 def post_telemetry(
     request: Request,
     session: DB,
+    ingest: IngestionDep,
     body: RawBody,
     format: Annotated[Literal["json", "lines", "nmea"] | None, Query()] = None,
     mode: Annotated[Literal["drift", "actuate"] | None, Query()] = None,
@@ -145,8 +139,8 @@ def post_telemetry(
         drifter = authenticate_device(session, request, body)
         content_type = request.headers.get("content-type", "")
         decoded = decode(body, content_type, format, now=datetime.now(UTC), mode=mode)
-        reply = _ingest(request, session, drifter, decoded.items, decoded.format)
-    except DBAPIError as error:
+        reply = ingest(session, drifter, decoded.items, decoded.format)
+    except DatabaseError as error:
         return _unavailable(error)
     # What the body was read as, so a client whose fixes are all rejected sees the guess.
     headers = {FORMAT_HEADER: decoded.format}
@@ -157,7 +151,7 @@ def post_telemetry(
     return JSONResponse({"format": decoded.format, **reply}, headers=headers)
 
 
-def _osmand(request: Request, session: Session, body: bytes) -> Response:
+def _osmand(request: Request, session, ingest: Ingest, body: bytes) -> Response:
     try:
         device_id, items = decode_osmand(dict(request.query_params), body or None,
                                          now=datetime.now(UTC))  # fmt: skip
@@ -167,8 +161,8 @@ def _osmand(request: Request, session: Session, body: bytes) -> Response:
                 raise Forbidden(f"device id {device_id!r} is not this drifter ({drifter.name!r})")
         else:
             drifter = device_by_query_secret(session, request, device_id)
-        reply = _ingest(request, session, drifter, items, "osmand")
-    except DBAPIError as error:
+        reply = ingest(session, drifter, items, "osmand")
+    except DatabaseError as error:
         return _unavailable(error)
     return JSONResponse(reply)
 
@@ -193,29 +187,25 @@ accepted and ignored. The route reads them as sent, so FastAPI neither checks no
 
 
 @router.get("/telemetry/osmand", openapi_extra={"parameters": _OSMAND_PARAMETERS})
-def osmand_query(request: Request, session: DB) -> Response:
+def osmand_query(request: Request, session: DB, ingest: IngestionDep) -> Response:
     """The OsmAnd / Traccar Client protocol (query form). The device id is the drifter's
     secret; clients that can send headers may instead authenticate (bearer secret or HMAC
     signature) and give the drifter's name as the id."""
-    return _osmand(request, session, b"")
+    return _osmand(request, session, ingest, b"")
 
 
 @router.post("/telemetry/osmand", openapi_extra={"parameters": _OSMAND_PARAMETERS})
-def osmand_post(request: Request, session: DB, body: RawBody) -> Response:
+def osmand_post(request: Request, session: DB, ingest: IngestionDep, body: RawBody) -> Response:
     """The OsmAnd / Traccar Client protocol (query, form or JSON body)."""
-    return _osmand(request, session, body)
+    return _osmand(request, session, ingest, body)
 
 
 # -- reading ----------------------------------------------------------------------------
 
 
-def _readable_drifter(session: Session, who, drifter_id: int) -> Drifter:
+def _may_read(who, drifter_id: int) -> None:
     if not who.may_read_drifter(drifter_id):
         raise Forbidden("a drifter may read only its own telemetry")
-    drifter = session.get(Drifter, drifter_id)
-    if drifter is None:
-        raise NotFound(f"no drifter with id {drifter_id}")
-    return drifter
 
 
 @router.get("/drifters/{drifter_id}/fixes")
@@ -227,23 +217,15 @@ def list_drifter_fixes(
     limit: int = Query(10_000, ge=1, le=100_000),
 ) -> list[dict[str, Any]]:
     """Stored fixes in fix-time order (``since``: fixes at or after that time)."""
-    _readable_drifter(session, who, drifter_id)
-    fixes = drifter_fixes(session, drifter_id)
-    if since is not None:
-        since = since if since.utcoffset() is not None else since.replace(tzinfo=UTC)
-        fixes = [f for f in fixes if f.t >= since]
-    return [fix_json(f) for f in fixes[:limit]]
+    _may_read(who, drifter_id)
+    return fleet.fixes_since(session=session, drifter_id=drifter_id, since=since, limit=limit)
 
 
 @router.get("/drifters/{drifter_id}/segments")
 def list_drifter_segments(drifter_id: PathId, session: DB, who: Reader) -> list[dict[str, Any]]:
     """Controller-mode segments in time order."""
-    _readable_drifter(session, who, drifter_id)
-    return [
-        {"mode": s.mode, "start": s.start.isoformat(), "end": s.end.isoformat(),
-         "fixes": len(s.fixes)}
-        for s in mode_segments(drifter_fixes(session, drifter_id))
-    ]  # fmt: skip
+    _may_read(who, drifter_id)
+    return fleet.segments(session=session, drifter_id=drifter_id)
 
 
 @router.get(
@@ -258,19 +240,11 @@ def export_drift_velocities(
 ) -> Response:
     """Drift-only current estimates (2-element moving average, finite differences inside
     drift segments) as CSV, GeoJSON or a CF-1.6 trajectory NetCDF for assimilation."""
-    drifter = _readable_drifter(session, who, drifter_id)
-    fixes = drifter_fixes(session, drifter_id)
-    velocities = drift_velocities(fixes) if fixes else None
-    if extension == "nc":
-        if not fixes:
-            raise NotFound(f"drifter {drifter.name!r} has no fixes yet")
-        data = trajectory_netcdf(drifter.name, fixes, velocities)
-        return Response(data, media_type="application/x-netcdf")
-    if velocities is None:
-        raise NotFound(f"drifter {drifter.name!r} has no fixes yet")
-    if extension == "csv":
-        return Response(velocities_csv(velocities), media_type="text/csv")
-    return Response(json.dumps(velocities_geojson(velocities)), media_type="application/geo+json")
+    _may_read(who, drifter_id)
+    data, media_type = fleet.velocities_export(
+        session=session, drifter_id=drifter_id, extension=extension
+    )
+    return Response(data, media_type=media_type)
 
 
 @router.get("/events")
@@ -283,64 +257,30 @@ def list_events(
     limit: int = Query(1000, ge=1, le=10_000),
 ) -> list[dict[str, Any]]:
     """Fleet events, newest first; ``open=true``: not acknowledged yet."""
-    query = (
-        select(*EVENT_COLUMNS)  # Core, plain rows: every open dashboard reloads up to 1,000
-        .order_by(_EVENTS.t.desc(), _EVENTS.id.desc())
-        .limit(limit)
+    return fleet.list_events(
+        session=session, drifter_id=drifter_id, kind=kind, open_only=open_only, limit=limit
     )
-    if drifter_id is not None:
-        query = query.where(_EVENTS.drifter_id == drifter_id)
-    if kind is not None:
-        query = query.where(_EVENTS.kind == kind)
-    if open_only:
-        query = query.where(_EVENTS.acknowledged_at.is_(None))
-    return [_event_json(row._mapping) for row in session.execute(query)]
-
-
-_EVENTS = FleetEvent.__table__.c
-EVENT_FIELDS = ("id", "drifter_id", "kind", "t", "detail", "acknowledged_at", "acknowledged_by")
-EVENT_COLUMNS = tuple(_EVENTS[name] for name in EVENT_FIELDS)
-
-
-def _event_json(event: Mapping[str, Any]) -> dict[str, Any]:
-    """An event's :data:`EVENT_FIELDS` as the API gives them."""
-    acknowledged = event["acknowledged_at"]
-    return {
-        "id": event["id"],
-        "drifter_id": event["drifter_id"],
-        "kind": event["kind"],
-        "t": event["t"].isoformat(),
-        "detail": event["detail"],
-        "acknowledged_at": acknowledged and acknowledged.isoformat(),
-        "acknowledged_by": event["acknowledged_by"],
-    }
 
 
 @router.post("/events/{event_id}/acknowledge")
 def acknowledge_event(event_id: PathId, session: DB, token: Planner) -> dict[str, Any]:
     """Mark an event as seen to (it stays in the record)."""
-    event = session.get(FleetEvent, event_id)
-    if event is None:
-        raise NotFound(f"no event with id {event_id}")
-    if event.acknowledged_at is None:
-        event.acknowledged_at, event.acknowledged_by = utcnow(), token.name
-        session.commit()
-    return _event_json({name: getattr(event, name) for name in EVENT_FIELDS})
+    return fleet.acknowledge_event(session=session, event_id=event_id, by=token.name)
 
 
 @router.get("/fleet")
 def get_fleet_summary(
-    request: Request, session: DB, _: Viewer, mission_id: QueryId = None
+    session: DB, tracks: FleetTracksDep, _: Viewer, mission_id: QueryId = None
 ) -> list[dict[str, Any]]:
     """Per drifter: last fix, mode, battery, path choice, branch reached, open alerts."""
-    return fleet_summary(session, mission_id, request.app.state.fleet_tracks)
+    return fleet_summary(session=session, mission_id=mission_id, cache=tracks)
 
 
 @router.get("/stream", response_class=StreamingResponse)
-def stream_fleet(request: Request, _: Viewer) -> StreamingResponse:
+def stream_fleet(broker: BrokerDep, _: Viewer) -> StreamingResponse:
     """Server-sent events: ``fix`` (each accepted fix) and ``event`` (each new fleet event)."""
     return StreamingResponse(
-        request.app.state.broker.stream(),
+        broker.stream(),
         media_type="text/event-stream",
         headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"},
     )
