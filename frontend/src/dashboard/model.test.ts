@@ -11,7 +11,7 @@ const F = (s: number, extra = {}) => parseFix(fix(s, extra))!;
 function summary(): FleetEntryOut[] {
   return [
     { drifter_id: 1, name: "e-001", mission_id: 1, path_choice: "main", fixes: 3, last_fix: fix(4), mode: "drift", battery_v: 12.1, branch_reached: null, actuated_fraction: 0.25, alerts: { stale: 1 } },
-    { drifter_id: 2, name: "e-002", mission_id: 1, path_choice: "side", fixes: 0, last_fix: null, mode: null, battery_v: null, branch_reached: null, actuated_fraction: null, alerts: {} },
+    { drifter_id: 2, name: "e-002", mission_id: 1, path_choice: "side", fixes: 0, last_fix: null, mode: null, battery_v: null, branch_reached: null, actuated_fraction: 0, alerts: {} },
   ];
 }
 

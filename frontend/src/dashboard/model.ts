@@ -65,7 +65,7 @@ export function fixFromApi(f: FixOut): Fix {
     tMs: Date.parse(f.t),
     lat: f.lat,
     lon: f.lon,
-    mode: f.mode === "actuate" ? "actuate" : "drift",
+    mode: f.mode,
     seq: f.seq,
     policySha: f.policy_sha,
     batteryV: f.battery_v,

@@ -2,14 +2,14 @@ import { describe, expect, it } from "vitest";
 import { freshness } from "./format";
 import { parseStreamMessage, type StreamMessage } from "./model";
 import { alertList, contourView, DEFAULT_STALE_AFTER_S, drifterList, initialState, manifestsToLoad, policyOf, reduce, refreshDue, type DashboardEvent, type DashboardState } from "./reducer";
-import type { EventOut, FixOut, FleetEntryOut, Manifest, ManifestEntry } from "./types";
+import type { ContoursOut, EventOut, FixOut, FleetEntryOut, Manifest, ManifestEntry } from "./types";
 
 const T0 = Date.parse("2026-12-16T12:00:00Z");
 const iso = (s: number) => new Date(T0 + s * 1000).toISOString();
 const fix = (s: number, extra: Partial<FixOut> = {}): FixOut => ({ t: iso(s), lat: 38.24 + s * 1e-5, lon: -121.52, mode: "drift", seq: s, policy_sha: null, battery_v: 12.1, hdop: 1, sats: 9, ...extra });
 const entry = (id: number, name: string, pathChoice: string, last: FixOut | null, alerts: Record<string, number> = {}): FleetEntryOut => ({
   drifter_id: id, name, mission_id: 1, path_choice: pathChoice, fixes: last ? 1 : 0, last_fix: last, mode: last?.mode ?? null,
-  battery_v: last?.battery_v ?? null, branch_reached: null, actuated_fraction: last ? 0 : null, alerts,
+  battery_v: last?.battery_v ?? null, branch_reached: null, actuated_fraction: 0, alerts,
 });
 const event = (id: number, drifterId: number, kind: string, s: number): EventOut => ({ id, drifter_id: drifterId, kind, t: iso(s), detail: {}, acknowledged_at: null, acknowledged_by: null });
 const streamed = (drifterId: number, data: Record<string, unknown>, type: "fix" | "event"): StreamMessage =>
@@ -129,7 +129,7 @@ describe("the dashboard reducer", () => {
     expect(contourView(state)).toEqual({ shown: new Map(), focus: 4, missing: [4] });
     state = reduce(state, { type: "contoursRequested", policyId: 4 });
     expect(contourView(state).missing).toEqual([]);
-    const ebb: GeoJSON.FeatureCollection = { type: "FeatureCollection", features: [] };
+    const ebb: ContoursOut = { type: "FeatureCollection", features: [] };
     state = reduce(state, { type: "contoursLoaded", policyId: 4, contours: ebb });
     expect(contourView(state)).toEqual({ shown: new Map([[4, ebb]]), focus: 4, missing: [] });
     // The drifter reports it runs the flood policy now: its contours are wanted instead.

@@ -16,7 +16,7 @@ export type FixOut = {
   t: string;
   lat: number;
   lon: number;
-  mode: string;
+  mode: "drift" | "actuate";
   seq: number | null;
   policy_sha: string | null;
   battery_v: number | null;
@@ -33,10 +33,11 @@ export type FleetEntryOut = {
   /** fixes stored */
   fixes: number;
   last_fix: FixOut | null;
-  mode: string | null;
+  mode: "drift" | "actuate" | null;
   battery_v: number | null;
   branch_reached: string | null;
-  actuated_fraction: number | null;
+  /** share of its tracked time actuated (0 while none is tracked) */
+  actuated_fraction: number;
   /** open (unacknowledged) events by kind */
   alerts: { [kind: string]: number };
 };
@@ -52,6 +53,13 @@ export type EventOut = {
   acknowledged_by: string | null;
 };
 
-/** A policy's contours (`GET /policies/{id}/contours`, GeoJSON served as
- * application/geo+json, outside openapi-fetch's JSON model). */
-export type ContoursOut = GeoJSON.GeoJsonObject;
+/** A policy's danger and target lines and its failing cells (`GET /policies/{id}/contours`,
+ * GeoJSON served as application/geo+json, outside openapi-fetch's JSON model). */
+export type ContoursOut = {
+  type: "FeatureCollection";
+  features: {
+    type: "Feature";
+    geometry: { type: "MultiLineString" | "MultiPolygon"; coordinates: unknown[] };
+    properties: { role: "danger" | "target" | "infeasible" | "cut_off"; level?: number | null };
+  }[];
+};
