@@ -5,8 +5,11 @@ Every test already has its own resources (a fresh database per test or module, a
 server, pytest's per-worker temporary directories, private PostgreSQL and Dask clusters in the
 fault tests), so any two may run at the same time, except:
 
-- the tests on the shared Dask scheduler of ``.ci/services`` (one worker process): the
-  scale-out test counts the solves it ran, so they run one after the other (group ``dask``);
+- the tests on the shared Dask scheduler of ``.ci/services`` (one worker process; the
+  scale-out test, behind nginx, counts the solves it ran there) and the fault-injection tests
+  (they kill Dask workers and schedulers, API servers and a PostgreSQL server mid-work and
+  fill a disk, each on a cluster of its own; one after the other, two of them never compete
+  for the machine while each waits for its kill to land): group ``serial``;
 - the browser tests share one server with the demo solved and one chromium per worker, so they
   all go to one worker (group ``ui``);
 - a module whose module-scoped fixture is costly (a served demo with its eight solves, a
@@ -29,13 +32,13 @@ import pytest
 
 # Node-id prefixes -> group. The longest matching prefix wins.
 GROUPS = {
-    "tests/web/test_job_queue.py::test_demo_solves_on_dask": "dask",
-    "tests/deploy/test_scale_out.py::test_three_api_processes_behind_nginx": "dask",
+    "tests/web/test_job_queue.py::test_demo_solves_on_dask": "serial",
+    "tests/deploy/test_scale_out.py": "serial",
+    "tests/faults/": "serial",
     "tests/ui/": "ui",
     "tests/web/test_planner_api.py": "module",
     "tests/fuzz/test_api_schema.py": "module",
     "tests/e2e/test_emulated_fleet.py": "module",
-    "tests/faults/test_database_outage.py": "module",
     "tests/core/test_planner.py": "module",
 }
 
@@ -45,29 +48,32 @@ WEIGHTS = {
     "tests/faults/test_dask_faults.py::test_the_scheduler_killed": 200,
     "tests/faults/test_dask_faults.py::test_a_worker_killed": 190,
     "tests/faults/test_api_killed.py::test_a_server_killed_while_policies": 100,
+    "tests/faults/test_database_outage.py": 30,
+    "tests/faults/": 12,
     "tests/core/test_demo_fleet.py::test_the_issue_s_stress_run": 120,
     "tests/core/test_demo_fleet.py::test_the_default_fleet_has_a_margin": 90,
+    "tests/core/test_demo_fleet.py": 15,
     "tests/core/test_certificate.py::test_certified_values_stand_on_random_rivers": 87,
     "tests/core/test_certificate.py::test_the_oxbow_is_certified": 80,
-    "tests/core/test_bend_scenario.py::test_the_cli_runs_the_oxbow": 78,
     "tests/core/test_certificate.py::test_the_demo_at_2_m": 60,
     "tests/core/test_certificate.py::test_every_demo_policy": 30,
+    "tests/core/test_bend_scenario.py::test_the_cli_runs_the_oxbow": 78,
+    "tests/core/test_bend_scenario.py": 8,
     "tests/core/test_simulate_stress.py::test_robustness_margin_brackets": 40,
     "tests/core/test_simulate_stress.py::test_the_margin_keeps": 22,
-    "tests/core/test_demo_fleet.py": 20,
-    "tests/core/test_bend_scenario.py": 8,
+    "tests/core/test_simulate_stress.py": 2,
     "tests/core/test_simulate.py": 6,
-    "tests/core/test_simulate_stress.py": 5,
     "tests/core/test_planner.py": 3,
     "tests/deploy/test_scale_out.py": 80,
-    "tests/e2e/test_emulated_fleet.py": 50,
+    "tests/e2e/test_emulated_fleet.py::test_thirty_drifters": 110,
+    "tests/e2e/test_emulated_fleet.py::test_fixes_buffered": 27,
     "tests/e2e/test_serve_hardening.py": 10,
-    "tests/faults/": 15,
-    "tests/ui/": 12,
-    "tests/web/test_job_queue.py": 30,
-    "tests/web/test_serve.py": 15,
-    "tests/web/test_planner_api.py": 5,
-    "tests/fuzz/test_api_schema.py": 10,
+    "tests/ui/": 6,
+    "tests/fuzz/test_api_schema.py": 2,
+    "tests/web/test_job_queue.py::test_killed_worker_job_is_rerun": 52,
+    "tests/web/test_job_queue.py": 20,
+    "tests/web/test_serve.py": 30,
+    "tests/web/test_planner_api.py": 3,
     "tests/web/": 2,
 }
 
