@@ -58,43 +58,44 @@ _bearer = HTTPBearer(
 )
 
 
-def runtime_of(request: Request) -> Runtime:
+async def runtime_of(request: Request) -> Runtime:
     """The running app's :class:`Runtime` (set by the lifespan, ``app.api.app``)."""
     return request.app.state.runtime
 
 
 RuntimeDep = Annotated[Runtime, Depends(runtime_of)]
+"""The accessors are coroutines: FastAPI runs them on the event loop, not in a worker thread."""
 
 
-def _settings(runtime: RuntimeDep) -> Settings:
+async def _settings(runtime: RuntimeDep) -> Settings:
     return runtime.settings
 
 
-def _store(runtime: RuntimeDep) -> BlobStore:
+async def _store(runtime: RuntimeDep) -> BlobStore:
     return runtime.store
 
 
-def _dispatcher(runtime: RuntimeDep) -> Dispatcher:
+async def _dispatcher(runtime: RuntimeDep) -> Dispatcher:
     return runtime.dispatcher
 
 
-def _broker(runtime: RuntimeDep) -> Broker:
+async def _broker(runtime: RuntimeDep) -> Broker:
     return runtime.broker
 
 
-def _deriver(runtime: RuntimeDep) -> EventDeriver:
+async def _deriver(runtime: RuntimeDep) -> EventDeriver:
     return runtime.deriver
 
 
-def _ingest(runtime: RuntimeDep) -> IngestWriter:
+async def _ingest(runtime: RuntimeDep) -> IngestWriter:
     return runtime.ingest
 
 
-def _fleet_tracks(runtime: RuntimeDep) -> LRU:
+async def _fleet_tracks(runtime: RuntimeDep) -> LRU:
     return runtime.fleet_tracks
 
 
-def _policy_url(request: Request, runtime: RuntimeDep) -> Callable[[int], str]:
+async def _policy_url(request: Request, runtime: RuntimeDep) -> Callable[[int], str]:
     """The URL of a policy's file from its id: under the configured ``public_url``, else a
     path relative to the server. Never built from the request's Host header, which the
     client chooses."""
@@ -118,7 +119,7 @@ PolicyUrlDep = Annotated[Callable[[int], str], Depends(_policy_url)]
 
 
 def get_session(request: Request) -> Iterator[Session]:
-    with runtime_of(request).sessions() as session:
+    with request.app.state.runtime.sessions() as session:
         yield session
 
 
@@ -133,7 +134,7 @@ SessionDep = DB
 
 
 def _limits(request: Request) -> RateLimits:
-    return runtime_of(request).limits
+    return request.app.state.runtime.limits
 
 
 def _address(request: Request) -> str:

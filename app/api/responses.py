@@ -18,10 +18,20 @@ from collections.abc import Callable
 from typing import Any
 
 from fastapi import FastAPI
+from fastapi.responses import JSONResponse
 
 from app.api.schemas import Problem, ValidationProblem
 
-__all__ = ["DEVICE_INGEST", "document_errors", "error_codes"]
+__all__ = ["DEVICE_INGEST", "GeoJSONResponse", "document_errors", "error_codes"]
+
+
+class GeoJSONResponse(JSONResponse):
+    """JSON answered as ``application/geo+json`` (RFC 7946). As a route's ``response_class``
+    with a ``response_model`` it documents that model under this media type; a route that
+    serves stored GeoJSON bytes returns its own ``Response`` and is documented the same way."""
+
+    media_type = "application/geo+json"
+
 
 DEVICE_INGEST = frozenset({"post_telemetry", "osmand_query", "osmand_post"})
 """Operations that authenticate a drifter inside the handler (bearer secret, signature or

@@ -197,7 +197,6 @@ COMPILED_KERNELS = {
 
 PENDING_SPLIT = {
     # Outside app/core, owned by other layers' work on issue 14; each entry goes once split.
-    "api/schemas.py": "every operation's pydantic schemas in one module (item 6 adds more)",
     "services/telemetry.py": "telemetry storage, queries and hand-shaped JSON (item 6)",
 }
 

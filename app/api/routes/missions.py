@@ -15,6 +15,7 @@ from app.api.schemas import (
     PathChoiceIn,
     PathChoiceOut,
     PathId,
+    Regions,
     WindowIn,
     WindowOut,
 )
@@ -84,13 +85,13 @@ def delete_mission(mission_id: PathId, session: DB, _: Planner) -> Response:
 # -- regions ----------------------------------------------------------------------------
 
 
-@router.get("/{mission_id}/regions")
+@router.get("/{mission_id}/regions", response_model=Regions)
 def get_regions(mission_id: PathId, session: DB, _: Viewer) -> dict[str, Any]:
     """The regions as a GeoJSON FeatureCollection (labels in ``properties.label``)."""
     return missions.mission_regions(session=session, mission_id=mission_id)
 
 
-@router.put("/{mission_id}/regions")
+@router.put("/{mission_id}/regions", response_model=Regions)
 def put_regions(
     mission_id: PathId,
     session: DB,
@@ -101,7 +102,7 @@ def put_regions(
     return missions.replace_regions(session=session, mission_id=mission_id, collection=collection)
 
 
-@router.post("/{mission_id}/regions/kml")
+@router.post("/{mission_id}/regions/kml", response_model=Regions)
 def import_regions_kml(
     mission_id: PathId, session: DB, _: Planner, file: Annotated[UploadFile, File()]
 ) -> dict[str, Any]:

@@ -8,7 +8,8 @@ from fastapi import APIRouter, Header, Response, status
 from fastapi.responses import FileResponse
 
 from app.api.deps import DB, PolicyUrlDep, Reader, StoreDep, Viewer
-from app.api.schemas import PathId, PolicyOut
+from app.api.responses import GeoJSONResponse
+from app.api.schemas import Contours, PathId, PolicyOut
 from app.jobs.task import PREVIEW_LAYERS
 from app.services import policies
 from app.services.errors import NotFound
@@ -77,9 +78,7 @@ def download_policy(
 
 
 @router.get(
-    "/policies/{policy_id}/contours",
-    response_class=Response,
-    responses={200: {"content": {"application/geo+json": {}}}},
+    "/policies/{policy_id}/contours", response_class=GeoJSONResponse, response_model=Contours
 )
 def get_policy_contours(policy_id: PathId, session: DB, store: StoreDep, _: Viewer) -> Response:
     """GeoJSON of the danger line, the target line and infeasible cells (lon/lat)."""

@@ -28,7 +28,16 @@ from app.api.deps import (
     device_by_query_secret,
 )
 from app.api.errors import RETRY_AFTER_S, DatabaseError, database_problem, outage
-from app.api.schemas import PathId, QueryId
+from app.api.responses import GeoJSONResponse
+from app.api.schemas import (
+    DriftVelocities,
+    EventOut,
+    FixOut,
+    FleetDrifter,
+    PathId,
+    QueryId,
+    SegmentOut,
+)
 from app.services import fleet
 from app.services.errors import Forbidden
 from app.services.ingest import ingest_fixes
@@ -208,7 +217,7 @@ def _may_read(who, drifter_id: int) -> None:
         raise Forbidden("a drifter may read only its own telemetry")
 
 
-@router.get("/drifters/{drifter_id}/fixes")
+@router.get("/drifters/{drifter_id}/fixes", response_model=list[FixOut])
 def list_drifter_fixes(
     drifter_id: PathId,
     session: DB,
@@ -221,7 +230,7 @@ def list_drifter_fixes(
     return fleet.fixes_since(session=session, drifter_id=drifter_id, since=since, limit=limit)
 
 
-@router.get("/drifters/{drifter_id}/segments")
+@router.get("/drifters/{drifter_id}/segments", response_model=list[SegmentOut])
 def list_drifter_segments(drifter_id: PathId, session: DB, who: Reader) -> list[dict[str, Any]]:
     """Controller-mode segments in time order."""
     _may_read(who, drifter_id)
@@ -230,9 +239,16 @@ def list_drifter_segments(drifter_id: PathId, session: DB, who: Reader) -> list[
 
 @router.get(
     "/drifters/{drifter_id}/velocities.{extension}",
-    response_class=Response,
+    response_class=GeoJSONResponse,
+    response_model=DriftVelocities,
     responses={
-        200: {"content": {"text/csv": {}, "application/geo+json": {}, "application/x-netcdf": {}}}
+        200: {
+            "description": "GeoJSON (.geojson), CSV (.csv) or a CF-1.6 NetCDF (.nc).",
+            "content": {
+                "text/csv": {"schema": {"type": "string"}},
+                "application/x-netcdf": {"schema": {"type": "string", "format": "binary"}},
+            },
+        }
     },
 )
 def export_drift_velocities(
@@ -247,7 +263,7 @@ def export_drift_velocities(
     return Response(data, media_type=media_type)
 
 
-@router.get("/events")
+@router.get("/events", response_model=list[EventOut])
 def list_events(
     session: DB,
     _: Viewer,
@@ -262,13 +278,13 @@ def list_events(
     )
 
 
-@router.post("/events/{event_id}/acknowledge")
+@router.post("/events/{event_id}/acknowledge", response_model=EventOut)
 def acknowledge_event(event_id: PathId, session: DB, token: Planner) -> dict[str, Any]:
     """Mark an event as seen to (it stays in the record)."""
     return fleet.acknowledge_event(session=session, event_id=event_id, by=token.name)
 
 
-@router.get("/fleet")
+@router.get("/fleet", response_model=list[FleetDrifter])
 def get_fleet_summary(
     session: DB, tracks: FleetTracksDep, _: Viewer, mission_id: QueryId = None
 ) -> list[dict[str, Any]]:
