@@ -129,7 +129,7 @@ export function mountDashboard(el: HTMLElement, ctx: ViewContext): Unmount {
     if (signal.aborted) return;
     ctx.notify(problemOf(err).message, "error");
   };
-  const loader = new Loader({ api: ctx.api, tokens: ctx.tokens, signal }, ctx.missionId, { get state() { return state; }, dispatch }, failed, (m) => ctx.notify(m));
+  const loader = new Loader({ api: ctx.api, signal }, ctx.missionId, { get state() { return state; }, dispatch }, failed, (m) => ctx.notify(m));
   loader.start().catch(failed);
 
   const stream = openSseStream({

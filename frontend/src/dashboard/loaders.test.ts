@@ -1,4 +1,4 @@
-import { afterEach, describe, expect, it, vi } from "vitest";
+import { describe, expect, it, vi } from "vitest";
 import { createApi } from "../api/client";
 import { MemoryStore, TokenStore } from "../api/token";
 import { HISTORY_S, Loader } from "./loaders";
@@ -12,6 +12,7 @@ const json = (body: unknown, status = 200) => new Response(JSON.stringify(body),
 /** A server answering what the dashboard asks, today's response shapes; records the requests. */
 function server(overrides: Record<string, () => Response> = {}) {
   const seen: string[] = [];
+  const auth = new Set<string | null>();
   const routes: Record<string, () => Response> = {
     "GET /api/v1/config": () => json({ stale_after_s: 120, version: "x", tile_url: "" }),
     "GET /api/v1/missions/1/path-choices": () => json([{ name: "side" }, { name: "main" }]),
@@ -25,7 +26,7 @@ function server(overrides: Record<string, () => Response> = {}) {
     "GET /api/v1/drifters/2/manifest": () =>
       json({ drifter: "e-002", mission: "demo", path_choice: "main", missing: [], publication_id: 1, tidal_reference: { epoch: iso(0), epoch_unix_s: 0, period_s: 44714 },
         policies: [{ window: "ebb", validity: { kind: "time_of_day", start: 0, end: 3600 }, policy_id: 4, sha256: "AAAA", size: 1, url: "/x", created_at: iso(0), current: true, certified: true, feasible: true, overridden: false }] }), // prettier-ignore
-    "GET /api/v1/policies/4/contours": () => json({ type: "FeatureCollection", features: [] }),
+    "GET /api/v1/policies/4/contours": () => new Response('{"type":"FeatureCollection","features":[]}', { headers: { "Content-Type": "application/geo+json" } }),
     ...overrides,
   };
   const fetch = async (input: RequestInfo | URL, init?: RequestInit) => {
@@ -33,14 +34,14 @@ function server(overrides: Record<string, () => Response> = {}) {
     const url = new URL(request.url);
     const key = `${request.method} ${url.pathname}`;
     seen.push(`${key}${url.search}`);
+    auth.add(request.headers.get("Authorization"));
     const route = routes[key];
     return route ? route() : json({ title: "Not Found", status: 404 }, 404);
   };
-  return { fetch, seen };
+  return { fetch, seen, auth };
 }
 
 function mount(s: ReturnType<typeof server>) {
-  vi.stubGlobal("fetch", s.fetch); // rawRequest (the contours) uses the global fetch
   const tokens = new TokenStore(new MemoryStore());
   tokens.set("dn_test");
   const api = createApi({ tokens, baseUrl: "http://test", fetch: s.fetch });
@@ -52,13 +53,9 @@ function mount(s: ReturnType<typeof server>) {
       this.state = reduce(this.state, event);
     },
   };
-  const loader = new Loader({ api, tokens, signal: new AbortController().signal }, 1, store, (err) => errors.push(String(err)), (m) => notes.push(m));
+  const loader = new Loader({ api, signal: new AbortController().signal }, 1, store, (err) => errors.push(String(err)), (m) => notes.push(m));
   return { loader, store, errors, notes };
 }
-
-afterEach(() => {
-  vi.unstubAllGlobals();
-});
 
 describe("the dashboard's loader", () => {
   it("loads the settings, the fleet, its events, then each drifter's history and manifest", async () => {
@@ -79,6 +76,7 @@ describe("the dashboard's loader", () => {
     loader.contours(contourView(store.state).missing);
     await vi.waitFor(() => expect(contourView(store.state).shown.size).toBe(1));
     expect(s.seen.filter((r) => r.includes("/contours"))).toHaveLength(1);
+    expect([...s.auth]).toEqual(["Bearer dn_test"]); // every request through the client with the token
     expect(errors).toEqual([]);
   });
 

@@ -1,16 +1,15 @@
 /** The dashboard's requests: one function per resource through the typed client (each
  * resolves to the response as `types.ts` types it or throws an `ApiError`, `unwrap`), and the
  * `Loader` that makes them for a mounted dashboard and dispatches what they answer. */
-import { problemOf, rawRequest, unwrap, type Api } from "../api/client";
-import type { TokenStore } from "../api/token";
+import { problemOf, unwrap, type Api } from "../api/client";
 import { alertLabel } from "./alertList";
 import type { FleetEvent } from "./model";
 import { manifestsToLoad, refreshDue, type DashboardEvent, type DashboardState } from "./reducer";
 import type { ContoursOut, EventOut, FixOut, FleetEntryOut, Manifest } from "./types";
 
 export interface Source {
+  /** the typed client (the operator's token attached) */
   api: Api;
-  tokens: TokenStore;
   /** aborts every request when the dashboard unmounts */
   signal: AbortSignal;
 }
@@ -22,22 +21,20 @@ export const HISTORY_LIMIT = 4000;
 /** Open events loaded at most. */
 export const EVENTS_LIMIT = 1000;
 
-// The casts below name the shape of operations today's schema leaves untyped (types.ts).
-
 /** The fleet summary of one mission (`GET /fleet`). */
-export async function loadFleet({ api, signal }: Source, missionId: number): Promise<FleetEntryOut[]> {
-  return (await unwrap(api.GET("/api/v1/fleet", { params: { query: { mission_id: missionId } }, signal }))) as FleetEntryOut[];
+export function loadFleet({ api, signal }: Source, missionId: number): Promise<FleetEntryOut[]> {
+  return unwrap(api.GET("/api/v1/fleet", { params: { query: { mission_id: missionId } }, signal }));
 }
 
 /** Open events, newest first (`GET /events?open=true`). */
-export async function loadOpenEvents({ api, signal }: Source): Promise<EventOut[]> {
-  return (await unwrap(api.GET("/api/v1/events", { params: { query: { open: true, limit: EVENTS_LIMIT } }, signal }))) as EventOut[];
+export function loadOpenEvents({ api, signal }: Source): Promise<EventOut[]> {
+  return unwrap(api.GET("/api/v1/events", { params: { query: { open: true, limit: EVENTS_LIMIT } }, signal }));
 }
 
 /** A drifter's fixes since `lastMs - HISTORY_S` (`GET /drifters/{id}/fixes`). */
 export async function loadHistory({ api, signal }: Source, drifterId: number, lastMs: number): Promise<FixOut[]> {
   const since = new Date(lastMs - HISTORY_S * 1000).toISOString();
-  return (await unwrap(api.GET("/api/v1/drifters/{drifter_id}/fixes", { params: { path: { drifter_id: drifterId }, query: { since, limit: HISTORY_LIMIT } }, signal }))) as FixOut[];
+  return unwrap(api.GET("/api/v1/drifters/{drifter_id}/fixes", { params: { path: { drifter_id: drifterId }, query: { since, limit: HISTORY_LIMIT } }, signal }));
 }
 
 /** The manifest a drifter is served (`GET /drifters/{id}/manifest`). */
@@ -46,9 +43,8 @@ export function loadManifest({ api, signal }: Source, drifterId: number): Promis
 }
 
 /** A policy's danger and target lines (`GET /policies/{id}/contours`, GeoJSON). */
-export async function loadContours({ tokens, signal }: Source, policyId: number): Promise<ContoursOut> {
-  const r = await rawRequest(tokens, `/api/v1/policies/${policyId}/contours`, { signal });
-  return (await r.json()) as ContoursOut;
+export function loadContours({ api, signal }: Source, policyId: number): Promise<ContoursOut> {
+  return unwrap(api.GET("/api/v1/policies/{policy_id}/contours", { params: { path: { policy_id: policyId } }, signal }));
 }
 
 /** The mission's path-choice names in its order (`GET /missions/{id}/path-choices`). */
@@ -64,8 +60,8 @@ export async function loadStaleAfter({ api, signal }: Source): Promise<number> {
 }
 
 /** Mark an event as seen to (`POST /events/{id}/acknowledge`). */
-export async function acknowledgeEvent({ api, signal }: Source, eventId: number): Promise<EventOut> {
-  return (await unwrap(api.POST("/api/v1/events/{event_id}/acknowledge", { params: { path: { event_id: eventId } }, signal }))) as EventOut;
+export function acknowledgeEvent({ api, signal }: Source, eventId: number): Promise<EventOut> {
+  return unwrap(api.POST("/api/v1/events/{event_id}/acknowledge", { params: { path: { event_id: eventId } }, signal }));
 }
 
 // ------------------------------------------------------------------ the dashboard's loader
