@@ -1,6 +1,7 @@
 """How the suite shares the machine when it runs on several pytest-xdist workers.
 
-``make test`` and ``make test-core`` run ``pytest -n 2 --dist loadgroup --no-loadscope-reorder``.
+``make test-core`` runs ``pytest -n 2 --dist loadgroup --no-loadscope-reorder`` (``make test``
+stays serial until a whole parallel run has passed twice, see ``docs/status.md``).
 Every test already has its own resources (a fresh database per test or module, a free port per
 server, pytest's per-worker temporary directories, private PostgreSQL and Dask clusters in the
 fault tests), so any two may run at the same time, except:
