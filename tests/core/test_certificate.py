@@ -307,8 +307,8 @@ def rivers(draw):
 def test_certified_values_stand_on_random_rivers(river):
     """The default solver, its margin and the repair give values that no trajectory of the
     independent integrator beats. Before repair the solver alone does not always pass here
-    (sub-cell land features in a fast current; README, Known limits): the repair is what makes
-    these values safe, and without it this test fails."""
+    (sub-cell land features in a fast current; docs/status.md, Known limits): the repair is
+    what makes these values safe, and without it this test fails."""
     sdf, u, v, h = river
     land = sdf <= 0
     if land.all() or not land.any():

@@ -355,7 +355,8 @@ def test_robustness_margin_brackets_the_first_beaching(channel, channel_files):
     none beached at the margin, one at least at the bracket's top (within the tolerance above
     it) — and the outcome is monotone at a coarser scale: none at half the margin, some at
     1.25 times it. (Not at every scale: with the policies of commit 56a3fc2 this 6-drifter
-    fleet beached one at 0.375 m/s and none from 0.38 to 0.395 m/s; see README, Known limits.)
+    fleet beached one at 0.375 m/s and none from 0.38 to 0.395 m/s; see docs/status.md, Known
+    limits.)
     The margin may lie just above ā here: the banks are straight and the current carries the
     drifters out before a wind barely stronger than the motors pushes them across."""
     window = channel.windows[0]

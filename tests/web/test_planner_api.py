@@ -270,7 +270,7 @@ def test_feasibility_lists_the_failing_cells(solved_demo):
             assert round((x - g.x0) / g.dx) == p["col"] and round((y - g.y0) / g.dy) == p["row"]
             assert p["v_shore_s"] == onboard.cell_v_shore(p["row"], p["col"])
             assert p["v_shore_s"] <= onboard.meta.shore_s  # a cell of D
-    # Every demo policy fails on a few entry cells beside L (README, Known limits).
+    # Every demo policy fails on a few entry cells beside L (docs/status.md, Known limits).
     assert seen_failing >= 4
     r = client.get(f"{API}/policies/424242/feasibility")
     assert r.status_code == 404
@@ -295,7 +295,8 @@ def test_a_fleet_simulated_from_the_map_reaches_its_branches(solved_demo):
     assert sorted(d["path_choice"] for d in drifters) == ["main"] * 4 + ["side"] * 2
     # A mission drawn in the planner has no branch polygons: a drifter's branch is the lane it
     # entered. Since issue 11's certified policies (smaller margin, smaller D) one main-branch
-    # drifter of this seed leaves the reach without entering its lane (README, Known limits).
+    # drifter of this seed leaves the reach without entering its lane (docs/status.md, Known
+    # limits).
     for d in drifters:
         assert d["outcome"] in {"reached", "exited"}, d
         assert d["branch"] in {d["path_choice"], None}, d
