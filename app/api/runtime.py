@@ -20,7 +20,7 @@ from app.jobs.executors import make_executor
 from app.jobs.ingest import IngestWriter
 from app.services.demo import seed_demo
 from app.services.policyfiles import LRU
-from app.services.telemetry import TRACK_CACHE_SIZE
+from app.services.tracks import TRACK_CACHE_SIZE
 from app.settings import Settings
 from app.store import BlobStore
 
@@ -48,7 +48,7 @@ class Runtime:
     limits: RateLimits
     """Rate limits (``app.api.ratelimit``); a test may swap them for ones on its own clock."""
     fleet_tracks: LRU
-    """Each drifter's track summary for ``GET /fleet`` (``app.services.telemetry``)."""
+    """Each drifter's track summary for ``GET /fleet`` (``app.services.fleet_summary``)."""
 
 
 @contextmanager

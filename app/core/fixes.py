@@ -11,12 +11,14 @@ import math
 import re
 from dataclasses import dataclass, replace
 from datetime import UTC, datetime, timedelta
+from enum import StrEnum
 
 __all__ = [
     "EARLIEST",
     "FUTURE_TOLERANCE",
     "MODES",
     "Fix",
+    "FixVerdict",
     "Rejected",
     "check_fix",
 ]
@@ -67,6 +69,14 @@ class Fix:
     battery_v: float | None = None
     hdop: float | None = None
     sats: int | None = None
+
+
+class FixVerdict(StrEnum):
+    """What the server answers for each item of a telemetry request, in this order."""
+
+    ACCEPTED = "accepted"
+    DUPLICATE = "duplicate"
+    REJECTED = "rejected"
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,7 @@ from typing import Any
 import httpx
 import numpy as np
 
+from app.core.fixes import FixVerdict
 from app.core.simulate import DISTURBANCES, FleetConfig
 from app.emulator.client import (
     MAX_BATCH,
@@ -216,7 +217,7 @@ class EmulatorReport:
                 "beached": sum(d.beached for d in mine),
                 "exited": sum(d.exited for d in mine),
             }
-        keys = ("recorded", "sent", "acknowledged", "accepted", "duplicate", "rejected", "unsent")
+        keys = ("recorded", "sent", "acknowledged", *FixVerdict, "unsent")
         fixes = {k: sum(getattr(d, k) for d in self.drifters) for k in keys}
         links = ("posts", "failed_posts", "unavailable", "downloads", "not_modified")
         span = (self.end - self.start).total_seconds()
@@ -248,8 +249,9 @@ class EmulatorReport:
         f = s["fixes"]
         lines += [
             f"fixes: {f['recorded']} recorded, {f['sent']} sent, {f['acknowledged']} "
-            f"acknowledged ({f['accepted']} accepted, {f['duplicate']} duplicate), "
-            f"{f['rejected']} rejected, {f['unsent']} unsent",
+            f"acknowledged ({f[FixVerdict.ACCEPTED]} accepted, "
+            f"{f[FixVerdict.DUPLICATE]} duplicate), {f[FixVerdict.REJECTED]} rejected, "
+            f"{f['unsent']} unsent",
             f"posts: {s['posts']} ({s['failed_posts']} failed and retried, "
             f"{s['unavailable']} of them 503: database unavailable); policy files: "
             f"{s['downloads']} downloaded, {s['not_modified']} not modified (304)",
@@ -342,8 +344,8 @@ async def emulate_async(
 
 
 def _outcome(device: Device, fleet: Fleet, k: int) -> DrifterOutcome:
-    counts = ("recorded", "sent", "accepted", "duplicate", "rejected", "posts", "failed_posts",
-              "unavailable", "downloads", "not_modified")  # fmt: skip
+    counts = ("recorded", "sent", *FixVerdict, "posts", "failed_posts", "unavailable",
+              "downloads", "not_modified")  # fmt: skip
     return DrifterOutcome(
         name=device.name,
         id=device.id,

@@ -22,14 +22,9 @@ from sqlalchemy.exc import DBAPIError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.db.models import Drifter, Mission, PathChoice
+from app.services.derivation import PolicyContext, derive_events, detail_json, policy_context
 from app.services.policyfiles import LRU
-from app.services.telemetry import (
-    TRACK_CACHE_SIZE,
-    PolicyContext,
-    derive_events,
-    detail_json,
-    policy_context,
-)
+from app.services.tracks import TRACK_CACHE_SIZE
 from app.store import BlobStore
 
 __all__ = ["EventDeriver"]

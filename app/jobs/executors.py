@@ -231,9 +231,12 @@ class DaskExecutor:
     def _usable_client(self) -> Any:
         """The client if it is connected; a new one if the old one gave up reconnecting
         (tried every ``retry_s``); else None."""
-        if self.client.status == "running":
+        from distributed.core import Status  # the Client's status strings are these values
+
+        if self.client.status == Status.running.value:
             return self.client
-        if self.client.status not in ("closing", "closed") or time.monotonic() < self._retry_at:
+        gone = (Status.closing.value, Status.closed.value)
+        if self.client.status not in gone or time.monotonic() < self._retry_at:
             return None  # still reconnecting on its own, or tried a moment ago
         self._retry_at = time.monotonic() + self.retry_s
         try:

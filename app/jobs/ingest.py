@@ -23,7 +23,7 @@ from datetime import datetime
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.fixes import Fix, Rejected
-from app.services.telemetry import IngestResult, store_fixes
+from app.services.tracks import IngestResult, store_fixes
 
 __all__ = ["MAX_GROUP", "IngestWriter"]
 

@@ -21,7 +21,7 @@ from app.core.track import (
 from app.db.models import FleetEvent, utcnow
 from app.services.drifters import get_drifter
 from app.services.errors import NotFound
-from app.services.telemetry import drifter_fixes, fix_json
+from app.services.tracks import drifter_fixes, fix_json
 
 __all__ = [
     "EVENT_COLUMNS",

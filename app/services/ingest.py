@@ -10,7 +10,7 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from app.db.models import Drifter
-from app.services.telemetry import fix_json
+from app.services.tracks import fix_json
 
 __all__ = ["LIVE_FIXES", "ingest_fixes"]
 

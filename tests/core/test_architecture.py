@@ -195,11 +195,6 @@ COMPILED_KERNELS = {
     "core/reach/_fast_kernel.py",
 }
 
-PENDING_SPLIT = {
-    # Outside app/core, owned by other layers' work on issue 14; each entry goes once split.
-    "services/telemetry.py": "telemetry storage, queries and hand-shaped JSON (item 6)",
-}
-
 
 def module_lines(path: Path) -> int:
     return len(path.read_text().splitlines())
@@ -213,16 +208,13 @@ def oversized_modules(root: Path, limit: int) -> dict[str, int]:
 
 def test_no_module_is_over_500_lines_but_the_compiled_kernels():
     oversized = oversized_modules(APP, MAX_MODULE_LINES)
-    assert sorted(set(oversized) - COMPILED_KERNELS - set(PENDING_SPLIT)) == []
+    assert sorted(set(oversized) - COMPILED_KERNELS) == []
 
 
-@pytest.mark.parametrize("name", sorted(COMPILED_KERNELS | set(PENDING_SPLIT)))
+@pytest.mark.parametrize("name", sorted(COMPILED_KERNELS))
 def test_every_size_allowance_names_a_module_that_needs_it(name):
-    """A kernel or pending module that was renamed, removed or split must leave the lists."""
-    path = APP / name
-    assert path.is_file()
-    if name in PENDING_SPLIT:
-        assert module_lines(path) > MAX_MODULE_LINES, f"{name} is split: drop it from PENDING_SPLIT"
+    """A kernel that was renamed or removed must leave the list."""
+    assert (APP / name).is_file()
 
 
 def test_size_checker_counts_lines(tmp_path):

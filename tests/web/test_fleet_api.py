@@ -18,9 +18,11 @@ import pytest
 
 from app.core.track import fix_key
 from app.jobs.deriver import EventDeriver
-from app.services import telemetry as telemetry_service
+from app.services import derivation, tracks
+from app.services import fleet_summary as summary_service
+from app.services.fleet_summary import fleet_summary
 from app.services.policyfiles import LRU
-from app.services.telemetry import fixes_from, fleet_summary, tails_from
+from app.services.tracks import fixes_from, tails_from
 from tests.support.telemetry import (
     API,
     as_json,
@@ -406,7 +408,7 @@ def test_fixes_from_reads_the_tail_only_while_no_fix_arrived_before_it(service):
 def test_tails_of_many_drifters_are_read_together_each_judged_alone(
     service, monkeypatch, per_statement
 ):
-    monkeypatch.setattr(telemetry_service, "TAILS_PER_STATEMENT", per_statement)
+    monkeypatch.setattr(tracks, "TAILS_PER_STATEMENT", per_statement)
     mission = create_channel_mission(service.as_("planner"), name="tails")
     a, b = register(service, mission["id"], "a"), register(service, mission["id"], "b")
     fixes = track([0.0] * 6, "d" * 6, seconds_ago(300))
@@ -446,11 +448,12 @@ def test_resumed_derivations_and_extended_summaries_equal_ones_from_scratch(serv
     batches = [rescue[:3], rescue[3:7], rescue[7:], beaching[:4], [twin], beaching[4:8],
                [beaching[8], *west[:2]], west[2:], [early_twin], [late]]  # fmt: skip
     whole_reads: list[int] = []  # drifters whose whole track was read
-    read_whole = telemetry_service.drifter_fixes
-    monkeypatch.setattr(
-        telemetry_service, "drifter_fixes",
-        lambda session, drifter_id: whole_reads.append(drifter_id) or read_whole(session, drifter_id),
-    )  # fmt: skip
+    read_whole = tracks.drifter_fixes
+    for reader in (derivation, summary_service):  # the deriver's and the summary's whole reads
+        monkeypatch.setattr(
+            reader, "drifter_fixes",
+            lambda session, drifter_id: whole_reads.append(drifter_id) or read_whole(session, drifter_id),
+        )  # fmt: skip
     reads = []
     for batch in batches:
         for drifter in (a, b):

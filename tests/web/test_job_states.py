@@ -14,18 +14,12 @@ from app.jobs.states import IllegalTransition, JobStatus
 
 APP = Path(__file__).resolve().parents[2] / "app"
 STATES = APP / "jobs" / "states.py"
+ENUM_MODULES = {STATES, APP / "core" / "fixes.py"}
+"""Where a state's name may be spelled: the job states' enum, and ``FixVerdict``, the telemetry
+ingest's answer per fix (``accepted | duplicate | rejected``), which shares one word with it."""
 NAMES = "|".join(JobStatus)
 LITERAL = re.compile(rf"""["']({NAMES})["']""")
 """A state's name in quotes: a string literal, a key in an f-string, a value in SQL text."""
-
-OTHER_VOCABULARIES = {
-    ("app/services/telemetry", "accepted"): "a fix's ingest verdict: accepted | duplicate",
-    ("app/api/routes/telemetry", "accepted"): "the ingest reply's count of accepted fixes",
-    ("app/emulator/", "accepted"): "the emulated devices' count of accepted fixes",
-    ("app/jobs/executors.py", "running"): "the Dask client's own status",
-}
-"""Same words, other meanings: (path prefix, word) → what the word means there. The schema's
-migrations live outside ``app/`` and hold no job state."""
 
 NOW = datetime(2025, 6, 1, 12, tzinfo=UTC)
 
@@ -42,12 +36,12 @@ def status_literals(text: str) -> list[tuple[int, str]]:
 def test_no_module_but_the_states_module_spells_a_job_state():
     found = []
     for path in sorted(APP.rglob("*.py")):
-        if path == STATES:
+        if path in ENUM_MODULES:
             continue
-        relative = str(path.relative_to(APP.parent))
-        for number, word in status_literals(path.read_text()):
-            if not any(relative.startswith(p) and word == w for p, w in OTHER_VOCABULARIES):
-                found.append(f"{relative}:{number}: {word!r}")
+        relative = path.relative_to(APP.parent)
+        found += [
+            f"{relative}:{number}: {word!r}" for number, word in status_literals(path.read_text())
+        ]
     assert found == [], "use app.jobs.states.JobStatus"
 
 

@@ -26,7 +26,7 @@ from sqlalchemy.engine import make_url
 
 from app.core.fixes import Fix, check_fix
 from app.db.models import Drifter
-from app.services.telemetry import INSERT_CHUNK
+from app.services.tracks import INSERT_CHUNK
 from app.telemetry import MAX_FIXES_PER_REQUEST, encode_line
 from app.telemetry.protocols.lines import crc16
 from tests.support.telemetry import (

@@ -38,10 +38,11 @@ from app.api.schemas import (
     QueryId,
     SegmentOut,
 )
+from app.core.fixes import FixVerdict
 from app.services import fleet
 from app.services.errors import Forbidden
+from app.services.fleet_summary import fleet_summary
 from app.services.ingest import ingest_fixes
-from app.services.telemetry import fleet_summary
 from app.telemetry import MAX_FIXES_PER_REQUEST, decode, decode_osmand
 
 router = APIRouter(tags=["telemetry"])
@@ -84,8 +85,9 @@ IngestionDep = Annotated[Ingest, Depends(Ingest)]
 def _text_reply(reply: dict[str, Any]) -> PlainTextResponse:
     """Compact answer for modems: ``OK <accepted> <duplicate> <rejected>``, then one line
     ``<index> <reason>`` per rejected item."""
-    lines = [f"OK {reply['accepted']} {reply['duplicate']} {reply['rejected']}"]
-    lines += [f"{r['index']} {r['reason']}" for r in reply["results"] if r["status"] == "rejected"]
+    lines = ["OK " + " ".join(str(reply[verdict]) for verdict in FixVerdict)]
+    rejected = (r for r in reply["results"] if r["status"] == FixVerdict.REJECTED)
+    lines += [f"{r['index']} {r['reason']}" for r in rejected]
     return PlainTextResponse("\n".join(lines) + "\n")
 
 
