@@ -46,10 +46,9 @@ lint: $(STAMP)
 	$(BIN)/ruff check app tests bench
 	$(BIN)/ruff format --check app tests bench
 
-# The quick loop runs on both cores with pytest-xdist; tests/conftest.py says which tests share
-# a worker (the shared Dask scheduler, the browser tests' server, costly module fixtures) and
-# hands out the longest first, so the order xdist would pick is turned off. `make test` stays
-# serial until a whole parallel run has passed twice on a loaded machine (docs/status.md).
+# Both targets run on both cores with pytest-xdist; tests/conftest.py says which tests share a
+# worker (the shared Dask scheduler, the browser tests' server, costly module fixtures) and
+# hands out the longest first, so the order xdist would pick is turned off.
 PYTEST_PARALLEL := -n 2 --dist loadgroup --no-loadscope-reorder
 
 # The tests use a real PostgreSQL and Dask (.ci/services), Debian's chromium for the browser
@@ -62,7 +61,7 @@ test: install lint
 	$(if $(FRONTEND_BUILD),npm test --prefix $(FRONTEND))
 	@trap 'status=$$?; .ci/services down || [ $$status -ne 0 ] || status=1; exit $$status' EXIT; \
 	trap 'exit 130' INT TERM; \
-	.ci/services up && eval "$$(.ci/services env)" && $(BIN)/python -m pytest
+	.ci/services up && eval "$$(.ci/services env)" && $(BIN)/python -m pytest $(PYTEST_PARALLEL)
 
 # The quick loop: the lint and the core tests (tests/core: no services, no browser, no
 # frontend build) on both cores.

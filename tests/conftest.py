@@ -1,7 +1,6 @@
 """How the suite shares the machine when it runs on several pytest-xdist workers.
 
-``make test-core`` runs ``pytest -n 2 --dist loadgroup --no-loadscope-reorder`` (``make test``
-stays serial until a whole parallel run has passed twice, see ``docs/status.md``).
+``make test`` and ``make test-core`` run ``pytest -n 2 --dist loadgroup --no-loadscope-reorder``.
 Every test already has its own resources (a fresh database per test or module, a free port per
 server, pytest's per-worker temporary directories, private PostgreSQL and Dask clusters in the
 fault tests), so any two may run at the same time, except:
@@ -27,9 +26,11 @@ module's fixtures once. A plain ``pytest`` run (no workers) is left exactly as c
 
 from __future__ import annotations
 
-from collections import defaultdict
+from collections import Counter, defaultdict
 
 import pytest
+from _pytest.nodeid import NodeId
+from schemathesis.pytest.plugin import SchemathesisFunction
 
 # Node-id prefixes -> group. The longest matching prefix wins.
 GROUPS = {
@@ -95,8 +96,24 @@ def _group(item: pytest.Item) -> str | None:
     return "-".join([module, *databases])
 
 
+def _name_each_operation(items: list[pytest.Item]) -> None:
+    """Give each schemathesis operation test a node id of its own, and fail on any id still
+    shared: xdist schedules by node id, so items sharing one would run once.
+
+    schemathesis names its items ``test_api[GET /api/v1/…]`` but leaves every one the node id
+    ``…::test_api`` (the parallel run ran one of 56). pytest (9) keeps the id in the private
+    ``_id``; no public way sets it."""
+    for item in items:
+        if isinstance(item, SchemathesisFunction) and not item.nodeid.endswith("]"):
+            item._id = NodeId.parse(item.nodeid.rsplit("::", 1)[0] + "::" + item.name)
+    shared = [nodeid for nodeid, n in Counter(i.nodeid for i in items).items() if n > 1]
+    if shared:
+        raise pytest.UsageError(f"tests share a node id, xdist would run one of each: {shared}")
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    _name_each_operation(items)
     if not hasattr(config, "workerinput"):  # not an xdist worker: nothing to share
         return
     units: dict[str, list[pytest.Item]] = defaultdict(list)
