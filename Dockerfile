@@ -41,6 +41,9 @@ ENV PATH=/opt/venv/bin:$PATH \
 VOLUME /data
 USER driftnav
 WORKDIR /home/driftnav
+# The solvers' kernels compiled into NUMBA_CACHE_DIR once, not by each solver process at its
+# first solve (numba compiles again, by itself, on a host whose CPU differs from the builder's).
+RUN driftnav compile
 EXPOSE 8000
 HEALTHCHECK --interval=30s --timeout=5s --start-period=60s --retries=3 \
     CMD ["python", "-c", "import os, urllib.request as u; u.urlopen('http://127.0.0.1:%s/api/v1/health' % os.environ.get('DRIFTNAV_PORT', '8000'), timeout=4)"]

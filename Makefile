@@ -15,7 +15,7 @@ FRONTEND_SOURCES := $(shell find $(FRONTEND) \( -name node_modules -o -name dist
                       -o -type f -print)
 endif
 
-.PHONY: install frontend run test test-core lint bench clean
+.PHONY: install frontend kernels run test test-core lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -37,9 +37,14 @@ frontend: $(FRONTEND_BUILD)
 
 install: $(STAMP) frontend
 
+# The solvers' numba kernels, compiled once into numba's cache (about a minute on a fresh
+# install, seconds after) instead of by every solver process or pytest worker that finds none.
+kernels: $(STAMP)
+	$(BIN)/driftnav compile
+
 # Migrates the database, seeds the demo mission and prints the URL to open (it carries a
 # local admin token, so the browser app opens logged in).
-run: install
+run: install kernels
 	$(BIN)/driftnav serve --local-admin
 
 lint: $(STAMP)
@@ -55,7 +60,7 @@ PYTEST_PARALLEL := -n 2 --dist loadgroup --no-loadscope-reorder
 # tests (tests/ui) and Debian's nginx for the scale-out test (tests/deploy). The services are
 # stopped again whatever happens; the target's status is that of the tests (or 1 if only
 # stopping the services failed).
-test: install lint
+test: install lint kernels
 	.ci/ensure-chromium
 	.ci/ensure-nginx
 	$(if $(FRONTEND_BUILD),npm test --prefix $(FRONTEND))
@@ -65,7 +70,7 @@ test: install lint
 
 # The quick loop: the lint and the core tests (tests/core: no services, no browser, no
 # frontend build) on both cores.
-test-core: lint
+test-core: lint kernels
 	$(BIN)/python -m pytest $(PYTEST_PARALLEL) tests/core
 
 bench: install

@@ -4,12 +4,14 @@
 ``driftnav token create`` makes an operator token; ``driftnav simulate`` rolls a fleet out on a
 scenario, ``driftnav policy build`` writes its policy files, ``driftnav policy inspect`` prints a
 file's header, ``driftnav demo`` solves the analytic reachability cases; ``driftnav emulate``
-drives emulated drifters against a running server; ``driftnav openapi`` prints the API schema.
+drives emulated drifters against a running server; ``driftnav openapi`` prints the API schema;
+``driftnav compile`` compiles the solvers' kernels ahead of use.
 """
 
 # The package by concern (the docstring above is the command's --help description):
 # parser (the argument tree), scenario (the mission, policies and fleet the offline commands
-# share), demo, simulate, policy, emulate (their handlers), service (serve, db, token, openapi).
+# share), demo, simulate, policy, emulate, compile (their handlers), service (serve, db, token,
+# openapi).
 
 from __future__ import annotations
 

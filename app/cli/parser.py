@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import os
 
+from app.cli.compile import run_compile
 from app.cli.demo import run_demo
 from app.cli.emulate import run_emulate
 from app.cli.policy import run_policy_build, run_policy_inspect
@@ -17,6 +18,11 @@ from app.core.reach import DEFAULT_METHOD
 def make_parser(description: str | None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="driftnav", description=description)
     commands = parser.add_subparsers(dest="command", required=True)
+
+    compile_ = commands.add_parser(
+        "compile", help="compile the solvers' kernels into numba's cache ahead of use"
+    )
+    compile_.set_defaults(run=run_compile)
 
     demo = commands.add_parser("demo", help="solve the analytic reachability cases")
     demo.add_argument("--size", type=int, default=201, help="cells per side (default 201)")
