@@ -38,7 +38,8 @@ frontend: $(FRONTEND_BUILD)
 install: $(STAMP) frontend
 
 # The solvers' numba kernels, compiled once into numba's cache (about a minute on a fresh
-# install, seconds after) instead of by every solver process or pytest worker that finds none.
+# install, seconds after) instead of by each solver process of the first start. `make test`
+# does not run it: measured from a fresh clone, it saved no pytest time (docs/operations.md).
 kernels: $(STAMP)
 	$(BIN)/driftnav compile
 
@@ -60,7 +61,7 @@ PYTEST_PARALLEL := -n 2 --dist loadgroup --no-loadscope-reorder
 # tests (tests/ui) and Debian's nginx for the scale-out test (tests/deploy). The services are
 # stopped again whatever happens; the target's status is that of the tests (or 1 if only
 # stopping the services failed).
-test: install lint kernels
+test: install lint
 	.ci/ensure-chromium
 	.ci/ensure-nginx
 	$(if $(FRONTEND_BUILD),npm test --prefix $(FRONTEND))
@@ -70,7 +71,7 @@ test: install lint kernels
 
 # The quick loop: the lint and the core tests (tests/core: no services, no browser, no
 # frontend build) on both cores.
-test-core: lint kernels
+test-core: lint
 	$(BIN)/python -m pytest $(PYTEST_PARALLEL) tests/core
 
 bench: install

@@ -1,9 +1,9 @@
 """``driftnav compile``: compile the solvers' numba kernels into numba's cache ahead of use.
 
-Compiling them takes about 50 s of CPU for each method on this 2-core machine, and every
-process that finds no cache compiles them itself: the solver processes of a service started on
-a fresh install, or each pytest worker of a fresh clone, all at once. ``make run`` and
-``make test`` run this first, so they load the kernels instead (a few seconds when cached).
+Compiling them takes about a minute of CPU for each method on this 2-core machine, and every
+process that finds no cache compiles them itself: each solver process of a service started on
+a fresh install, all at once. ``make run`` (``make kernels``) and the image build run this
+first, so those processes load the kernels instead (a few seconds when cached).
 """
 
 from __future__ import annotations
