@@ -14,9 +14,10 @@ from app.jobs.states import IllegalTransition, JobStatus
 
 APP = Path(__file__).resolve().parents[2] / "app"
 STATES = APP / "jobs" / "states.py"
-ENUM_MODULES = {STATES, APP / "core" / "fixes.py"}
-"""Where a state's name may be spelled: the job states' enum, and ``FixVerdict``, the telemetry
-ingest's answer per fix (``accepted | duplicate | rejected``), which shares one word with it."""
+SHARED_WORDS = {APP / "core" / "fixes.py": {"accepted"}}
+"""Besides the job states' enum, the one other place a state's name may be spelled:
+``FixVerdict``, the telemetry ingest's answer per fix (``accepted | duplicate | rejected``),
+which shares one word with it."""
 NAMES = "|".join(JobStatus)
 LITERAL = re.compile(rf"""["']({NAMES})["']""")
 """A state's name in quotes: a string literal, a key in an f-string, a value in SQL text."""
@@ -36,11 +37,13 @@ def status_literals(text: str) -> list[tuple[int, str]]:
 def test_no_module_but_the_states_module_spells_a_job_state():
     found = []
     for path in sorted(APP.rglob("*.py")):
-        if path in ENUM_MODULES:
+        if path == STATES:
             continue
         relative = path.relative_to(APP.parent)
         found += [
-            f"{relative}:{number}: {word!r}" for number, word in status_literals(path.read_text())
+            f"{relative}:{number}: {word!r}"
+            for number, word in status_literals(path.read_text())
+            if word not in SHARED_WORDS.get(path, ())
         ]
     assert found == [], "use app.jobs.states.JobStatus"
 
