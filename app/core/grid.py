@@ -17,6 +17,7 @@ import numpy as np
 from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
 
+from app.core._bilinear_kernel import bilinear_stacked
 from app.core.checks import parse_spacing
 from app.core.errors import GridTooLarge, InvalidArray, InvalidGrid, InvalidInput
 
@@ -193,22 +194,14 @@ class Grid:
         """:meth:`interpolate` of ``k`` fields stacked as ``(ny, nx, k)`` at once (one index
         computation for all; the same arithmetic per field): shape ``broadcast(x, y) + (k,)``.
         The caller checks the fields (a simulation step stacks both current components)."""
-        row, col = self.fractional_index(x, y)
-        inside = (
-            (row >= -_EDGE_SLACK)
-            & (row <= self.ny - 1 + _EDGE_SLACK)
-            & (col >= -_EDGE_SLACK)
-            & (col <= self.nx - 1 + _EDGE_SLACK)
+        x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+        if x.shape != y.shape:
+            x, y = np.broadcast_arrays(x, y)
+        out = np.empty((x.size, fields.shape[-1]))
+        bilinear_stacked(
+            fields, x.ravel(), y.ravel(), (self.x0, self.y0, self.dx, self.dy), _EDGE_SLACK, out
         )
-        row = np.where(inside, row, 0.0)
-        col = np.where(inside, col, 0.0)
-        j = np.clip(np.floor(row), 0, self.ny - 2).astype(np.intp)
-        i = np.clip(np.floor(col), 0, self.nx - 2).astype(np.intp)
-        fy = (row - j)[..., None]
-        fx = (col - i)[..., None]
-        south = fields[j, i] * (1.0 - fx) + fields[j, i + 1] * fx
-        north = fields[j + 1, i] * (1.0 - fx) + fields[j + 1, i + 1] * fx
-        return np.where(inside[..., None], south * (1.0 - fy) + north * fy, np.nan)
+        return out.reshape((*x.shape, fields.shape[-1]))
 
     def check_field(self, field: np.ndarray, name: str = "field") -> np.ndarray:
         """``field`` as float64 after checking it is a real array of shape (ny, nx).

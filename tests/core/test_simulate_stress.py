@@ -387,14 +387,15 @@ def test_robustness_margin_brackets_the_first_beaching(channel, channel_files):
 def test_the_margin_keeps_every_other_setting(channel, channel_files, monkeypatch):
     """Every rollout of the bisection is the caller's configuration (seed, fleet, current
     error, GPS noise, control period, actuator response, duration) but for the worst-case wind
-    and its speed, and stops at its first beaching."""
+    and its speed, stops at its first beaching, and runs in the one world (true current,
+    decoded policies) built for them all."""
     from app.core import simulate
 
     seen = []
     real = simulate._rollout
 
     def spy(*args, **kwargs):
-        seen.append((args[6], kwargs))
+        seen.append((args[1], args[4], kwargs))
         return real(*args, **kwargs)
 
     monkeypatch.setattr(simulate, "_rollout", spy)
@@ -408,7 +409,8 @@ def test_the_margin_keeps_every_other_setting(channel, channel_files, monkeypatc
         channel.branch_masks(), stressed, beyond=channel.beyond_reach(),
     )  # fmt: skip
     assert len(seen) == len(margin.probes) >= 7
-    for (trial, kwargs), (speed, _) in zip(seen, margin.probes, strict=True):
+    assert len({id(world) for world, _, _ in seen}) == 1
+    for (_, trial, kwargs), (speed, _) in zip(seen, margin.probes, strict=True):
         assert trial == dataclasses.replace(stressed, disturbance="worst", b_max=speed)
         assert kwargs["stop_on_beach"] and kwargs["controlled"]
     monkeypatch.undo()

@@ -74,7 +74,7 @@ itself and :func:`robustness_margin`, which runs it, are here. Every name is imp
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -165,36 +165,45 @@ def simulate_fleet(
         The current through the tide, required with ``config.through_tide`` (``u``, ``v`` are
         then only checked).
     """
+    world = _world(grid, u, v, policies, hazard, config, beyond=beyond, tide=tide)
     return _rollout(
-        grid, u, v, policies, hazard, branches, config, beyond=beyond, controlled=controlled,
-        tide=tide,
-    )  # fmt: skip
+        grid, world, hazard, branches, config, beyond=beyond, controlled=controlled, tide=tide
+    )
 
 
-def _rollout(
+@dataclass(frozen=True)
+class _World:
+    """What every rollout of one fleet setting shares, whatever the wind: the true current
+    and each path choice's policies, decoded (the margin's bisection rolls out ~8 times)."""
+
+    flow: np.ndarray | Callable[[np.ndarray, float], np.ndarray]
+    onboard: dict[str, OnboardPolicy]  # the policy in force at launch
+    sets: dict[str, list[OnboardPolicy]] | None  # every window's, through the tide
+    shore: dict[str, np.ndarray]  # each path choice's danger region D (V_shore ≤ shore_s)
+    design_b_max: float  # the largest b̄ the policies were solved for
+
+
+def _world(
     grid: Grid,
     u: np.ndarray,
     v: np.ndarray,
     policies: Mapping[str, bytes],
     hazard: np.ndarray,
-    branches: Mapping[str, np.ndarray],
     config: FleetConfig,
     *,
     beyond: np.ndarray | None,
-    controlled: bool,
-    stop_on_beach: bool = False,
-    tide: TideCurrent | None = None,
-) -> FleetResult:
-    """:func:`simulate_fleet`; ``stop_on_beach`` ends the rollout at the first beaching (all
-    :func:`robustness_margin` needs to know)."""
+    tide: TideCurrent | None,
+) -> _World:
     u, v = grid.check_field(u, "u"), grid.check_field(v, "v")
     missing = sorted(set(config.assignments) - set(policies))
     if missing:
         raise InvalidInput(f"no policy file for path choice(s) {missing}")
+    sets = None
     if config.through_tide:
         flow, sets = _through_tide(grid, hazard, config, policies, tide, beyond)
         onboard = {name: ps[0] for name, ps in sets.items()}
         shore = {name: ~decode(_files(data)[0]).safe for name, data in policies.items()}
+        design = max(p.meta.b_max for ps in sets.values() for p in ps)
     else:
         if tide is not None:
             raise InvalidInput("a tidal current was given but through_tide is off")
@@ -205,6 +214,25 @@ def _rollout(
         flow = np.stack([u, v], axis=-1)  # (ny, nx, 2): both components interpolated at once
         onboard = {name: OnboardPolicy.decode(data) for name, data in policies.items()}
         shore = {name: ~decode(data).safe for name, data in policies.items()}
+        design = max(p.meta.b_max for p in onboard.values())
+    return _World(flow, onboard, sets, shore, design)
+
+
+def _rollout(
+    grid: Grid,
+    world: _World,
+    hazard: np.ndarray,
+    branches: Mapping[str, np.ndarray],
+    config: FleetConfig,
+    *,
+    beyond: np.ndarray | None,
+    controlled: bool,
+    stop_on_beach: bool = False,
+    tide: TideCurrent | None = None,
+) -> FleetResult:
+    """:func:`simulate_fleet` in ``world``; ``stop_on_beach`` ends the rollout at the first
+    beaching (all :func:`robustness_margin` needs to know)."""
+    flow, onboard, sets, shore = world.flow, world.onboard, world.sets, world.shore
     paths = _interleave(config.assignments)
     n = len(paths)
     controllers = [Controller(onboard[path]) for path in paths]  # each holds its own bearing
@@ -391,18 +419,16 @@ def robustness_margin(
     """
     if not (np.isfinite(tolerance) and tolerance > 0):
         raise InvalidInput(f"tolerance must be a finite number above 0 m/s, got {tolerance}")
+    world = _world(grid, u, v, policies, hazard, config, beyond=beyond, tide=tide)
     if upper is None:
-        design = max(
-            OnboardPolicy.decode(f).meta.b_max for data in policies.values() for f in _files(data)
-        )
-        upper = min(config.a_max + design, LIMITS["b_max"][1])
+        upper = min(config.a_max + world.design_b_max, LIMITS["b_max"][1])
     if not (np.isfinite(upper) and 0 < upper <= LIMITS["b_max"][1]):
         raise InvalidInput(f"upper must be a finite number in (0, 5] m/s, got {upper}")
 
     def beached(speed: float) -> int:
         trial = replace(config, disturbance="worst", b_max=float(speed))
         result = _rollout(
-            grid, u, v, policies, hazard, branches, trial,
+            grid, world, hazard, branches, trial,
             beyond=beyond, controlled=True, stop_on_beach=True, tide=tide,
         )  # fmt: skip
         return int(result.beached.sum())

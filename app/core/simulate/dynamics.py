@@ -133,16 +133,16 @@ def rk4(grid, flow, pos, thrust, wind, t, dt):
     return pos + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def cells(grid: Grid, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def cells(grid: Grid, pos: np.ndarray) -> np.ndarray:
+    """The flat index (``row * nx + col``) of the cell nearest each position (n, 2), or -1
+    off the grid and for NaN positions: computed once per step for every mask looked up."""
     row, col = grid.fractional_index(pos[:, 0], pos[:, 1])
     with np.errstate(invalid="ignore"):
-        return np.rint(row), np.rint(col)
+        row, col = np.rint(row), np.rint(col)
+        ok = (row >= 0) & (row < grid.ny) & (col >= 0) & (col < grid.nx)  # False for NaN
+    return np.where(ok, row * grid.nx + col, -1).astype(np.intp)
 
 
-def lookup(mask: np.ndarray, cells: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-    row, col = cells
-    ok = np.isfinite(row) & np.isfinite(col)
-    ok &= (row >= 0) & (row < mask.shape[0]) & (col >= 0) & (col < mask.shape[1])
-    out = np.zeros(row.shape, bool)
-    out[ok] = mask[row[ok].astype(int), col[ok].astype(int)]
-    return out
+def lookup(mask: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """``mask`` (ny, nx) at the :func:`cells` indices; False where the index is -1."""
+    return mask.ravel()[np.maximum(cells, 0)] & (cells >= 0)
