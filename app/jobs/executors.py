@@ -14,14 +14,19 @@ is claimed that could not run; a closed client is replaced by a new one, and a s
 is new (restarted) is subscribed to the progress topic again, since it knows nothing of the
 old subscription.
 
-The embedded pool starts its processes with ``spawn``: the level-set solver's OpenMP layer
-is not safe to use after ``fork``.
+The embedded pool starts its processes from a ``forkserver`` that has imported the solver
+(:data:`WORKER_PRELOAD`): a worker is a fork of that clean, single-threaded process, ready in
+milliseconds instead of the ~2 s a ``spawn`` worker spends importing numpy, scipy, shapely and
+numba. A plain ``fork`` of the API process would not be safe: the level-set solver's OpenMP
+layer (and the API's own threads) must not be forked mid-use, and the forkserver never runs
+either.
 """
 
 from __future__ import annotations
 
 import logging
 import multiprocessing
+import multiprocessing.connection
 import os
 import queue
 import socket
@@ -91,32 +96,34 @@ def _worker_name() -> str:
 _events: Any = None  # the pool's event queue, set in each worker process
 
 
-PARENT_POLL_S = 0.5
-"""How often an embedded worker checks that the API process that started it is alive."""
-
 WORKER_NICENESS = 10
 """Added to an embedded worker's niceness: a solve uses every core it can get, and on the API's
 machine the requests (telemetry from the water, health checks) come first. At 10 a worker gets
 about a tenth of a core the API process wants, and all of what it leaves idle."""
 
 
-def _init_embedded(events: Any, parent: int) -> None:
+WORKER_PRELOAD = ["app.jobs.task"]
+"""What the forkserver imports once, so that every worker forked from it starts with it."""
+
+
+def _init_embedded(events: Any) -> None:
     global _events
     _events = events
     os.nice(WORKER_NICENESS)
-    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
+    threading.Thread(target=_exit_with_parent, daemon=True).start()
 
 
-def _exit_with_parent(parent: int) -> None:
-    """Ends this worker once its parent is gone (killed with SIGKILL, or crashed before it
-    could stop the pool): the worker is then re-parented, and ``os.getppid()`` changes.
+def _exit_with_parent() -> None:
+    """Ends this worker once the API process that started it is gone (killed with SIGKILL,
+    or crashed before it could stop the pool).
 
-    A watchdog thread rather than ``prctl(PR_SET_PDEATHSIG)``: that signal fires when the
-    parent *thread* that spawned the worker ends (the pool spawns from whichever thread
-    submits), not only when the process dies, and it is Linux-only. The solver's kernels
-    release the GIL (numba ``nogil``), so the check runs during a solve too."""
-    while os.getppid() == parent:
-        time.sleep(PARENT_POLL_S)
+    multiprocessing hands every child a sentinel of its parent, the end of a pipe that only
+    the parent holds open: it becomes readable when the parent dies, however it dies. Not
+    ``os.getppid()``: a worker is a child of the forkserver, which stays up while any of its
+    children runs. Not ``prctl(PR_SET_PDEATHSIG)``: that signal fires when the parent *thread*
+    that started the worker ends, and it is Linux-only. The solver's kernels release the GIL
+    (numba ``nogil``), so the wait ends during a solve too."""
+    multiprocessing.connection.wait([multiprocessing.parent_process().sentinel])
     os._exit(1)
 
 
@@ -137,7 +144,8 @@ class EmbeddedExecutor:
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
-        self._context = multiprocessing.get_context("spawn")
+        self._context = multiprocessing.get_context("forkserver")
+        self._context.set_forkserver_preload(WORKER_PRELOAD)
         self._events = self._context.Queue()
         self._pool = self._new_pool()
 
@@ -146,7 +154,7 @@ class EmbeddedExecutor:
             self.workers,
             mp_context=self._context,
             initializer=_init_embedded,
-            initargs=(self._events, os.getpid()),
+            initargs=(self._events,),
         )
 
     def capacity(self) -> int:

@@ -66,6 +66,20 @@ def _wait(condition, timeout: float, what: str):
     raise AssertionError(f"not within {timeout:.0f} s: {what}")
 
 
+def _workers(serve: psutil.Process, children: list[psutil.Process]) -> list[psutil.Process]:
+    """The embedded pool's workers: the children of the server's forkserver (forks of it,
+    they share its command line)."""
+    try:
+        forkservers = {
+            c.pid
+            for c in children
+            if c.ppid() == serve.pid and "forkserver" in " ".join(c.cmdline())
+        }
+        return [c for c in children if c.ppid() in forkservers]
+    except psutil.NoSuchProcess:  # one ended while listed: look again
+        return []
+
+
 def _alive(processes: list[psutil.Process]) -> list[str]:
     left = []
     for process in processes:
@@ -92,11 +106,13 @@ def test_no_process_outlives_a_stopped_server(tmp_path, stop):
         def solving():
             running = [j for j in server.get("/jobs") if j["status"] == "running"]
             children = serve.children(recursive=True)
-            workers = [c for c in children if "spawn_main" in " ".join(c.cmdline())]
-            return running and len(workers) >= 1 and len(children) >= 2 and children
+            return (
+                running and len(_workers(serve, children)) >= 1 and len(children) >= 3 and children
+            )
 
+        # The forkserver, its worker and the resource tracker.
         children = _wait(solving, 120, "a solve running in an embedded worker")
-        workers = [c for c in children if "spawn_main" in " ".join(c.cmdline())]
+        workers = _workers(serve, children)
         # The job counts as running once claimed: the worker may still be starting up.
         reniced = min(serve.nice() + WORKER_NICENESS, 19)
         _wait(lambda: {w.nice() for w in workers} == {reniced}, 60, "the worker reniced")

@@ -40,9 +40,10 @@ def _kill_worker_mid_solve(client, job_id):
 
 def test_killed_worker_job_is_rerun(service):
     client = service.as_("planner")
-    # 1 m cells make a solve last long enough (~1 s) to be caught mid-way.
+    # 2 m cells make a solve last long enough (~1 s quiet, each attempt) to be caught mid-way:
+    # the job reports progress from the first steps of its V_shore solve.
     mission = create_channel_mission(client)
-    client.patch(f"{API}/missions/{mission['id']}", json={"resolution_m": 1.0})
+    client.patch(f"{API}/missions/{mission['id']}", json={"resolution_m": 2.0})
     (job_id,) = _solve(client, mission["id"])
     pid = _kill_worker_mid_solve(client, job_id)
     (job,) = wait_for_jobs(client, [job_id])
@@ -58,7 +59,7 @@ def test_retries_are_bounded(service_factory):
     service = service_factory(job_max_attempts=1)
     client = service.as_("planner")
     mission = create_channel_mission(client)
-    client.patch(f"{API}/missions/{mission['id']}", json={"resolution_m": 1.0})
+    client.patch(f"{API}/missions/{mission['id']}", json={"resolution_m": 2.0})
     (job_id,) = _solve(client, mission["id"])
     _kill_worker_mid_solve(client, job_id)
     (job,) = wait_for_jobs(client, [job_id])
