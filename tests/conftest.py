@@ -13,7 +13,7 @@ fault tests), so any two may run at the same time, except:
 - the browser tests share one server with the demo solved and one chromium per worker, so they
   all go to one worker (group ``ui``);
 - a module whose module-scoped fixture is costly (a served demo with its eight solves, a
-  schemathesis world) keeps its tests on one worker, so the fixture is built once (one group
+  schemathesis world, the demo's or the oxbow's policies for several fleet rollouts) keeps its tests on one worker, so the fixture is built once (one group
   per module, and per database where the fixture is parametrized by it).
 
 The hook also reorders the modules (and groups) so the longest start first
@@ -42,6 +42,8 @@ GROUPS = {
     "tests/fuzz/test_api_schema.py": "module",
     "tests/e2e/test_emulated_fleet.py": "module",
     "tests/core/test_planner.py": "module",
+    "tests/core/test_demo_fleet.py": "module",
+    "tests/core/test_bend_scenario.py": "module",
 }
 
 # Node-id prefixes -> rough seconds of one test (the longest matching prefix wins), for the
