@@ -10,7 +10,7 @@ fault tests), so any two may run at the same time, except:
   (they kill Dask workers and schedulers, API servers and a PostgreSQL server mid-work and
   fill a disk, each on a cluster of its own; one after the other, two of them never compete
   for the machine while each waits for its kill to land): group ``serial``;
-- the browser tests share one server with the demo solved and one chromium per worker, so they
+- the browser tests share one server with the demo solved and one chromium per module, so they
   all go to one worker (group ``ui``);
 - a module whose module-scoped fixture is costly (a served demo with its eight solves, a
   schemathesis world, the demo's or the oxbow's policies for several fleet rollouts) keeps its tests on one worker, so the fixture is built once (one group

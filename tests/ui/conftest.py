@@ -54,8 +54,12 @@ def ui_server() -> Iterator[UiServer]:
         server.__exit__()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
+    """One chromium per module, not per session: Playwright's sync API keeps an asyncio loop
+    running in this thread while it is open, and a later test of the same worker that calls
+    ``asyncio.run`` (the e2e emulator) would fail with 'cannot be called from a running event
+    loop'."""
     if not CHROMIUM.is_file():
         pytest.fail(f"{CHROMIUM} is missing: `apt-get install -y chromium` (make test does)")
     from playwright.sync_api import sync_playwright
