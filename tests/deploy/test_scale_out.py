@@ -171,9 +171,8 @@ def test_three_api_processes_behind_nginx_share_one_fleet(tmp_path):
             operator = httpx.Client(
                 base_url=cluster.base, headers={"Authorization": f"Bearer {viewer}"}, timeout=30
             )
-            jobs = _wait_for_jobs(
-                operator, timeout=600
-            )  # on a fresh clone the Dask worker compiles the kernels first
+            # Up to 600 s: on a fresh clone the Dask worker compiles the kernels first.
+            jobs = _wait_for_jobs(operator, timeout=600)
             solved_s = time.monotonic() - started
             # Each solve was claimed once and made one policy, on Dask: a job names the Dask
             # worker (host:pid) once the worker's 'started' event is applied, else the API
