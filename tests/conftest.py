@@ -16,6 +16,15 @@ fault tests), so any two may run at the same time, except:
   schemathesis world, the demo's or the oxbow's policies for several fleet rollouts) keeps its tests on one worker, so the fixture is built once (one group
   per module, and per database where the fixture is parametrized by it).
 
+Two workers on two cores would each run the level-set solver's parallel kernels on two
+threads, four threads on two cores that wait for each other at every step's barrier. So each
+worker of a parallel run keeps numba to one thread (``tests/core/test_reach_levelset.py``
+still compares one and two threads), and the processes the tests start (servers and their
+solver workers) inherit ``OMP_WAIT_POLICY=PASSIVE``: a thread that waits at a barrier sleeps
+instead of spinning on a core another process needs. Measured on ``tests/core`` (quiet, warm
+kernel cache): 3:27–4:00 wall and 6.6–7.6 min of CPU in three runs without, 3:15 and 3:26
+wall and 6.3 and 6.6 min with.
+
 The hook also reorders the modules (and groups) so the longest start first
 (longest-processing-time first: the two workers end close together). The weights are rough
 seconds per test measured on this 2-core machine; a test missing from the table weighs 0 and
@@ -26,8 +35,10 @@ module's fixtures once. A plain ``pytest`` run (no workers) is left exactly as c
 
 from __future__ import annotations
 
+import os
 from collections import Counter, defaultdict
 
+import numba
 import pytest
 from _pytest.nodeid import NodeId
 from schemathesis.pytest.plugin import SchemathesisFunction
@@ -111,6 +122,13 @@ def _name_each_operation(items: list[pytest.Item]) -> None:
     shared = [nodeid for nodeid, n in Counter(i.nodeid for i in items).items() if n > 1]
     if shared:
         raise pytest.UsageError(f"tests share a node id, xdist would run one of each: {shared}")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    workers = getattr(config, "workerinput", {}).get("workercount", 1)
+    if workers > 1:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+        numba.set_num_threads(1)
 
 
 @pytest.hookimpl(tryfirst=True)
