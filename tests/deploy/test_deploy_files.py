@@ -142,10 +142,22 @@ def driftnav_invocations() -> list[list[str]]:
     invocations = [service_argv(s) for s in our_services().values()]
     makefile = (ROOT / "Makefile").read_text()
     invocations += [
-        ["driftnav", *shlex.split(rest)]
+        ["driftnav", *command_words(rest)]
         for rest in re.findall(r"^\t.*\$\(BIN\)/driftnav (.+)$", makefile, re.MULTILINE)
     ]
     return [argv for argv in invocations if argv[0] == "driftnav"]
+
+
+def command_words(line: str) -> list[str]:
+    """The words of a recipe's shell line up to its first operator (a redirection, ``&``,
+    ``;``, ``|``), its continuation backslash dropped."""
+    lexer = shlex.shlex(line.removesuffix("\\").strip(), posix=True, punctuation_chars=True)
+    words = []
+    for token in lexer:
+        if set(token) <= set("<>&|;()"):
+            break
+        words.append(token)
+    return words
 
 
 # ------------------------------------------------------------------- tests
