@@ -17,10 +17,13 @@ endif
 
 .PHONY: install frontend kernels run test test-core lint bench clean
 
+# --no-compile: pip would byte-compile every module of every package (most never imported);
+# Python compiles the ones a process imports, once, on first import. On a fresh clone the
+# install took 65 s with it and 22 s without.
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev]'
 	rm -f $(VENV)/.installed-* && touch $@
 
 $(FRONTEND_DEPS): $(FRONTEND)/package-lock.json
@@ -59,20 +62,19 @@ PYTEST_PARALLEL := -n 2 --dist loadgroup --no-loadscope-reorder
 # The tests use a real PostgreSQL and Dask (.ci/services), Debian's chromium for the browser
 # tests (tests/ui) and Debian's nginx for the scale-out test (tests/deploy). The solvers'
 # kernels compile (`driftnav compile`, log in .venv/compile.log) while the frontend is built
-# and tested and the code linted, so that no test process compiles one itself: on a fresh
-# clone the first test to run the `fast` solver took 113 s instead of 8 s. The services are
-# stopped again whatever happens; the target's status is that of the tests (or 1 if only
-# stopping the services failed).
+# and tested, the code linted and the services started, so that no test process compiles one
+# itself: on a fresh clone the first test to run the `fast` solver took 113 s instead of 8 s.
+# The services are stopped again whatever happens; the target's status is that of the tests
+# (or 1 if only stopping the services failed).
 test: $(STAMP)
-	@$(BIN)/driftnav compile > $(VENV)/compile.log 2>&1 & compiling=$$!; \
-	trap 'kill $$compiling 2>/dev/null; exit 130' INT TERM; \
-	$(MAKE) --no-print-directory frontend lint && .ci/ensure-chromium && .ci/ensure-nginx \
-	  $(if $(FRONTEND_BUILD),&& npm test --prefix $(FRONTEND)); status=$$?; \
-	wait $$compiling || { cat $(VENV)/compile.log; echo "driftnav compile failed"; exit 1; }; \
-	exit $$status
-	@trap 'status=$$?; .ci/services down || [ $$status -ne 0 ] || status=1; exit $$status' EXIT; \
+	@trap 'status=$$?; [ -z "$$compiling" ] || kill $$compiling 2>/dev/null; \
+	  .ci/services down || [ $$status -ne 0 ] || status=1; exit $$status' EXIT; \
 	trap 'exit 130' INT TERM; \
-	.ci/services up && eval "$$(.ci/services env)" && $(BIN)/python -m pytest $(PYTEST_PARALLEL)
+	$(BIN)/driftnav compile > $(VENV)/compile.log 2>&1 & compiling=$$!; \
+	$(MAKE) --no-print-directory frontend lint && .ci/ensure-chromium && .ci/ensure-nginx \
+	  $(if $(FRONTEND_BUILD),&& npm test --prefix $(FRONTEND)) && .ci/services up || exit; \
+	wait $$compiling || { cat $(VENV)/compile.log; echo "driftnav compile failed"; exit 1; }; \
+	compiling=; eval "$$(.ci/services env)" && $(BIN)/python -m pytest $(PYTEST_PARALLEL)
 
 # The quick loop: the lint and the core tests (tests/core: no services, no browser, no
 # frontend build) on both cores.

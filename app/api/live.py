@@ -33,6 +33,10 @@ CHANNEL = "driftnav_live"
 PAYLOAD_BYTES = 7900
 """Largest NOTIFY payload sent (PostgreSQL refuses 8000 bytes and more)."""
 RELAY_BACKLOG = 20_000
+
+LISTEN_POLL_S = 0.1
+"""How often the relay's listener looks up from its connection to see whether it should stop:
+a server (or a test's service) stops within about this long."""
 """Messages waiting to be sent at most; beyond it the oldest are dropped, as for a subscriber."""
 
 
@@ -122,7 +126,7 @@ class PgRelay:
     def __init__(self, url: str, deliver: Callable[[list[str]], None]) -> None:
         self.url = _libpq_url(url)
         self.deliver = deliver
-        self._outbox: queue.Queue[str] = queue.Queue(RELAY_BACKLOG)
+        self._outbox: queue.Queue[str | None] = queue.Queue(RELAY_BACKLOG)  # None: stop
         self._stop = threading.Event()
         self._listening = threading.Event()
         self._threads: list[threading.Thread] = []
@@ -137,6 +141,8 @@ class PgRelay:
 
     def stop(self) -> None:
         self._stop.set()
+        with contextlib.suppress(queue.Full):  # full: the sender is not waiting for one
+            self._outbox.put_nowait(None)
         for thread in self._threads:
             thread.join(timeout=10)
 
@@ -179,10 +185,9 @@ class PgRelay:
         connection = None
         backoff = 0.5
         while not self._stop.is_set():
-            try:
-                first = self._outbox.get(timeout=0.5)
-            except queue.Empty:
-                continue
+            first = self._outbox.get()
+            if first is None:
+                break
             payloads = self._batch(first)
             try:
                 if connection is None or connection.closed:
@@ -213,7 +218,7 @@ class PgRelay:
                     self._listening.set()
                     backoff = 0.5
                     while not self._stop.is_set():
-                        for notify in connection.notifies(timeout=0.5):
+                        for notify in connection.notifies(timeout=LISTEN_POLL_S):
                             self._received(notify.payload)
             except psycopg.Error as error:
                 log.warning("live relay: listening failed (%s); reconnecting", error)

@@ -19,6 +19,7 @@ POSTGRES_ENV = "DRIFTNAV_TEST_POSTGRES_URL"
 DASK_ENV = "DRIFTNAV_TEST_DASK_SCHEDULER"
 
 TERMINAL = ("successful", "failed", "dismissed")
+ROLES = ("viewer", "planner", "admin")
 
 
 def make_settings(database_url: str, data_dir, **overrides) -> Settings:
@@ -61,20 +62,19 @@ def add_tokens(url: str, migrations_dir) -> dict[str, str]:
     upgrade(url, migrations_dir)
     engine = make_engine(url)
     with make_sessionmaker(engine).begin() as session:
-        tokens = {
-            role: create_token(session, role, role)[1] for role in ("viewer", "planner", "admin")
-        }
+        tokens = {role: create_token(session, role, role)[1] for role in ROLES}
     engine.dispose()
     return tokens
 
 
 def start_service(database_url: str, data_dir, **overrides) -> Service:
-    """A started app (its lifespan entered) on ``database_url``, with a token per role."""
+    """A started app (its lifespan entered, so its database migrated) on ``database_url``,
+    with a token per role made through the app's own sessions."""
     settings = make_settings(database_url, data_dir, **overrides)
-    settings.data_dir.mkdir(parents=True, exist_ok=True)
-    tokens = add_tokens(settings.url, settings.migrations_dir)
     client = TestClient(create_app(settings))
     client.__enter__()
+    with client.app.state.runtime.sessions.begin() as session:
+        tokens = {role: create_token(session, role, role)[1] for role in ROLES}
     return Service(client, settings, tokens)
 
 

@@ -9,7 +9,7 @@ from sqlalchemy import func, select
 
 from app.core.policyfile import decode
 from app.db import make_engine, make_sessionmaker
-from app.db.models import Job, Mission, Policy, utcnow
+from app.db.models import Policy, utcnow
 from app.services.missions import get_mission
 from app.services.solves import enqueue_solves
 from tests.support.webtools import DASK_ENV, create_channel_mission, start_service, wait_for_jobs
@@ -104,22 +104,6 @@ def test_restart_resumes_queued_and_orphaned_jobs(service_factory):
     assert done[0]["attempts"] == 2 and "dead-host:1:0 was lost" not in (done[0]["error"] or "")
     with second.client.app.state.runtime.sessions() as s:
         assert s.scalar(select(func.count()).select_from(Policy)) == 2
-
-
-def test_demo_is_seeded_once_and_solved(service_factory):
-    service = service_factory(seed_demo=True)
-    client = service.as_("viewer")
-    (mission,) = client.get(f"{API}/missions").json()
-    assert mission["name"] == "demo"
-    jobs = client.get(f"{API}/jobs", params={"mission_id": mission["id"]}).json()
-    assert len(jobs) == 8  # 4 tidal windows × 2 path choices
-    done = wait_for_jobs(client, [j["id"] for j in jobs])
-    assert {j["status"] for j in done} == {"successful"}
-    service.stop()
-    again = service_factory(seed_demo=True)
-    with again.client.app.state.runtime.sessions() as s:
-        assert s.scalar(select(func.count()).select_from(Mission)) == 1
-        assert s.scalar(select(func.count()).select_from(Job)) == 8
 
 
 @pytest.fixture

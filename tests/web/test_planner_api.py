@@ -1,7 +1,9 @@
 """The planner's map queries over HTTP, on both databases: flow arrows of a tidal window
 (synthetic and uploaded), the hover readout and failing cells of a policy, and fleet
 simulations from the map. Answers are checked against the core evaluated independently
-(the same specs built again, the policy files downloaded and decoded)."""
+(the same specs built again, the policy files downloaded and decoded). They run on the demo
+as a first start seeds and solves it; the first test checks that it is seeded once and solved,
+on each database."""
 
 from __future__ import annotations
 
@@ -22,7 +24,12 @@ from app.core.scenarios import DEMO
 from app.core.spec import build_mission, scenario_spec
 from app.services import planner as planner_service
 from tests.support.missions import ORIGIN
-from tests.support.webtools import channel_spec, create_channel_mission, wait_for_jobs
+from tests.support.webtools import (
+    channel_spec,
+    create_channel_mission,
+    start_service,
+    wait_for_jobs,
+)
 
 API = "/api/v1"
 LAUNCH = DEMO.launch["geometry"]["coordinates"][:2]
@@ -73,6 +80,27 @@ def check_arrows(out, core_mission, max_arrows):
             bearing = grid_to_true_bearing(window.u[j, i], window.v[j, i], lon, lat, grid.epsg)
             assert abs((p["bearing_deg"] - bearing + 180) % 360 - 180) < 1e-6
     return row, col
+
+
+# -- the demo, seeded on first start ---------------------------------------------------------
+
+
+def test_the_demo_is_seeded_once_and_solved(solved_demo, tmp_path):
+    client = solved_demo.as_("viewer")
+    (mission,) = client.get(f"{API}/missions").json()
+    assert mission["name"] == "demo"
+    jobs = client.get(f"{API}/jobs", params={"mission_id": mission["id"]}).json()
+    assert len(jobs) == 8 and {j["status"] for j in jobs} == {"successful"}  # 4 windows × 2
+    assert len(demo_policies(solved_demo)) == 8
+    # Another start on the same database (a restart, or a second API process) seeds nothing.
+    again = start_service(solved_demo.settings.database_url, tmp_path / "data", seed_demo=True)
+    try:
+        assert [m["id"] for m in again.as_("viewer").get(f"{API}/missions").json()] == [
+            mission["id"]
+        ]
+        assert len(again.as_("viewer").get(f"{API}/jobs").json()) == 8
+    finally:
+        again.stop()
 
 
 # -- flow arrows --------------------------------------------------------------------------
