@@ -17,13 +17,10 @@ endif
 
 .PHONY: install frontend kernels run test test-core lint bench clean
 
-# --no-compile: pip would byte-compile every module of every package (most never imported);
-# Python compiles the ones a process imports, once, on first import. On a fresh clone the
-# install took 65 s with it and 22 s without.
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev]'
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	rm -f $(VENV)/.installed-* && touch $@
 
 $(FRONTEND_DEPS): $(FRONTEND)/package-lock.json
