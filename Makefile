@@ -15,7 +15,7 @@ FRONTEND_SOURCES := $(shell find $(FRONTEND) \( -name node_modules -o -name dist
                       -o -type f -print)
 endif
 
-.PHONY: install frontend kernels run test test-core lint bench clean
+.PHONY: install frontend frontend-test kernels run test test-core lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -34,6 +34,10 @@ $(FRONTEND_BUILD): $(FRONTEND_DEPS) $(FRONTEND_SOURCES)
 	touch $@
 
 frontend: $(FRONTEND_BUILD)
+
+# The browser app's unit tests (vitest).
+frontend-test: frontend
+	$(if $(FRONTEND_BUILD),npm test --prefix $(FRONTEND))
 
 install: $(STAMP) frontend
 
@@ -57,19 +61,25 @@ lint: $(STAMP)
 PYTEST_PARALLEL := -n 2 --dist loadgroup --no-loadscope-reorder
 
 # The tests use a real PostgreSQL and Dask (.ci/services), Debian's chromium for the browser
-# tests (tests/ui) and Debian's nginx for the scale-out test (tests/deploy). The solvers'
-# kernels compile (`driftnav compile`, log in .venv/compile.log) while the frontend is built
-# and tested, the code linted and the services started, so that no test process compiles one
-# itself: on a fresh clone the first test to run the `fast` solver took 113 s instead of 8 s.
-# The services are stopped again whatever happens; the target's status is that of the tests
-# (or 1 if only stopping the services failed).
-test: $(STAMP)
+# tests (tests/ui) and Debian's nginx for the scale-out test (tests/deploy). The Python install
+# (one core: pip works on one package at a time) and the browser app's install, build and unit
+# tests run side by side. The app's modules are then byte-compiled: where
+# PYTHONDONTWRITEBYTECODE is set (this machine sets it) no process caches them, and each of
+# the servers, CLIs and solver processes the tests start would compile what it imports from
+# source. The solvers' kernels compile (`driftnav compile`, log in .venv/compile.log) while
+# the code is linted and the services start, so that no test process compiles one itself: on
+# a fresh clone the first test to run the `fast` solver took 113 s instead of 8 s. The
+# services are stopped again whatever happens; the target's status is that of the tests (or 1
+# if only stopping the services failed).
+test:
+	@$(MAKE) --no-print-directory -j2 $(STAMP) frontend-test
 	@trap 'status=$$?; [ -z "$$compiling" ] || kill $$compiling 2>/dev/null; \
 	  .ci/services down || [ $$status -ne 0 ] || status=1; exit $$status' EXIT; \
 	trap 'exit 130' INT TERM; \
+	$(BIN)/python -m compileall -q -j 0 app || exit; \
 	$(BIN)/driftnav compile > $(VENV)/compile.log 2>&1 & compiling=$$!; \
-	$(MAKE) --no-print-directory frontend lint && .ci/ensure-chromium && .ci/ensure-nginx \
-	  $(if $(FRONTEND_BUILD),&& npm test --prefix $(FRONTEND)) && .ci/services up || exit; \
+	$(MAKE) --no-print-directory lint && .ci/ensure-chromium && .ci/ensure-nginx \
+	  && .ci/services up || exit; \
 	wait $$compiling || { cat $(VENV)/compile.log; echo "driftnav compile failed"; exit 1; }; \
 	compiling=; eval "$$(.ci/services env)" && $(BIN)/python -m pytest $(PYTEST_PARALLEL)
 

@@ -15,7 +15,6 @@ from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
-import xarray as xr
 
 from app.core.errors import InvalidInput
 from app.core.fixes import MODES, Fix
@@ -145,6 +144,8 @@ def trajectory_netcdf(
             "units": "m s-1",
         }
         return ("obs", values, attrs)
+
+    import xarray as xr  # here, not at the top: xarray and pandas cost a process ~1 s to import
 
     ds = xr.Dataset(
         data_vars={
