@@ -33,11 +33,10 @@ CHANNEL = "driftnav_live"
 PAYLOAD_BYTES = 7900
 """Largest NOTIFY payload sent (PostgreSQL refuses 8000 bytes and more)."""
 RELAY_BACKLOG = 20_000
-
+"""Messages waiting to be sent at most; beyond it the oldest are dropped, as for a subscriber."""
 LISTEN_POLL_S = 0.1
 """How often the relay's listener looks up from its connection to see whether it should stop:
 a server (or a test's service) stops within about this long."""
-"""Messages waiting to be sent at most; beyond it the oldest are dropped, as for a subscriber."""
 
 
 class Broker:

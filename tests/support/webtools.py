@@ -59,12 +59,18 @@ class Service:
 
 
 def add_tokens(url: str, migrations_dir) -> dict[str, str]:
+    """Migrate ``url`` and add a token per role, for a server started on it afterwards."""
     upgrade(url, migrations_dir)
     engine = make_engine(url)
     with make_sessionmaker(engine).begin() as session:
-        tokens = {role: create_token(session, role, role)[1] for role in ROLES}
+        tokens = role_tokens(session)
     engine.dispose()
     return tokens
+
+
+def role_tokens(session) -> dict[str, str]:
+    """A new token for each role (named after it), added to ``session``: role → secret."""
+    return {role: create_token(session, role, role)[1] for role in ROLES}
 
 
 def start_service(database_url: str, data_dir, **overrides) -> Service:
@@ -74,7 +80,7 @@ def start_service(database_url: str, data_dir, **overrides) -> Service:
     client = TestClient(create_app(settings))
     client.__enter__()
     with client.app.state.runtime.sessions.begin() as session:
-        tokens = {role: create_token(session, role, role)[1] for role in ROLES}
+        tokens = role_tokens(session)
     return Service(client, settings, tokens)
 
 
