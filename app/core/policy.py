@@ -49,11 +49,13 @@ __all__ = [
     "HORIZON_FACTOR",
     "MAX_PLACES",
     "SHORE_MARGIN",
+    "SHORE_PAD",
     "Feasibility",
     "Policy",
     "build_policy",
     "grid_ref",
     "shore_lower_bound",
+    "shore_times",
 ]
 
 SHORE_MARGIN = (0.01, 4.0)
@@ -70,6 +72,23 @@ policy with the three-stage time scheme and ``float64`` before SSPRK(4,3)); 4 ce
 violation on any policy of either river, where 2 cells at the *fastest* speed (the earlier
 rule) left 11–78 per oxbow policy. It moves ``D``'s edge out by 3–6 % of its area on the demo.
 The certificate repairs whatever a strategy still beats."""
+
+SHORE_PAD = 4
+"""Cells by which ``V_shore``'s grid is extended beyond every edge (:func:`shore_times`).
+
+The solver takes a path that leaves the grid as having left the problem. Where the current
+crosses an open edge beside a bank, a drifter can hug the edge and beach on a path the grid's
+last rows do not resolve, and the solver over-estimates there. On the padded grid those paths
+lie inside, and paths that leave and come back, or beach just beyond the edge, count too:
+more paths to the same target can only lower the exact values, so a bound for the padded
+problem is one for every path in the grid. The signed distance is extended linearly (a bank
+crossing the edge runs on straight, a bank just beyond it stays there), the current as it is
+at the edge. Measured on two samples of 400 random rivers (``tests/core/test_certificate.py``'s
+generator, 5 m cells, :data:`SHORE_MARGIN`), violations before repair: unpadded 306 cells in
+70 rivers (worst 482 s) and 353 in 77 (499 s), of them 228 and 183 within 4 cells of the
+edge; padded by 2 to 4 cells 68 in 23 (95 s) and 154 in 42 (120 s), none and one within 4
+cells of the edge (one cell of padding left 5 there on the second sample). The rest lie
+inside (``docs/status.md``, Known limits). Four cells: the WENO5 stencil's three and one."""
 
 _FOUR = ndimage.generate_binary_structure(2, 1)
 _EIGHT = ndimage.generate_binary_structure(2, 2)
@@ -246,13 +265,10 @@ def build_policy(
     push = mission.a_push + mission.model_error
     center_speed = mission.a_max - mission.b_max - mission.model_error
     clock = time.perf_counter()
-    V_shore = min_time_to_reach(
+    V_shore = shore_times(
         targets.shore_sdf, window.u, window.v, push, grid.spacing,
         horizon=horizon, method=method, progress=lambda f: report(0.45 * f),
     )  # fmt: skip
-    local_speed = np.hypot(window.u, window.v) + push
-    # "Not within the horizon" is a solver claim too: the margin applies to it as well.
-    V_shore = shore_lower_bound(np.minimum(V_shore, horizon), max(grid.dx, grid.dy), local_speed)
     timings["v_shore_s"] = time.perf_counter() - clock
 
     safe = ~targets.shore_mask
@@ -317,6 +333,36 @@ def _certificate(
         push_m_s=push,
         seconds=seconds,
     )
+
+
+def shore_times(
+    shore_sdf: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray,
+    push: float,
+    spacing: tuple[float, float],
+    *,
+    horizon: float,
+    method: str = DEFAULT_METHOD,
+    progress: Progress | None = None,
+) -> np.ndarray:
+    """``V_shore`` before the certificate: solved on the grid padded by :data:`SHORE_PAD`, cut
+    back, capped at ``horizon`` and lowered by :func:`shore_lower_bound`, seconds.
+
+    ``shore_sdf`` (m, ``≤ 0`` on ``T_shore``), ``u`` and ``v`` (m/s) are ``(ny, nx)`` arrays,
+    ``push`` the push speed (m/s), ``spacing`` ``(dx, dy)`` (m).
+    """
+    pad = SHORE_PAD
+    # The signed distance goes on linearly (a bank crossing the edge runs on straight, a bank
+    # just beyond it stays there), the current as it is at the edge.
+    sdf = np.pad(shore_sdf, pad, mode="reflect", reflect_type="odd")
+    u_out, v_out = (np.pad(a, pad, mode="edge") for a in (u, v))
+    V = min_time_to_reach(
+        sdf, u_out, v_out, push, spacing, horizon=horizon, method=method, progress=progress
+    )[pad:-pad, pad:-pad]
+    local_speed = np.hypot(u, v) + push
+    # "Not within the horizon" is a solver claim too: the margin applies to it as well.
+    return shore_lower_bound(np.minimum(V, horizon), max(spacing), local_speed)
 
 
 def shore_lower_bound(V: np.ndarray, cell_size: float, local_speed: np.ndarray) -> np.ndarray:

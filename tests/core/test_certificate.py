@@ -19,8 +19,7 @@ from shapely.geometry import LineString, Point
 
 from app.core.certificate import SLACK, achieved_beaching_times, is_violation
 from app.core.mission import Mission
-from app.core.policy import HORIZON_FACTOR, build_policy, shore_lower_bound
-from app.core.reach import min_time_to_reach
+from app.core.policy import HORIZON_FACTOR, build_policy, shore_times
 from app.core.scenarios import DEMO, get_scenario
 
 NOW = dt.datetime(2026, 12, 20, tzinfo=dt.UTC)
@@ -259,37 +258,32 @@ def _check_independently(mission, window, choice, policy, samples=400):
     assert covered[rows[soon], cols[soon]].all(), "a cell beachable within shore_s is not in D"
 
 
-@st.composite
-def rivers(draw):
-    """A random river on a 5 m grid: a meandering channel (40–90 m wide) from the north edge
-    to the south edge, maybe a fork to the east or west edge, maybe an island; banks as exact
-    signed distances (as missions have them); a current of a uniform drift (0–3× the push, any
-    direction) plus solid-body rotation (0–2× the push at 100 m from a random centre), made
-    tangential within 20 m of the banks (no flow through a bank)."""
-    n, h = 96, 5.0
+RIVER_CELLS, RIVER_H = 96, 5.0
+
+
+def river(xs, width, fork, island, speed, angle, omega, centre):
+    """A river on a 5 m grid (see :func:`rivers`): the meandering channel through ``xs`` (m),
+    ``fork`` ``None`` or (side ±1, where it leaves the channel 0–1, where it meets the edge
+    0–1, width m), ``island`` ``None`` or (where along the channel 0–1, radius m), a uniform
+    drift of ``speed`` (m/s) toward ``angle`` (rad) plus rotation ``omega`` (1/s) about
+    ``centre`` (m), made tangential within 20 m of the banks."""
+    n, h = RIVER_CELLS, RIVER_H
     size = n * h
-    xs = [draw(st.floats(0.25, 0.75)) * size for _ in range(4)]
     main = LineString([(xs[0], size + 20), (xs[1], 0.66 * size), (xs[2], 0.33 * size),
                        (xs[3], -20.0)])  # fmt: skip
-    width = draw(st.floats(40.0, 90.0))
     water = main.buffer(width / 2)
-    if draw(st.booleans()):
-        side = 1.0 if draw(st.booleans()) else -1.0
-        start = main.interpolate(draw(st.floats(0.3, 0.6)), normalized=True)
-        end = (size / 2 + side * (size / 2 + 20), draw(st.floats(0.1, 0.5)) * size)
-        water = water.union(LineString([start, end]).buffer(draw(st.floats(30.0, 60.0)) / 2))
-    if draw(st.booleans()):
-        centre = main.interpolate(draw(st.floats(0.3, 0.7)), normalized=True)
-        water = water.difference(Point(centre).buffer(draw(st.floats(6.0, 0.3 * width))))
+    if fork is not None:
+        side, leave, meet, fork_width = fork
+        start = main.interpolate(leave, normalized=True)
+        end = (size / 2 + side * (size / 2 + 20), meet * size)
+        water = water.union(LineString([start, end]).buffer(fork_width / 2))
+    if island is not None:
+        along, radius = island
+        water = water.difference(Point(main.interpolate(along, normalized=True)).buffer(radius))
     X, Y = _grid_xy((n, n), h)
     distance = shapely.distance(water.boundary, shapely.points(X, Y))
     sdf = np.where(shapely.contains_xy(water, X, Y), distance, -distance)
-    speed = draw(st.floats(0.0, 3.0)) * A_PUSH
-    angle = draw(st.floats(0.0, 2 * np.pi))
-    omega = draw(st.floats(-2.0, 2.0)) * A_PUSH / 100.0
-    cx, cy = draw(st.floats(0, size)), draw(st.floats(0, size))
-    note(f"water {shapely.to_wkt(water, rounding_precision=1)}; drift {speed:.3f} m/s at "
-         f"{angle:.3f} rad, rotation {omega:.2e} 1/s about ({cx:.0f}, {cy:.0f})")  # fmt: skip
+    cx, cy = centre
     u = speed * np.cos(angle) - omega * (Y - cy)
     v = speed * np.sin(angle) + omega * (X - cx)
     gy, gx = np.gradient(sdf, h)
@@ -298,6 +292,32 @@ def rivers(draw):
     normal = (u * gx + v * gy) / norm
     taper = np.clip(1.0 - sdf / 20.0, 0.0, 1.0)
     return sdf, u - taper * normal * gx / norm, v - taper * normal * gy / norm, h
+
+
+@st.composite
+def rivers(draw):
+    """A random river on a 5 m grid: a meandering channel (40–90 m wide) from the north edge
+    to the south edge, maybe a fork to the east or west edge, maybe an island; banks as exact
+    signed distances (as missions have them); a current of a uniform drift (0–3× the push, any
+    direction) plus solid-body rotation (0–2× the push at 100 m from a random centre), made
+    tangential within 20 m of the banks (no flow through a bank)."""
+    size = RIVER_CELLS * RIVER_H
+    xs = [draw(st.floats(0.25, 0.75)) * size for _ in range(4)]
+    width = draw(st.floats(40.0, 90.0))
+    fork = island = None
+    if draw(st.booleans()):
+        side = 1.0 if draw(st.booleans()) else -1.0
+        fork = (side, draw(st.floats(0.3, 0.6)), draw(st.floats(0.1, 0.5)),
+                draw(st.floats(30.0, 60.0)))  # fmt: skip
+    if draw(st.booleans()):
+        island = (draw(st.floats(0.3, 0.7)), draw(st.floats(6.0, 0.3 * width)))
+    speed = draw(st.floats(0.0, 3.0)) * A_PUSH
+    angle = draw(st.floats(0.0, 2 * np.pi))
+    omega = draw(st.floats(-2.0, 2.0)) * A_PUSH / 100.0
+    centre = draw(st.floats(0, size)), draw(st.floats(0, size))
+    params = (xs, width, fork, island, speed, angle, omega, centre)
+    note(f"river{params!r}")
+    return river(*params)
 
 
 @settings(
@@ -314,8 +334,7 @@ def test_certified_values_stand_on_random_rivers(river):
     if land.all() or not land.any():
         return
     horizon = 600.0
-    raw = min_time_to_reach(sdf, u, v, A_PUSH, h, horizon=horizon)
-    V = shore_lower_bound(np.minimum(raw, horizon), h, np.hypot(u, v) + A_PUSH)
+    V = shore_times(sdf, u, v, A_PUSH, (h, h), horizon=horizon)
     achieved, _ = achieved_beaching_times(
         V, sdf, u, v, A_PUSH, (h, h), horizon=horizon, exited=np.zeros(land.shape, bool)
     )
@@ -331,3 +350,39 @@ def test_certified_values_stand_on_random_rivers(river):
     stored = certified[pick[:, 0], pick[:, 1]]
     bad = np.isfinite(T) & (stored > T + SLACK[0] * T + SLACK[1])
     assert not bad.any(), f"certified {stored[bad][:5]} above achieved {T[bad][:5]}"
+
+
+EDGE_RIVER = (
+    [160.0, 120.0, 145.9150738138627, 248.6451966431218], 89.35107551396054, None, None,
+    0.041893459462705535, 0.0, 0.0012074948495699456, (2.815379160573955, 0.005),
+)  # fmt: skip
+"""A river of a sample of the generator: rotation about the grid's south-west corner carries
+the water out across the north edge at up to 0.6 m/s, past the channel's bank."""
+
+
+def test_values_by_the_grid_edge_stand_before_repair():
+    """Where the current crosses the grid's edge beside a bank, a drifter can hug the edge and
+    beach on a path the grid's last rows do not resolve. Solved on the grid alone, 14 cells
+    within 4 cells of the north edge of :data:`EDGE_RIVER` were over-estimated by up to 374 s;
+    :func:`shore_times` pads the grid (``SHORE_PAD``), and neither the certificate nor this
+    file's own integrator beats a value there before any repair."""
+    sdf, u, v, h = river(*EDGE_RIVER)
+    horizon = 600.0
+    V = shore_times(sdf, u, v, A_PUSH, (h, h), horizon=horizon)
+    ny, nx = sdf.shape
+    rows, cols = np.mgrid[0:ny, 0:nx]
+    near_edge = np.minimum(np.minimum(rows, ny - 1 - rows), np.minimum(cols, nx - 1 - cols)) < 4
+    achieved, _ = achieved_beaching_times(
+        V, sdf, u, v, A_PUSH, (h, h), horizon=horizon, exited=np.zeros(sdf.shape, bool)
+    )
+    beaten = np.isfinite(achieved) & is_violation(V, achieved)
+    assert not (beaten & near_edge).any(), f"{(beaten & near_edge).sum()} edge cells beaten"
+    starts = np.nonzero(near_edge & (sdf > 0))
+    strategies = [_towards_bank(sdf, h)] + [
+        _bearing(a) for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    ]
+    T = independent_beaching_times(starts, sdf, u, v, h, A_PUSH, horizon, strategies)
+    stored = V[starts]
+    assert np.isfinite(T).sum() > 50, "the case must beach drifters from beside the edge"
+    bad = np.isfinite(T) & (stored > T + SLACK[0] * T + SLACK[1])
+    assert not bad.any(), f"stored {stored[bad][:5]} above achieved {T[bad][:5]}"

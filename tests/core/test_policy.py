@@ -91,8 +91,12 @@ def test_the_target_region_keeps_clear_of_the_danger_threshold(channel):
     assert (built.targets.center_mask & along & ~L).any(), "the strip's edges were not cut"
 
 
-def test_a_centre_target_wholly_in_danger_is_refused(channel):
-    hurried = dataclasses.replace(channel, shore_s=600.0)  # 54 m at 0.1 m/s is 540 s
+def test_a_centre_target_wholly_in_danger_is_refused():
+    """54 m at 0.1 m/s is 540 s. The current is slow (0.02 m/s), so that no part of the strip,
+    which ends 20 m before the outflow, is carried out of the reach first (from there no push
+    beaches the drifter at all, and that part would be clear)."""
+    slow = Mission.from_scenario(channel_scenario(discharge=9.6))
+    hurried = dataclasses.replace(slow, shore_s=600.0)
     with pytest.raises(InvalidInput, match="no part of the centre target is clear"):
         build_policy(hurried, hurried.windows[0], hurried.path_choices["only"], created=NOW)
 
