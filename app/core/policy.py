@@ -355,7 +355,9 @@ def shore_times(
     pad = SHORE_PAD
     # The signed distance goes on linearly (a bank crossing the edge runs on straight, a bank
     # just beyond it stays there), the current as it is at the edge.
-    sdf = np.pad(shore_sdf, pad, mode="reflect", reflect_type="odd")
+    with np.errstate(invalid="ignore"):  # an infinite distance extends to itself, not NaN
+        sdf = np.pad(shore_sdf, pad, mode="reflect", reflect_type="odd")
+    sdf = np.where(np.isnan(sdf), np.pad(shore_sdf, pad, mode="edge"), sdf)
     u_out, v_out = (np.pad(a, pad, mode="edge") for a in (u, v))
     V = min_time_to_reach(
         sdf, u_out, v_out, push, spacing, horizon=horizon, method=method, progress=progress

@@ -386,3 +386,12 @@ def test_values_by_the_grid_edge_stand_before_repair():
     assert np.isfinite(T).sum() > 50, "the case must beach drifters from beside the edge"
     bad = np.isfinite(T) & (stored > T + SLACK[0] * T + SLACK[1])
     assert not bad.any(), f"stored {stored[bad][:5]} above achieved {T[bad][:5]}"
+
+
+def test_infinite_distances_survive_the_padding():
+    """A shore covering the whole grid has the signed distance ``−inf`` (no boundary): its
+    linear extension must stay ``−inf``, so every cell is beached at once, not an error."""
+    shore = np.full((6, 7), -np.inf)
+    still = np.zeros((6, 7))
+    V = shore_times(shore, still, still, A_PUSH, (5.0, 5.0), horizon=100.0)
+    assert V.shape == (6, 7) and np.all(V == 0.0)
