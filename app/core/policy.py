@@ -83,11 +83,12 @@ lie inside, and paths that leave and come back, or beach just beyond the edge, c
 more paths to the same target can only lower the exact values, so a bound for the padded
 problem is one for every path in the grid. The signed distance is extended linearly (a bank
 crossing the edge runs on straight, a bank just beyond it stays there), the current as it is
-at the edge. Measured on two samples of 400 random rivers (``tests/core/test_certificate.py``'s
+at the edge. Measured on three samples of 400 random rivers (``tests/core/test_certificate.py``'s
 generator, 5 m cells, :data:`SHORE_MARGIN`), violations before repair: unpadded 306 cells in
-70 rivers (worst 482 s) and 353 in 77 (499 s), of them 228 and 183 within 4 cells of the
-edge; padded by 2 to 4 cells 68 in 23 (95 s) and 154 in 42 (120 s), none and one within 4
-cells of the edge (one cell of padding left 5 there on the second sample). The rest lie
+70 rivers (worst 482 s), 353 in 77 (499 s) and 592 in 99 (512 s), of them 228, 183 and 282
+within 4 cells of the edge; padded by four cells 68 in 23 (95 s), 154 in 42 (120 s) and 302
+in 52 (153 s), of them 0, 1 and 4 within 4 cells of the edge (two and three cells of padding
+gave the same on the first two samples, one cell left 5 there on the second). The rest lie
 inside (``docs/status.md``, Known limits). Four cells: the WENO5 stencil's three and one."""
 
 _FOUR = ndimage.generate_binary_structure(2, 1)
