@@ -59,19 +59,32 @@ __all__ = [
 ]
 
 SHORE_MARGIN = (0.01, 4.0)
-"""``(relative, cells)`` taken off ``V_shore``: ``V·(1 − relative) − cells·h/(|w(x)| + ā_push)``,
-``h`` the larger cell size: the level-set solver's measured error, not an assumption. The
-solver misplaces its front by a distance of the order of a cell, which costs the time to cross
-that distance *where the cell is*, hence the local speed ``|w(x)| + ā_push`` (a bound of the
-front's speed there) rather than the fastest anywhere. Measured against the certificate's
-achieved beaching times with ``relative`` alone (horizon 600 s, 4 m cells, every window and
-path choice of the shipped design): the raw values exceed them by at most 0.5–2.2 cells
-crossed at the local speed on the eight demo policies and 1.8–1.9 on the eight ``oxbow``
-ones (the pier and bend corners, where paths graze a corner of the bank; 3.6 on its ebb/north
-policy with the three-stage time scheme and ``float64`` before SSPRK(4,3)); 4 cells leave no
-violation on any policy of either river, where 2 cells at the *fastest* speed (the earlier
-rule) left 11–78 per oxbow policy. It moves ``D``'s edge out by 3–6 % of its area on the demo.
-The certificate repairs whatever a strategy still beats."""
+"""``(relative, cells)`` taken off ``V_shore`` after each cell takes the least value of itself
+and its four neighbours (:func:`shore_lower_bound`): ``min₄V·(1 − relative) − cells·h/(|w(x)|
++ ā_push)``, ``h`` the larger cell size: the solver's measured error, not an assumption.
+
+The level-set solver misplaces its front by up to about a cell. Where ``V_shore`` is smooth
+that costs the time to cross a few cells *where the cell is*, at the local speed ``|w(x)| +
+ā_push`` (a bound of the front's speed there): the time term. Where it is steep, one cell of
+position is many seconds, and only a shift of position covers it: at land tips thinner than a
+cell, on ridges between two banks, and on fronts where a current leaving the bank nearly
+balances the push. That is the neighbours' minimum; a neighbour on land counts 0, so water
+beside a land cell is 0 (no stencil resolves a tip finer than a cell).
+
+Measured against the certificate's achieved beaching times on three samples of 400 random
+rivers (``tests/core/test_certificate.py``'s generator, 5 m cells, grids padded by
+:data:`SHORE_PAD`): the time term alone (1 % plus four cells, the earlier rule, which left no
+violation on any shipped policy) left 68, 154 and 302 violating cells in 23, 42 and 52
+rivers, worst 95, 120 and 153 s. With the neighbours' minimum, three cells left 0 on all
+three samples but one cell (3 s over) on a river hypothesis shrank to (the narrowest channel
+and fork); four cells leave 0 there, on the samples, and on 900 of 1,200 further draws (the
+other 300 held one cell 3 s over, by the smallest island in a fast rotation). The 3 × 3
+minimum with three cells failed on both of those rivers; the minimum over water neighbours
+only left 9–24 cells on the samples. Against the earlier rule it moves ``D``'s edge out by
+about a cell where ``V_shore`` is steep across a bank (``h/ā_push`` seconds): on the demo
+``L`` is 4–16 % smaller, and the oxbow's stress run beached drifters at its former
+``shore_s`` of 200 s, hence its 170 s (:mod:`app.core.scenarios.bend`). The certificate
+repairs whatever a strategy still beats."""
 
 SHORE_PAD = 4
 """Cells by which ``V_shore``'s grid is extended beyond every edge (:func:`shore_times`).
@@ -369,14 +382,16 @@ def shore_times(
 
 
 def shore_lower_bound(V: np.ndarray, cell_size: float, local_speed: np.ndarray) -> np.ndarray:
-    """The solver's ``V_shore`` less :data:`SHORE_MARGIN`, seconds.
+    """The solver's ``V_shore`` less :data:`SHORE_MARGIN`, seconds: the least of each cell and
+    its four neighbours (0 on land), less the relative and the time terms.
 
-    ``cell_size`` is the larger grid spacing (m), ``local_speed`` is ``|w| + ā_push`` (m/s) per
-    cell, like ``V``.
+    ``V`` is 0 on land, ``cell_size`` the larger grid spacing (m), ``local_speed`` is ``|w| +
+    ā_push`` (m/s) per cell, like ``V``.
     """
     relative, cells = SHORE_MARGIN
+    nearest = ndimage.grey_erosion(V, footprint=_FOUR, mode="nearest")
     margin = cells * cell_size / local_speed
-    return np.where(V > 0, np.maximum(V * (1 - relative) - margin, 0.0), 0.0)
+    return np.where(V > 0, np.maximum(nearest * (1 - relative) - margin, 0.0), 0.0)
 
 
 def _heading_with_fallback(

@@ -328,23 +328,29 @@ def test_no_current_crosses_the_banks(coarse):
 # Policies
 
 
+@pytest.fixture(scope="module")
+def medium():
+    return Mission.from_scenario(OXBOW, resolution=6.0)
+
+
 @pytest.mark.parametrize("method", METHODS)
-def test_each_path_choice_aims_down_its_own_branch(coarse, method):
-    masks = coarse.branch_masks()
-    beyond = coarse.beyond_reach()
-    windows = coarse.windows if method == "fast" else coarse.windows[:1]
+def test_each_path_choice_aims_down_its_own_branch(medium, method):
+    masks = medium.branch_masks()
+    beyond = medium.beyond_reach()
+    windows = medium.windows if method == "fast" else medium.windows[:1]
     for window in windows:
-        for choice in coarse.path_choices.values():
+        for choice in medium.path_choices.values():
             (other,) = set(masks) - {choice.name}
-            policy = build_policy(coarse, window, choice, created=NOW, method=method)
+            policy = build_policy(medium, window, choice, created=NOW, method=method)
             target = policy.target_region
-            # L is only the part of the lanes clear of the danger threshold: at 8 m that is 0-12 %
-            # of a 90-100 m branch (D about 30 m wide at 0.15 m/s, plus four 8 m cells of
-            # margin), so what shows the aim is that its own branch leads to a target.
+            # L is only the part of the lanes clear of the danger threshold: a few cells of a
+            # 90-100 m branch (D about 30 m wide at 0.15 m/s, plus the margin: one cell of
+            # position and four crossed), so what shows the aim is that its own branch leads
+            # to a target. At 8 m cells the margin takes the lanes wholly into D.
             own = masks[choice.name] & policy.data.safe
             assert np.isfinite(policy.data.V_center[own]).mean() > 0.9
             assert not (target & masks[other]).any()
-            assert not policy.data.safe[coarse.hazard() & ~beyond].any()
+            assert not policy.data.safe[medium.hazard() & ~beyond].any()
             # The grid ends at the reach's western (outflow) edge: its water cells flowing out
             # complete the passage, so they are targets, not a dead end.
             assert not beyond[:, 0].all()

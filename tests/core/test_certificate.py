@@ -326,9 +326,7 @@ def rivers(draw):
 @given(rivers())
 def test_certified_values_stand_on_random_rivers(river):
     """The default solver, its margin and the repair give values that no trajectory of the
-    independent integrator beats. Before repair the solver alone does not always pass here
-    (sub-cell land features in a fast current; docs/status.md, Known limits): the repair is
-    what makes these values safe, and without it this test fails."""
+    independent integrator beats."""
     sdf, u, v, h = river
     land = sdf <= 0
     if land.all() or not land.any():
@@ -395,3 +393,27 @@ def test_infinite_distances_survive_the_padding():
     still = np.zeros((6, 7))
     V = shore_times(shore, still, still, A_PUSH, (5.0, 5.0), horizon=100.0)
     assert V.shape == (6, 7) and np.all(V == 0.0)
+
+
+@settings(
+    max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
+@given(rivers())
+def test_the_default_solve_passes_before_repair_on_random_rivers(river):
+    """Issue 11's bar for the solve itself: no strategy of the certificate beats a value of
+    :func:`shore_times` anywhere, before any repair. With the earlier margin (the time term
+    alone, 1 % plus four cells) three samples of 400 such rivers had 68–302 cells beaten inside
+    the rivers, by up to 153 s (land tips thinner than a cell, steep fronts)."""
+    sdf, u, v, h = river
+    land = sdf <= 0
+    if land.all() or not land.any():
+        return
+    horizon = 600.0
+    V = shore_times(sdf, u, v, A_PUSH, (h, h), horizon=horizon)
+    achieved, _ = achieved_beaching_times(
+        V, sdf, u, v, A_PUSH, (h, h), horizon=horizon, exited=np.zeros(land.shape, bool)
+    )
+    beaten = np.isfinite(achieved) & is_violation(V, achieved)
+    assert not beaten.any(), (
+        f"{beaten.sum()} cells: stored {V[beaten][:5]} above achieved {achieved[beaten][:5]}"
+    )

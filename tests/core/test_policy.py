@@ -56,11 +56,13 @@ def test_model_error_is_folded_into_both_games(channel, policy):
     beached_inside = (y - 0.6 * shore_exact > 20.0) & (np.abs(x) < 52.0) & (y < 980.0)
     V = built.data.V_shore[beached_inside]
     assert np.all(V <= shore_exact[beached_inside] + 1e-6), "V_shore over-estimates"
-    # ... and not by much more than the margin, 4 cells crossed at the local speed (10 %: near
-    # the outflow end the current is no longer straight down the channel).
+    # ... and not by much more than the margin: the exact value one cell (4 m) nearer the bank,
+    # less 4 cells crossed at the local speed (10 %: near the outflow end the current is no
+    # longer straight down the channel).
     w = robust.windows[0]
     local = (np.hypot(w.u, w.v) + channel.a_push + delta)[beached_inside]
-    assert np.all(V >= 0.9 * shore_exact[beached_inside] - 4 * 4.0 / local)
+    nearer = shore_exact[beached_inside] - 4.0 / (channel.a_push + delta)
+    assert np.all(V >= 0.9 * nearer - 4 * 4.0 / local)
     # Without folding it in, that true current beaches the drifter sooner than the policy says.
     unfolded = policy.data.V_shore[beached_inside]
     assert np.count_nonzero(unfolded > shore_exact[beached_inside] + 1.0) > 1000

@@ -170,7 +170,9 @@ def test_a_steady_run_is_bit_identical_to_the_simulator_before_the_tide():
     """A run without through_tide, with every stress option that touches the current or the
     dynamics, reproduces the rollout of the simulator before through-tide existed (commit
     bbc2d05, measured on this machine: the hash of its positions, motors, beachings, exit times
-    and motors-off fractions)."""
+    and motors-off fractions). The hash depends on the policy files too: when their margin
+    changed (session 15) it was measured again by running bbc2d05's simulator, from a worktree
+    of that commit, on today's files (the earlier files gave the earlier hash there too)."""
     mission = Mission.from_scenario(channel_scenario())
     run = channel_fleet(
         mission, b_max=0.08, disturbance="gusty", seed=3, gps_sigma=3.0, max_time=600.0,
@@ -185,7 +187,7 @@ def test_a_steady_run_is_bit_identical_to_the_simulator_before_the_tide():
     for a in (result.positions, result.actuating, result.beached, result.exit_time,
               result.motors_off_fraction):  # fmt: skip
         h.update(np.ascontiguousarray(a).tobytes())
-    assert h.hexdigest() == "25840810bd1f63d802193979f03be2b92e38bc261709101fe1696d3be8efb7b0"
+    assert h.hexdigest() == "48cf912554a3eb32f41fe3292004a3c95b5d02c27a3f025f5c93bf2e7e6479e1"
     assert isinstance(TideCurrent, type)
 
 

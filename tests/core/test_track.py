@@ -3,7 +3,7 @@
 Velocities are checked against analytic drifts (uniform currents, exact to float precision),
 true-axis components against geodesic tracks from pyproj.Geod, and noise against the
 estimator's analytic variance. Events run on the straight test channel, whose regions are
-known: at y = 700 m, L is |x| ≤ ~12.8 m, D is ~19.6 m ≤ |x|, T_shore is |x| ≥ 54 m (the 4 m
+known: at y = 700 m, L is |x| ≤ ~12.8 m, D is ~17.4 m ≤ |x|, T_shore is |x| ≥ 54 m (the 4 m
 cells make positions with |x| ≥ 52 m unsafe), all relative to ``missions.ORIGIN``.
 """
 
@@ -451,10 +451,14 @@ def test_regions_are_where_the_docstring_says(policy):
         X, Y = ORIGIN[0] + x, ORIGIN[1] + 700.0
         return policy.in_target(X, Y), policy.in_danger(X, Y), policy.safe_at(X, Y)
 
-    # Exact V_shore = (54 − |x|)/0.1 s: D begins where it is 300 s, at 24 m, less the margin.
+    # Exact V_shore = (54 − |x|)/0.1 s is 300 s at 24 m. The margin (policy.SHORE_MARGIN) takes
+    # the value one cell (4 m) nearer the bank, less 1 % and four cells at 0.7 m/s: 300 s where
+    # 0.99 · (50 − |x|)/0.1 − 4 · 4/0.7 = 300, at |x| = 17.4 m.
     assert region(12.0) == (True, False, True)
     assert region(16.0) == (False, False, True)
-    assert region(20.0) == (False, False, True)
+    assert region(16.8) == (False, False, True)
+    assert region(18.0) == (False, True, True)
+    assert region(20.0) == (False, True, True)
     assert region(26.0) == (False, True, True)
     assert region(50.0) == (False, True, True)
     assert region(52.0) == (False, True, False)

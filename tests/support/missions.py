@@ -39,12 +39,14 @@ def channel_scenario(
     ``discharge / depth / width`` (0.6 m/s by default); banks band 6 m; a 20 m centre strip.
 
     With ``barrier``, a band ``B`` closes the west half of the channel at y = 400–440 m and
-    the centre strip runs down the east half: drifters launched in the west half must cross
-    over in time (the path-selection situation of the paper)."""
+    the centre strip runs down the east half (x = 10–30 m; at the default push ``D`` begins
+    about 17 m from the centre line, so a strip further east would lie wholly in it): drifters
+    launched in the west half must cross over in time (the path-selection situation of the
+    paper)."""
     reach = box(-200.0, 0.0, 200.0, 1000.0)
     water = box(-half_width, -10.0, half_width, 1010.0).intersection(reach)
     banks = reach.difference(box(-half_width + 6.0, -10.0, half_width - 6.0, 1010.0))
-    strip_x = 30.0 if barrier else 0.0
+    strip_x = 20.0 if barrier else 0.0
     centre = LineString([(strip_x, 980.0), (strip_x, 20.0)]).buffer(10.0, cap_style="flat")
 
     def labelled(geom, label):

@@ -207,7 +207,10 @@ def _oxbow() -> Scenario:
         b_max=0.1,
         a_push=0.1,
         model_error=0.05,  # the demo's robust design (see app/core/scenarios/demo.py)
-        shore_threshold=200.0,
+        # Below the demo's 200 s: with the position term of the V_shore margin (a cell nearer
+        # the bank) the stress run of tests/core/test_bend_scenario.py passes 30/30 from 150 s
+        # to 195 s and beaches 4-12 drifters at 200 s (seeds 0-2); 170 s keeps 25 s of room.
+        shore_threshold=170.0,
         assignments={"north": 18, "south": 12},
     )
 
