@@ -77,10 +77,11 @@ rivers (``tests/core/test_certificate.py``'s generator, 5 m cells, grids padded 
 violation on any shipped policy) left 68, 154 and 302 violating cells in 23, 42 and 52
 rivers, worst 95, 120 and 153 s. With the neighbours' minimum, three cells left 0 on all
 three samples but one cell (3 s over) on a river hypothesis shrank to (the narrowest channel
-and fork); four cells leave 0 there, on the samples, and on 900 of 1,200 further draws (the
-other 300 held one cell 3 s over, by the smallest island in a fast rotation). The 3 × 3
-minimum with three cells failed on both of those rivers; the minimum over water neighbours
-only left 9–24 cells on the samples. Against the earlier rule it moves ``D``'s edge out by
+and fork); four cells leave 0 there, on the samples, and in three of four further runs of 300
+draws (the fourth found a river, shrunk to the smallest island in a fast rotation, with one
+cell 3 s over). The 3 × 3 minimum with three cells failed the 40 draws of
+``test_the_default_solve_passes_before_repair_on_random_rivers`` and one further run (5 s
+over); the minimum over water neighbours only left 9–24 cells on the samples. Against the earlier rule it moves ``D``'s edge out by
 about a cell where ``V_shore`` is steep across a bank (``h/ā_push`` seconds): on the demo
 ``L`` is 4–16 % smaller, and the oxbow's stress run beached drifters at its former
 ``shore_s`` of 200 s, hence its 170 s (:mod:`app.core.scenarios.bend`). The certificate
