@@ -81,11 +81,11 @@ and fork); four cells leave 0 there, on the samples, and in three of four furthe
 draws (the fourth found a river, shrunk to the smallest island in a fast rotation, with one
 cell 3 s over). The 3 × 3 minimum with three cells failed the 40 draws of
 ``test_the_default_solve_passes_before_repair_on_random_rivers`` and one further run (5 s
-over); the minimum over water neighbours only left 9–24 cells on the samples. Against the earlier rule it moves ``D``'s edge out by
-about a cell where ``V_shore`` is steep across a bank (``h/ā_push`` seconds): on the demo
-``L`` is 4–16 % smaller, and the oxbow's stress run beached drifters at its former
-``shore_s`` of 200 s, hence its 170 s (:mod:`app.core.scenarios.bend`). The certificate
-repairs whatever a strategy still beats."""
+over); the minimum over water neighbours only left 9–24 cells on the samples. Against the
+earlier rule it moves ``D``'s edge out by about a cell where ``V_shore`` is steep across a bank
+(``h/ā_push`` seconds): on the demo ``L`` is 4–16 % smaller, and the oxbow's stress run
+beached drifters at its former ``shore_s`` of 200 s, hence its 170 s
+(:mod:`app.core.scenarios.bend`). The certificate repairs whatever a strategy still beats."""
 
 SHORE_PAD = 4
 """Cells by which ``V_shore``'s grid is extended beyond every edge (:func:`shore_times`).
