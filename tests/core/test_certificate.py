@@ -97,6 +97,23 @@ def _bearing(angle):
     return lambda x, y: (np.full(x.shape, np.cos(angle)), np.full(x.shape, np.sin(angle)))
 
 
+def _strategies(shore_sdf, h):
+    """The independent integrator's strategies: toward the bank and eight fixed bearings."""
+    return [_towards_bank(shore_sdf, h)] + [
+        _bearing(a) for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    ]
+
+
+def _solved_and_achieved(sdf, u, v, h, horizon=600.0):
+    """``shore_times`` on a river and the certificate's achieved times against it (no reach
+    ends: a trajectory stops only at the bank or the grid's edge)."""
+    V = shore_times(sdf, u, v, A_PUSH, (h, h), horizon=horizon)
+    achieved, _ = achieved_beaching_times(
+        V, sdf, u, v, A_PUSH, (h, h), horizon=horizon, exited=np.zeros(sdf.shape, bool)
+    )
+    return V, achieved
+
+
 # -- the certificate's integrator against analytic beaching times ---------------------------
 
 
@@ -241,9 +258,7 @@ def _check_independently(mission, window, choice, policy, samples=400):
     pick = cells[rng.choice(len(cells), size=min(samples, len(cells)), replace=False)]
     rows, cols = pick[:, 0], pick[:, 1]
     h = mission.grid.dx
-    strategies = [_towards_bank(targets.shore_sdf, h)] + [
-        _bearing(a) for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)
-    ]
+    strategies = _strategies(targets.shore_sdf, h)
     sdf = np.where(mission.beyond_reach(), np.nan, targets.shore_sdf)  # leaving the reach
     T = independent_beaching_times(
         (rows, cols), sdf, window.u, window.v, h, mission.a_push,
@@ -332,17 +347,12 @@ def test_certified_values_stand_on_random_rivers(river):
     if land.all() or not land.any():
         return
     horizon = 600.0
-    V = shore_times(sdf, u, v, A_PUSH, (h, h), horizon=horizon)
-    achieved, _ = achieved_beaching_times(
-        V, sdf, u, v, A_PUSH, (h, h), horizon=horizon, exited=np.zeros(land.shape, bool)
-    )
+    V, achieved = _solved_and_achieved(sdf, u, v, h, horizon)
     certified = np.minimum(V, achieved)
     water = np.argwhere(~land & (certified > 0))
     rng = np.random.default_rng(1)
     pick = water[rng.choice(len(water), size=min(150, len(water)), replace=False)]
-    strategies = [_towards_bank(sdf, h)] + [
-        _bearing(a) for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)
-    ]
+    strategies = _strategies(sdf, h)
     T = independent_beaching_times((pick[:, 0], pick[:, 1]), sdf, u, v, h, A_PUSH, horizon,
                                    strategies)  # fmt: skip
     stored = certified[pick[:, 0], pick[:, 1]]
@@ -366,19 +376,14 @@ def test_values_by_the_grid_edge_stand_before_repair():
     file's own integrator beats a value there before any repair."""
     sdf, u, v, h = river(*EDGE_RIVER)
     horizon = 600.0
-    V = shore_times(sdf, u, v, A_PUSH, (h, h), horizon=horizon)
+    V, achieved = _solved_and_achieved(sdf, u, v, h, horizon)
     ny, nx = sdf.shape
     rows, cols = np.mgrid[0:ny, 0:nx]
     near_edge = np.minimum(np.minimum(rows, ny - 1 - rows), np.minimum(cols, nx - 1 - cols)) < 4
-    achieved, _ = achieved_beaching_times(
-        V, sdf, u, v, A_PUSH, (h, h), horizon=horizon, exited=np.zeros(sdf.shape, bool)
-    )
     beaten = np.isfinite(achieved) & is_violation(V, achieved)
     assert not (beaten & near_edge).any(), f"{(beaten & near_edge).sum()} edge cells beaten"
     starts = np.nonzero(near_edge & (sdf > 0))
-    strategies = [_towards_bank(sdf, h)] + [
-        _bearing(a) for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)
-    ]
+    strategies = _strategies(sdf, h)
     T = independent_beaching_times(starts, sdf, u, v, h, A_PUSH, horizon, strategies)
     stored = V[starts]
     assert np.isfinite(T).sum() > 50, "the case must beach drifters from beside the edge"
@@ -409,10 +414,7 @@ def test_the_default_solve_passes_before_repair_on_random_rivers(river):
     if land.all() or not land.any():
         return
     horizon = 600.0
-    V = shore_times(sdf, u, v, A_PUSH, (h, h), horizon=horizon)
-    achieved, _ = achieved_beaching_times(
-        V, sdf, u, v, A_PUSH, (h, h), horizon=horizon, exited=np.zeros(land.shape, bool)
-    )
+    V, achieved = _solved_and_achieved(sdf, u, v, h, horizon)
     beaten = np.isfinite(achieved) & is_violation(V, achieved)
     assert not beaten.any(), (
         f"{beaten.sum()} cells: stored {V[beaten][:5]} above achieved {achieved[beaten][:5]}"
