@@ -232,6 +232,35 @@ def test_bad_band_is_rejected(band):
         levelset.solve(problem, band=band)
 
 
+class TooManyReports(Exception):
+    pass
+
+
+def test_a_rotating_plateau_does_not_keep_the_run_going():
+    """Solid-body rotation about a disk target, no horizon: the reached set soon settles at the
+    disk's deepest value, −40 m, and the run must then stop. The scheme's undershoots there had
+    sunk the plateau by creeps just above the stall rate, which kept the run going for as long
+    as it was let (with tiles of 4 × 16 cells; 33 reports of 16 steps end it now). Past 400
+    reports the test stops the run and fails instead of hanging."""
+    n, size, r0, speed = 81, 800.0, 40.0, 0.5
+    coords = np.linspace(0.0, size, n)
+    x, y = np.meshgrid(coords, coords)
+    omega = 2.0 * speed / 400.0
+    u, v = -omega * (y - size / 2), omega * (x - size / 2)
+    r = np.hypot(x - size / 2, y - size / 2)
+    reports = 0
+
+    def count(fraction):
+        nonlocal reports
+        reports += 1
+        if reports > 400:
+            raise TooManyReports
+
+    T = min_time_to_reach(r - r0, u, v, speed, coords[1] - coords[0], progress=count)
+    inner = r < size / 2 - 20.0  # circles the water follows without leaving the grid
+    np.testing.assert_allclose(T[inner], np.maximum(r[inner] - r0, 0.0) / speed, atol=5.0)
+
+
 def test_degenerate_problems_finish():
     n = 31
     still = np.zeros((n, n))

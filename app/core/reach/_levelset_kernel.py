@@ -7,14 +7,17 @@ writes them (a path that leaves the grid has left the problem, see :mod:`.levels
 grid is cut into tiles of ``TILE_ROWS × TILE_COLS`` cells. A tile is *active* when one of
 its cells fell by more than the stall threshold (``stall_rate·dt``) at the last step, and
 *fixed* once all its cells sit at the lower clip level or their obstacle floor, which they
-never leave (rates are never positive). Each step computes the tiles within one ring of an
-active tile (one ring covers the three cells a stencil reaches), fixed ones left out: a
-cell none of whose stencil moved keeps its rate, so the band skips what the scheme would
-leave unchanged, apart from falls below the stall threshold, the same creeps the global
-stall rule ignores (:data:`.levelset.STALL_FRACTION`). That drops the stalled flanks of a
-strong current's cone and the wisps the scheme smears ahead of the front, which a band of
-non-flat tiles (the earlier rule) kept computing. The first step's band comes from the
-tiles' flatness (:func:`initial_activity`).
+never leave (rates are never positive). Each step computes the tiles a stencil of which
+holds a cell that moved: the active ones and their four neighbours where the motion came
+within the three cells a stencil reaches of the common edge (:func:`band_tiles`), fixed ones
+left out. A cell none of whose stencil moved keeps its rate, so the band skips what the
+scheme would leave unchanged, apart from falls below the stall threshold, the same creeps
+the global stall rule ignores (:data:`.levelset.STALL_FRACTION`). That drops the stalled
+flanks of a strong current's cone and the wisps the scheme smears ahead of the front, which
+a band of non-flat tiles (an earlier rule) kept computing; listing all eight neighbours of
+an active tile (the rule before this one) computed 15–25 % more cell-stages on the disk
+cases for the same errors. The first step's band comes from the tiles' flatness
+(:func:`initial_activity`).
 
 Values, rates and the current are ``float32`` (``F``): it doubles the SIMD width and halves
 the memory traffic, which measured 1.7–1.8× faster per cell on the disk cases, and the
@@ -53,9 +56,11 @@ __all__ = [
 GHOST = 3
 """Ghost cells per side: the WENO5 stencil reaches three cells along each axis."""
 
-TILE_ROWS, TILE_COLS = 4, 8
-"""Tile shape in cells: one ring of tiles covers the 3 cells a stencil reaches; rows of 8
-cells keep the vectorized column loop busy."""
+TILE_ROWS, TILE_COLS = 4, 16
+"""Tile shape in cells. Rows of 16: LLVM vectorizes the column loop 16 ``float32`` lanes wide
+where the CPU has AVX-512 (this machine's), and a row of 8 then ran wholly in the scalar
+remainder loop: a dense rate pass took 25–37 ns per cell on one thread with rows of 8 and
+5.4 ns with rows of 16 (2026-12-21). With AVX2 a row is two vectors."""
 
 EPS_WENO = 1e-6
 """Jiang–Peng smoothness regularizer; derivatives of a signed distance are O(1)."""
@@ -80,6 +85,13 @@ FLAT_SLOPE2 = F(1e-30)
 1.2e-38)."""
 
 LOW, HIGH, MIXED = 0, 1, 2  # tile states: all −β, all +β, anything else
+
+MOVED, NEAR_TOP, NEAR_BOTTOM, NEAR_WEST, NEAR_EAST = 1, 2, 4, 8, 16
+"""Bits of a tile's activity: a cell of it moved, and one did within ``GHOST`` cells of its
+top (first rows), bottom, west (first columns) or east edge, where the stencils of the
+neighbouring tile reach it."""
+
+EVERYWHERE = MOVED | NEAR_TOP | NEAR_BOTTOM | NEAR_WEST | NEAR_EAST
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
@@ -331,16 +343,21 @@ def _combine_pass(
     no rate keeps its value bit for bit. On the ``final`` stage ``OUT`` may be ``U0`` itself
     (a pointwise update): the first zero crossing of each cell in the step ``dt`` is
     interpolated linearly into ``T`` (finite: ``NOT_REACHED`` marks cells not reached yet),
-    and each tile reports how many of its cells fell by more than ``still`` over the step, its
-    crossings, and whether all its cells sit at ``low`` or their floor. Counts rather than
-    float extrema keep the loop vectorizable.
+    and each tile reports where its cells fell by more than ``still`` over the step (the
+    activity bits of :data:`MOVED`), its crossings, and whether all its cells sit at ``low``
+    or their floor. Counts rather than float extrema keep the loop vectorizable.
     """
     for k in prange(n_tiles):
         tile = tiles[k]
         r0 = (tile // ntx) * TILE_ROWS
         c0 = (tile % ntx) * TILE_COLS
         c1 = min(c0 + TILE_COLS, nx)
+        west_end, east_start = c0 + GHOST, c0 + TILE_COLS - GHOST
         moving = 0
+        top = 0
+        bottom = 0
+        west = 0
+        east = 0
         crossed = 0
         fixed = 0
         snap_low, snap_high = snap_levels(low, high)
@@ -348,6 +365,7 @@ def _combine_pass(
         low32, high32, h32, w32 = F(low), F(high), F(h), F(weight)
         r1 = min(r0 + TILE_ROWS, ny)
         for r in range(r0, r1):
+            row = 0
             i, ri = np.uint64(r + GHOST), np.uint64(r)  # unsigned, as in _rate_pass
             for c in range(c0, c1):
                 j, cj = np.uint64(c + GHOST), np.uint64(c)
@@ -366,11 +384,23 @@ def _combine_pass(
                     new = max(new, floor[ri, cj])  # the floor is snapped alike (snap_levels)
                 # Motion is a real fall, not a snap: the snap down is not the scheme's, and
                 # a wisp snapped back up has not moved.
-                moving += (drop > F(still)) & (new != old)
+                moved = (drop > F(still)) & (new != old)
+                row += moved
+                west += moved & (c < west_end)
+                east += moved & (c >= east_start)
                 fixed += (new == low32) | (has_floor & (new == floor[ri, cj]))
                 OUT[i, j] = new
+            moving += row
+            top += row if r < r0 + GHOST else 0
+            bottom += row if r >= r0 + TILE_ROWS - GHOST else 0
         if final:
-            tile_moving[k] = moving
+            tile_moving[k] = (
+                (MOVED if moving else 0)
+                | (NEAR_TOP if top else 0)
+                | (NEAR_BOTTOM if bottom else 0)
+                | (NEAR_WEST if west else 0)
+                | (NEAR_EAST if east else 0)
+            )
             tile_crossed[k] = crossed
             tile_fixed[k] = fixed == (r1 - r0) * (c1 - c0)
 
@@ -422,24 +452,35 @@ def initial_activity(state, nty, ntx, active):
     _ring_max((grid == LOW).astype(np.int8), near_low)
     _ring_max((grid == HIGH).astype(np.int8), near_high)
     seed = (grid == MIXED) | ((near_low > 0) & (near_high > 0))
-    active[:] = seed.ravel().astype(np.int8)
+    active[:] = seed.ravel().astype(np.int8) * EVERYWHERE
 
 
 @njit(cache=True)
 def band_tiles(active, fixed, nty, ntx, tiles):
-    """List into ``tiles`` every tile within one ring of an active one; return how many.
+    """List into ``tiles`` every tile a stencil of which holds a cell that moved; return how many.
 
-    One ring covers the three cells a stencil reaches, so every cell whose stencil holds a
-    cell that moved at the last step is listed.
+    A stencil is the cell's row and column, three cells each way, so a tile is listed when
+    it moved itself or a cell of a tile beside it moved within three cells of their common
+    edge (the activity bits of :data:`MOVED`): a tile in one corner of which nothing moved,
+    or a corner tile of the band, is not computed.
     """
-    band = np.empty((nty, ntx), dtype=np.int8)
-    _ring_max(active.reshape(nty, ntx), band)
+    act = active.reshape(nty, ntx)
     n = 0
-    flat = band.ravel()
-    for tile in range(flat.size):
-        if flat[tile] and not fixed[tile]:
-            tiles[n] = tile
-            n += 1
+    for a in range(nty):
+        for b in range(ntx):
+            tile = a * ntx + b
+            if fixed[tile]:
+                continue
+            listed = (
+                (act[a, b] & MOVED) != 0
+                or (a > 0 and (act[a - 1, b] & NEAR_BOTTOM) != 0)
+                or (a < nty - 1 and (act[a + 1, b] & NEAR_TOP) != 0)
+                or (b > 0 and (act[a, b - 1] & NEAR_EAST) != 0)
+                or (b < ntx - 1 and (act[a, b + 1] & NEAR_WEST) != 0)
+            )
+            if listed:
+                tiles[n] = tile
+                n += 1
     return n
 
 
@@ -542,7 +583,7 @@ def advance(
                 _copy_tile(A, C, tiles[k], ntx, ny, nx)
         t += dt
         crossed_total += tile_crossed[:n].sum()
-        if tile_moving[:n].sum() == 0:
+        if tile_moving[:n].max() == 0:
             calm += 1  # the band stays where it was while the stall is confirmed
             if calm >= stall_steps:
                 return t, crossed_total, calm, True, work
@@ -550,7 +591,7 @@ def advance(
             calm = 0
             active[:] = 0
             for k in range(n):
-                active[tiles[k]] = tile_moving[k] > 0
+                active[tiles[k]] = tile_moving[k]
         for k in range(n):
             if tile_fixed[k]:
                 fixed[tiles[k]] = True

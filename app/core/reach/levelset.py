@@ -57,9 +57,11 @@ zero, numerical dissipation can take it below zero over a long run.
 Narrow band: a nondecreasing ``g`` commutes with the min over trajectories and times and with
 the obstacle max, so clipping ``φ`` to ``[−β, β]`` leaves its zero sublevel set, hence the
 MTTR, unchanged; where a cell's whole stencil is clipped flat ``∇φ = 0`` and nothing changes,
-so only tiles near the front are computed: those next to a tile that moved at the last step
-(:mod:`._levelset_kernel`), which also leaves out the stalled flanks of a strong current's
-cone. That is exact for the PDE, not for the scheme:
+so only tiles near the front are computed: those a stencil of which holds a cell that moved
+at the last step (:mod:`._levelset_kernel`), which also leaves out the stalled flanks of a
+strong current's cone. No value of the exact ``φ`` lies below the least of ``φ0`` either, so
+where the target is shallower than ``β`` the lower clip is its deepest value (see
+:func:`_lowest_level`). That is exact for the PDE, not for the scheme:
 WENO5 stencils and the Lax–Friedrichs flux reach a few cells downwind, so the smeared kinks
 at ``±β`` leak into the front with a weight that falls geometrically with ``β``. On the disk
 cases at 401² (2.5 m cells) ``β`` = 6 cells moves the MTTR by 5e-3 s on average, 12 cells by
@@ -169,10 +171,11 @@ def solve(
     phi0 = np.clip(problem.target_sdf, -beta, beta)
     obstacle = problem.obstacle
     has_floor = bool(np.isfinite(problem.obstacle_sdf).any())
+    low = _lowest_level(phi0, beta)
     if has_floor:
         floor = np.clip(-problem.obstacle_sdf, -beta, beta)
-        snap_low, snap_high = kernel.snap_levels(-beta, beta)
-        floor[floor < snap_low] = -beta
+        snap_low, snap_high = kernel.snap_levels(low, beta)
+        floor[floor < snap_low] = low
         floor[floor > snap_high] = beta
         # Obstacle cells on its boundary (sdf = 0) must stay strictly unreached too.
         floor[obstacle] = np.maximum(floor[obstacle], 1e-9 * min(problem.dx, problem.dy))
@@ -189,7 +192,7 @@ def solve(
     u, v, floor = (a.astype(kernel.F) for a in (problem.u, problem.v, floor))
     nty, ntx = -(-ny // kernel.TILE_ROWS), -(-nx // kernel.TILE_COLS)
     state = np.empty(nty * ntx, dtype=np.int8)
-    kernel.tile_states(A, ny, nx, -beta, beta, state)
+    kernel.tile_states(A, ny, nx, low, beta, state)
     active = np.empty_like(state)
     kernel.initial_activity(state, nty, ntx, active)
     fixed = state == kernel.LOW
@@ -197,7 +200,7 @@ def solve(
         problem.dx,
         problem.dy,
         problem.speed,
-        -beta,
+        low,
         beta,
         CFL[scheme],
         STALL_FRACTION * problem.speed,
@@ -244,6 +247,21 @@ def solve(
     if progress is not None:
         progress(1.0)
     return T
+
+
+def _lowest_level(phi0: np.ndarray, beta: float) -> float:
+    """The lower clip level: the least initial value, where that lies above ``−β``.
+
+    ``φ`` is the least initial value met along a path (the obstacle's floor only raises it),
+    so no value of the exact solution lies below the least of ``φ0``; below it lie only the scheme's undershoots, which in a
+    rotating current sink a plateau there by creeps just above the stall rate for as long as
+    one cares to run (measured: a solid-body vortex ran past 3,000 batches of steps), where
+    tiles resting at the clip level are fixed and the run stops. A target without depth
+    (least value above ``−2·SNAP·β``, where a value snapped down to the level would not
+    have crossed zero first) keeps ``−β``.
+    """
+    deepest = float(kernel.F(phi0.min()))
+    return deepest if -beta < deepest < -2.0 * kernel.SNAP * beta else -beta
 
 
 def _unclipped(problem: ReachProblem) -> float:
