@@ -15,7 +15,7 @@ scheme would leave unchanged, apart from falls below the stall threshold, the sa
 the global stall rule ignores (:data:`.levelset.STALL_FRACTION`). That drops the stalled
 flanks of a strong current's cone and the wisps the scheme smears ahead of the front, which
 a band of non-flat tiles (an earlier rule) kept computing; listing all eight neighbours of
-an active tile (the rule before this one) computed 15–25 % more cell-stages on the disk
+an active tile (the rule before this one) computed 17–26 % more cell-stages on the disk
 cases for the same errors. The first step's band comes from the tiles' flatness
 (:func:`initial_activity`).
 
@@ -461,8 +461,8 @@ def band_tiles(active, fixed, nty, ntx, tiles):
 
     A stencil is the cell's row and column, three cells each way, so a tile is listed when
     it moved itself or a cell of a tile beside it moved within three cells of their common
-    edge (the activity bits of :data:`MOVED`): a tile in one corner of which nothing moved,
-    or a corner tile of the band, is not computed.
+    edge (the activity bits of :data:`MOVED`). Diagonal neighbours are never needed, and a
+    neighbour across an edge that the motion kept away from is left out.
     """
     act = active.reshape(nty, ntx)
     n = 0
@@ -515,10 +515,11 @@ def advance(
 
     ``fields = (A, B, C, R, Q)``, padded: ``A`` holds φ; ``B`` and ``C`` are stage buffers
     equal to ``A`` between steps (``A`` itself for forward Euler), their ghost cells all at
-    ``high``; ``R`` and ``Q`` are scratch (rates, CFL sums). ``active`` marks the tiles with a
-    cell that fell by more than ``stall_rate·dt`` at the last step and ``fixed`` the tiles that
-    can no longer change (both tile-major, updated here); ``params = (hx, hy, speed, low,
-    high, cfl, stall_rate)``, ``cfl`` the Courant number of one forward Euler stage. WENO5
+    ``high``; ``R`` and ``Q`` are scratch (rates, CFL sums). ``active`` holds each tile's
+    activity bits (:data:`MOVED`: where a cell fell by more than ``stall_rate·dt`` at the last
+    step) and ``fixed`` marks the tiles that can no longer change (both tile-major, updated
+    here); ``params = (hx, hy, speed, low, high, cfl, stall_rate)``, ``cfl`` the Courant
+    number of one forward Euler stage. WENO5
     uses the four-stage, third-order strong-stability-preserving Runge–Kutta scheme
     SSPRK(4,3) (Spiteri & Ruuth 2002), whose stages are forward Euler steps of ``dt/2``: at
     the same Courant number per stage it takes four rate passes per ``2·Δ`` where the
