@@ -240,7 +240,7 @@ def test_a_rotating_plateau_does_not_keep_the_run_going():
     """Solid-body rotation about a disk target, no horizon: the reached set soon settles at the
     disk's deepest value, −40 m, and the run must then stop. The scheme's undershoots there had
     sunk the plateau by creeps just above the stall rate, which kept the run going for as long
-    as it was let (with tiles of 4 × 16 cells; 33 reports of 16 steps end it now). Past 400
+    as it was let (with tiles of 4 × 16 cells; 22 reports of 16 steps end it now). Past 400
     reports the test stops the run and fails instead of hanging."""
     n, size, r0, speed = 81, 800.0, 40.0, 0.5
     coords = np.linspace(0.0, size, n)
