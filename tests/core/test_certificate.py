@@ -104,12 +104,23 @@ def _strategies(shore_sdf, h):
     ]
 
 
-def _solved_and_achieved(sdf, u, v, h, horizon=600.0):
+RIVER_HORIZON = 600.0
+"""Seconds to which the random and recorded rivers are solved and integrated."""
+
+
+def _has_water_and_land(sdf):
+    """Whether a drawn river has both (one that is all bank or all water has nothing to
+    check)."""
+    land = sdf <= 0
+    return land.any() and not land.all()
+
+
+def _solved_and_achieved(sdf, u, v, h):
     """``shore_times`` on a river and the certificate's achieved times against it (no reach
     ends: a trajectory stops only at the bank or the grid's edge)."""
-    V = shore_times(sdf, u, v, A_PUSH, (h, h), horizon=horizon)
+    V = shore_times(sdf, u, v, A_PUSH, (h, h), horizon=RIVER_HORIZON)
     achieved, _ = achieved_beaching_times(
-        V, sdf, u, v, A_PUSH, (h, h), horizon=horizon, exited=np.zeros(sdf.shape, bool)
+        V, sdf, u, v, A_PUSH, (h, h), horizon=RIVER_HORIZON, exited=np.zeros(sdf.shape, bool)
     )
     return V, achieved
 
@@ -343,18 +354,16 @@ def test_certified_values_stand_on_random_rivers(river):
     """The default solver, its margin and the repair give values that no trajectory of the
     independent integrator beats."""
     sdf, u, v, h = river
-    land = sdf <= 0
-    if land.all() or not land.any():
+    if not _has_water_and_land(sdf):
         return
-    horizon = 600.0
-    V, achieved = _solved_and_achieved(sdf, u, v, h, horizon)
+    V, achieved = _solved_and_achieved(sdf, u, v, h)
     certified = np.minimum(V, achieved)
-    water = np.argwhere(~land & (certified > 0))
+    water = np.argwhere((sdf > 0) & (certified > 0))
     rng = np.random.default_rng(1)
     pick = water[rng.choice(len(water), size=min(150, len(water)), replace=False)]
     strategies = _strategies(sdf, h)
-    T = independent_beaching_times((pick[:, 0], pick[:, 1]), sdf, u, v, h, A_PUSH, horizon,
-                                   strategies)  # fmt: skip
+    T = independent_beaching_times((pick[:, 0], pick[:, 1]), sdf, u, v, h, A_PUSH,
+                                   RIVER_HORIZON, strategies)  # fmt: skip
     stored = certified[pick[:, 0], pick[:, 1]]
     bad = np.isfinite(T) & (stored > T + SLACK[0] * T + SLACK[1])
     assert not bad.any(), f"certified {stored[bad][:5]} above achieved {T[bad][:5]}"
@@ -375,8 +384,7 @@ def test_values_by_the_grid_edge_stand_before_repair():
     :func:`shore_times` pads the grid (``SHORE_PAD``), and neither the certificate nor this
     file's own integrator beats a value there before any repair."""
     sdf, u, v, h = river(*EDGE_RIVER)
-    horizon = 600.0
-    V, achieved = _solved_and_achieved(sdf, u, v, h, horizon)
+    V, achieved = _solved_and_achieved(sdf, u, v, h)
     ny, nx = sdf.shape
     rows, cols = np.mgrid[0:ny, 0:nx]
     near_edge = np.minimum(np.minimum(rows, ny - 1 - rows), np.minimum(cols, nx - 1 - cols)) < 4
@@ -384,7 +392,7 @@ def test_values_by_the_grid_edge_stand_before_repair():
     assert not (beaten & near_edge).any(), f"{(beaten & near_edge).sum()} edge cells beaten"
     starts = np.nonzero(near_edge & (sdf > 0))
     strategies = _strategies(sdf, h)
-    T = independent_beaching_times(starts, sdf, u, v, h, A_PUSH, horizon, strategies)
+    T = independent_beaching_times(starts, sdf, u, v, h, A_PUSH, RIVER_HORIZON, strategies)
     stored = V[starts]
     assert np.isfinite(T).sum() > 50, "the case must beach drifters from beside the edge"
     bad = np.isfinite(T) & (stored > T + SLACK[0] * T + SLACK[1])
@@ -410,11 +418,9 @@ def test_the_default_solve_passes_before_repair_on_random_rivers(river):
     alone, 1 % plus four cells) three samples of 400 such rivers had 68–302 cells beaten inside
     the rivers, by up to 153 s (land tips thinner than a cell, steep fronts)."""
     sdf, u, v, h = river
-    land = sdf <= 0
-    if land.all() or not land.any():
+    if not _has_water_and_land(sdf):
         return
-    horizon = 600.0
-    V, achieved = _solved_and_achieved(sdf, u, v, h, horizon)
+    V, achieved = _solved_and_achieved(sdf, u, v, h)
     beaten = np.isfinite(achieved) & is_violation(V, achieved)
     assert not beaten.any(), (
         f"{beaten.sum()} cells: stored {V[beaten][:5]} above achieved {achieved[beaten][:5]}"

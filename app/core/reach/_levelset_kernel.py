@@ -332,7 +332,7 @@ def _combine_pass(
     T,
     t,
     still,
-    tile_moving,
+    tile_activity,
     tile_crossed,
     tile_fixed,
 ):
@@ -394,7 +394,7 @@ def _combine_pass(
             top += row if r < r0 + GHOST else 0
             bottom += row if r >= r0 + TILE_ROWS - GHOST else 0
         if final:
-            tile_moving[k] = (
+            tile_activity[k] = (
                 (MOVED if moving else 0)
                 | (NEAR_TOP if top else 0)
                 | (NEAR_BOTTOM if bottom else 0)
@@ -542,7 +542,7 @@ def advance(
     tiles = np.empty(n_all, dtype=np.int64)
     tile_alpha = np.empty(n_all, dtype=np.float32)
     alpha_bits = tile_alpha.view(np.int32)
-    tile_moving = np.zeros(n_all, dtype=np.int64)
+    tile_activity = np.zeros(n_all, dtype=np.int64)
     tile_crossed = np.zeros(n_all, dtype=np.int64)
     tile_fixed = np.zeros(n_all, dtype=np.bool_)
     crossed_total = 0
@@ -574,7 +574,7 @@ def advance(
             dst = A if final else (B if stage % 2 == 0 else C)
             _combine_pass(
                 A, src, R, dst, tiles, n, ntx, ny, nx, dt * stage_dt, dt, weights[stage], low, high,
-                floor, has_floor, final, T, t, stall_rate * dt, tile_moving, tile_crossed,
+                floor, has_floor, final, T, t, stall_rate * dt, tile_activity, tile_crossed,
                 tile_fixed,
             )  # fmt: skip
             src = dst
@@ -584,7 +584,7 @@ def advance(
                 _copy_tile(A, C, tiles[k], ntx, ny, nx)
         t += dt
         crossed_total += tile_crossed[:n].sum()
-        if tile_moving[:n].max() == 0:
+        if tile_activity[:n].max() == 0:
             calm += 1  # the band stays where it was while the stall is confirmed
             if calm >= stall_steps:
                 return t, crossed_total, calm, True, work
@@ -592,7 +592,7 @@ def advance(
             calm = 0
             active[:] = 0
             for k in range(n):
-                active[tiles[k]] = tile_moving[k]
+                active[tiles[k]] = tile_activity[k]
         for k in range(n):
             if tile_fixed[k]:
                 fixed[tiles[k]] = True
