@@ -5,7 +5,8 @@ Level-set values live in arrays padded with ``GHOST`` cells on every side, index
 level, the never-reached level, for all time: the caller fills them once and nothing here
 writes them (a path that leaves the grid has left the problem, see :mod:`.levelset`). The
 grid is cut into tiles of ``TILE_ROWS × TILE_COLS`` cells. A tile is *active* when one of
-its cells fell by more than the stall threshold (``stall_rate·dt``) at the last step, and
+its cells fell by more than the stall threshold (``stall_rate·dt``) at the last step outside
+the tails into which the scheme rounds the clip's kinks (:data:`TAIL_FRACTION`), and
 *fixed* once all its cells sit at the lower clip level or their obstacle floor, which they
 never leave (rates are never positive). Each step computes the tiles a stencil of which
 holds a cell that moved: the active ones and their four neighbours where the motion came
@@ -72,6 +73,33 @@ cells on), which would otherwise keep tiles from ever being flat. Larger fractio
 band further but hold wisps at the upper level until they jump past it, which sets off a
 slow numerical creep along the flanks of a strong current's cone (and delays the stall)."""
 
+TAIL_FRACTION = 0.2
+"""The outer fraction of each clip level's range, ``φ < (1 − f)·low`` and ``φ > (1 − f)·high``,
+where falls are the clip's tails rather than the front. Over a long run the scheme rounds the
+clip's kinks into tails that approach the levels over 8–10 cells on each side: across the
+slow front of the 0.5 m/s disk case at 401² after 700 s, 45 cells were moving, 24 of them
+between the levels' straight parts, and computing the tails was a third of the band's work.
+
+- Behind the front (lower tail) a fall does not count at all. Those cells are reached
+  already and their values are far below zero, so leaving them a while short of ``low`` does
+  not move the crossings ahead (they also never make their tile fixed: it simply drops out).
+- Ahead of the front (upper tail) a fall lists the neighbouring tile across an edge it comes
+  near, as other motion does, but only from a tile that also moved outside the tails
+  (:func:`band_tiles`), and it alone does not keep its own tile in the band. A tile ahead is
+  thus computed from the step the front's tile beside it moves. Counting upper-tail falls
+  nowhere (as behind) left tiles ahead of diagonal fronts out of the band until the motion
+  came within a stencil of them, their values stale: at 101² with β = 18 cells the
+  arrivals along the diagonals came up to 0.08 s late, and widening the band from 12 to
+  18 cells then moved the result more, not less
+  (``test_narrow_band_clipping_barely_moves_the_result`` fails).
+
+On the disk cases at 401² (2026-12-22) the rule cut the cell-stages by 20 / 20 / 26 %
+(still / weak / strong) for mean errors 1.06 / 1.08 / 1.00× as large; counting neither
+tail cut 32–34 % for the late diagonal arrivals above; behind only, 14–16 %. Fractions of 0.3
+and 0.4 (neither tail counted) multiplied the still-water and weak-current errors by 9–15
+and 32–39. The fraction is of each level, not of the range, so values near zero always
+count, however shallow the target."""
+
 _1, _2, _3 = np.uint64(1), np.uint64(2), np.uint64(3)  # unsigned stencil offsets
 
 NOT_REACHED = -1.0
@@ -87,9 +115,10 @@ FLAT_SLOPE2 = F(1e-30)
 LOW, HIGH, MIXED = 0, 1, 2  # tile states: all −β, all +β, anything else
 
 MOVED, NEAR_TOP, NEAR_BOTTOM, NEAR_WEST, NEAR_EAST = 1, 2, 4, 8, 16
-"""Bits of a tile's activity: a cell of it moved, and one did within ``GHOST`` cells of its
-top (first rows), bottom, west (first columns) or east edge, where the stencils of the
-neighbouring tile reach it."""
+"""Bits of a tile's activity: a cell of it moved outside the clip's tails, and one moved
+outside the lower tail within ``GHOST`` cells of its top (first rows), bottom, west (first
+columns) or east edge, where the stencils of the neighbouring tile reach it
+(:data:`TAIL_FRACTION`)."""
 
 EVERYWHERE = MOVED | NEAR_TOP | NEAR_BOTTOM | NEAR_WEST | NEAR_EAST
 
@@ -345,7 +374,9 @@ def _combine_pass(
     interpolated linearly into ``T`` (finite: ``NOT_REACHED`` marks cells not reached yet),
     and each tile reports where its cells fell by more than ``still`` over the step (the
     activity bits of :data:`MOVED`), its crossings, and whether all its cells sit at ``low``
-    or their floor. Counts rather than float extrema keep the loop vectorizable.
+    or their floor. :data:`MOVED` leaves out the falls within either tail of the clip, the
+    edge bits only those within the lower one (:data:`TAIL_FRACTION`). Counts rather than
+    float extrema keep the loop vectorizable.
     """
     for k in prange(n_tiles):
         tile = tiles[k]
@@ -363,9 +394,11 @@ def _combine_pass(
         snap_low, snap_high = snap_levels(low, high)
         snap_low, snap_high = F(snap_low), F(snap_high)
         low32, high32, h32, w32 = F(low), F(high), F(h), F(weight)
+        tail_low, tail_high = F((1.0 - TAIL_FRACTION) * low), F((1.0 - TAIL_FRACTION) * high)
         r1 = min(r0 + TILE_ROWS, ny)
         for r in range(r0, r1):
             row = 0
+            core_row = 0
             i, ri = np.uint64(r + GHOST), np.uint64(r)  # unsigned, as in _rate_pass
             for c in range(c0, c1):
                 j, cj = np.uint64(c + GHOST), np.uint64(c)
@@ -383,14 +416,16 @@ def _combine_pass(
                 if has_floor:
                     new = max(new, floor[ri, cj])  # the floor is snapped alike (snap_levels)
                 # Motion is a real fall, not a snap: the snap down is not the scheme's, and
-                # a wisp snapped back up has not moved.
-                moved = (drop > F(still)) & (new != old)
+                # a wisp snapped back up has not moved. A fall within the lower tail is no
+                # motion, one within the upper tail only reaches neighbours (TAIL_FRACTION).
+                moved = (drop > F(still)) & (new != old) & (old > tail_low)
                 row += moved
+                core_row += moved & (new < tail_high)
                 west += moved & (c < west_end)
                 east += moved & (c >= east_start)
                 fixed += (new == low32) | (has_floor & (new == floor[ri, cj]))
                 OUT[i, j] = new
-            moving += row
+            moving += core_row
             top += row if r < r0 + GHOST else 0
             bottom += row if r >= r0 + TILE_ROWS - GHOST else 0
         if final:
@@ -461,8 +496,9 @@ def band_tiles(active, fixed, nty, ntx, tiles):
 
     A stencil is the cell's row and column, three cells each way, so a tile is listed when
     it moved itself or a cell of a tile beside it moved within three cells of their common
-    edge (the activity bits of :data:`MOVED`). Diagonal neighbours are never needed, and a
-    neighbour across an edge that the motion kept away from is left out.
+    edge (the activity bits of :data:`MOVED`), that tile having moved outside the clip's
+    tails (:data:`TAIL_FRACTION`). Diagonal neighbours are never needed, and a neighbour
+    across an edge that the motion kept away from is left out.
     """
     act = active.reshape(nty, ntx)
     n = 0
@@ -473,10 +509,10 @@ def band_tiles(active, fixed, nty, ntx, tiles):
                 continue
             listed = (
                 (act[a, b] & MOVED) != 0
-                or (a > 0 and (act[a - 1, b] & NEAR_BOTTOM) != 0)
-                or (a < nty - 1 and (act[a + 1, b] & NEAR_TOP) != 0)
-                or (b > 0 and (act[a, b - 1] & NEAR_EAST) != 0)
-                or (b < ntx - 1 and (act[a, b + 1] & NEAR_WEST) != 0)
+                or (a > 0 and (act[a - 1, b] & (MOVED | NEAR_BOTTOM)) == MOVED | NEAR_BOTTOM)
+                or (a < nty - 1 and (act[a + 1, b] & (MOVED | NEAR_TOP)) == MOVED | NEAR_TOP)
+                or (b > 0 and (act[a, b - 1] & (MOVED | NEAR_EAST)) == MOVED | NEAR_EAST)
+                or (b < ntx - 1 and (act[a, b + 1] & (MOVED | NEAR_WEST)) == MOVED | NEAR_WEST)
             )
             if listed:
                 tiles[n] = tile
@@ -584,7 +620,7 @@ def advance(
                 _copy_tile(A, C, tiles[k], ntx, ny, nx)
         t += dt
         crossed_total += tile_crossed[:n].sum()
-        if tile_activity[:n].max() == 0:
+        if not (tile_activity[:n] & MOVED).any():
             calm += 1  # the band stays where it was while the stall is confirmed
             if calm >= stall_steps:
                 return t, crossed_total, calm, True, work
