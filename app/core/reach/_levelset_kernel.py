@@ -29,10 +29,10 @@ the hot functions is a ``float32`` so that numba does not promote the arithmetic
 
 The column loops are branch-free so LLVM vectorizes them: ``error_model="numpy"`` drops the
 zero-division branch, indices are unsigned (no wraparound select), float extrema, which
-numba does not vectorize, are replaced by counts and integer maxima, and the crossing times
-are a select rather than a conditional store. The two parallel passes are not cached
-themselves: a cached parfor pulled into another cached function crashed on reload (numba
-0.68); they are compiled into ``advance``, which is cached.
+numba does not vectorize, are replaced by integer maxima and an or-reduction of bits, and
+the crossing times are a select rather than a conditional store. The two parallel passes are
+not cached themselves: a cached parfor pulled into another cached function crashed on reload
+(numba 0.68); they are compiled into ``advance``, which is cached.
 """
 
 from __future__ import annotations
@@ -121,6 +121,11 @@ columns) or east edge, where the stencils of the neighbouring tile reach it
 (:data:`TAIL_FRACTION`)."""
 
 EVERYWHERE = MOVED | NEAR_TOP | NEAR_BOTTOM | NEAR_WEST | NEAR_EAST
+
+_FELL, _FELL_CORE, _FELL_WEST, _FELL_EAST, _ASTIR = (np.int32(1 << b) for b in range(5))
+"""Bits :func:`_combine_pass` or-s over a tile's cells (one integer or-reduction vectorizes,
+five counts cost it 1.6 ns per cell): a fall outside the lower tail, one outside both tails,
+one in the first or last ``GHOST`` columns, and a cell neither at ``low`` nor on its floor."""
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
@@ -339,6 +344,22 @@ def _rate_pass(P, R, Q, Qbits, U, V, tiles, n_tiles, ntx, ny, nx, hx, hy, speed,
         alpha_bits[k] = bits
 
 
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _stage_value(old, uk, rate, floor, has_floor, ri, cj, levels):
+    """``old + weight·(uk − old + h·rate)`` clipped to the levels and raised to the floor."""
+    weight, h, low, high, _, _ = levels
+    new = min(max(old + weight * (uk - old + h * rate), low), high)
+    return max(new, floor[ri, cj]) if has_floor else new
+
+
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _snapped(new, floor, has_floor, ri, cj, levels):
+    """``new`` snapped to a clip level within :data:`SNAP` of it, the floor snapped alike."""
+    _, _, low, high, snap_low, snap_high = levels
+    new = low if new < snap_low else (high if new > snap_high else new)
+    return max(new, floor[ri, cj]) if has_floor else new
+
+
 @njit(cache=False, parallel=True, fastmath=True, error_model="numpy")
 def _combine_pass(
     U0,
@@ -375,69 +396,73 @@ def _combine_pass(
     and each tile reports where its cells fell by more than ``still`` over the step (the
     activity bits of :data:`MOVED`), its crossings, and whether all its cells sit at ``low``
     or their floor. :data:`MOVED` leaves out the falls within either tail of the clip, the
-    edge bits only those within the lower one (:data:`TAIL_FRACTION`). Counts rather than
-    float extrema keep the loop vectorizable.
+    edge bits only those within the lower one (:data:`TAIL_FRACTION`). The earlier stages
+    write the value alone: the bookkeeping took three times as long as the update (1.5
+    against 0.5 ns per cell on the dense pass, 2026-12-22). An or-reduction of bits rather
+    than float extrema keeps the final loop vectorizable.
     """
+    snap_low, snap_high = snap_levels(low, high)
+    low32, high32, still32 = F(low), F(high), F(still)
+    levels = (F(weight), F(h), low32, high32, F(snap_low), F(snap_high))
+    tail_low, tail_high = F((1.0 - TAIL_FRACTION) * low), F((1.0 - TAIL_FRACTION) * high)
     for k in prange(n_tiles):
         tile = tiles[k]
         r0 = (tile // ntx) * TILE_ROWS
         c0 = (tile % ntx) * TILE_COLS
         c1 = min(c0 + TILE_COLS, nx)
-        west_end, east_start = c0 + GHOST, c0 + TILE_COLS - GHOST
-        moving = 0
-        top = 0
-        bottom = 0
-        west = 0
-        east = 0
-        crossed = 0
-        fixed = 0
-        snap_low, snap_high = snap_levels(low, high)
-        snap_low, snap_high = F(snap_low), F(snap_high)
-        low32, high32, h32, w32 = F(low), F(high), F(h), F(weight)
-        tail_low, tail_high = F((1.0 - TAIL_FRACTION) * low), F((1.0 - TAIL_FRACTION) * high)
         r1 = min(r0 + TILE_ROWS, ny)
+        if not final:  # the value alone: the bookkeeping is the final stage's
+            for r in range(r0, r1):
+                i, ri = np.uint64(r + GHOST), np.uint64(r)  # unsigned, as in _rate_pass
+                for c in range(c0, c1):
+                    j, cj = np.uint64(c + GHOST), np.uint64(c)
+                    old = U0[i, j]
+                    new = _stage_value(old, UK[i, j], R[i, j], floor, has_floor, ri, cj, levels)
+                    OUT[i, j] = _snapped(new, floor, has_floor, ri, cj, levels)
+            continue
+        west_end, east_start = c0 + GHOST, c0 + TILE_COLS - GHOST
+        seen = np.int32(0)  # _FELL_* bits, or-ed over the tile
+        top = np.int32(0)
+        bottom = np.int32(0)
+        crossed = 0
         for r in range(r0, r1):
-            row = 0
-            core_row = 0
-            i, ri = np.uint64(r + GHOST), np.uint64(r)  # unsigned, as in _rate_pass
+            row = np.int32(0)
+            i, ri = np.uint64(r + GHOST), np.uint64(r)
             for c in range(c0, c1):
                 j, cj = np.uint64(c + GHOST), np.uint64(c)
                 old = U0[i, j]
-                new = min(max(old + w32 * (UK[i, j] - old + h32 * R[i, j]), low32), high32)
-                if has_floor:
-                    new = max(new, floor[ri, cj])
+                new = _stage_value(old, UK[i, j], R[i, j], floor, has_floor, ri, cj, levels)
                 drop = old - new
-                if final:  # branch-free, so the loop stays vectorized
-                    hit = (old > F(0.0)) & (new <= F(0.0))
-                    when = t + dt * np.float64(old) / max(np.float64(drop), 1e-300)
-                    T[ri, cj] = when if hit else T[ri, cj]
-                    crossed += hit
-                new = low32 if new < snap_low else (high32 if new > snap_high else new)
-                if has_floor:
-                    new = max(new, floor[ri, cj])  # the floor is snapped alike (snap_levels)
+                hit = (old > F(0.0)) & (new <= F(0.0))  # branch-free, so the loop vectorizes
+                when = t + dt * np.float64(old) / max(np.float64(drop), 1e-300)
+                T[ri, cj] = when if hit else T[ri, cj]
+                crossed += hit
+                new = _snapped(new, floor, has_floor, ri, cj, levels)
                 # Motion is a real fall, not a snap: the snap down is not the scheme's, and
                 # a wisp snapped back up has not moved. A fall within the lower tail is no
                 # motion, one within the upper tail only reaches neighbours (TAIL_FRACTION).
-                moved = (drop > F(still)) & (new != old) & (old > tail_low)
-                row += moved
-                core_row += moved & (new < tail_high)
-                west += moved & (c < west_end)
-                east += moved & (c >= east_start)
-                fixed += (new == low32) | (has_floor & (new == floor[ri, cj]))
+                moved = (drop > still32) & (new != old) & (old > tail_low)
+                at_rest = (new == low32) | (has_floor & (new == floor[ri, cj]))
+                row |= (
+                    (_FELL if moved else np.int32(0))
+                    | (_FELL_CORE if moved & (new < tail_high) else np.int32(0))
+                    | (_FELL_WEST if moved & (c < west_end) else np.int32(0))
+                    | (_FELL_EAST if moved & (c >= east_start) else np.int32(0))
+                    | (np.int32(0) if at_rest else _ASTIR)
+                )
                 OUT[i, j] = new
-            moving += core_row
-            top += row if r < r0 + GHOST else 0
-            bottom += row if r >= r0 + TILE_ROWS - GHOST else 0
-        if final:
-            tile_activity[k] = (
-                (MOVED if moving else 0)
-                | (NEAR_TOP if top else 0)
-                | (NEAR_BOTTOM if bottom else 0)
-                | (NEAR_WEST if west else 0)
-                | (NEAR_EAST if east else 0)
-            )
-            tile_crossed[k] = crossed
-            tile_fixed[k] = fixed == (r1 - r0) * (c1 - c0)
+            seen |= row
+            top |= row if r < r0 + GHOST else np.int32(0)
+            bottom |= row if r >= r0 + TILE_ROWS - GHOST else np.int32(0)
+        tile_activity[k] = (
+            (MOVED if seen & _FELL_CORE else 0)
+            | (NEAR_TOP if top & _FELL else 0)
+            | (NEAR_BOTTOM if bottom & _FELL else 0)
+            | (NEAR_WEST if seen & _FELL_WEST else 0)
+            | (NEAR_EAST if seen & _FELL_EAST else 0)
+        )
+        tile_crossed[k] = crossed
+        tile_fixed[k] = (seen & _ASTIR) == 0
 
 
 @njit(cache=True)
