@@ -129,21 +129,24 @@ one in the first or last ``GHOST`` columns, and a cell neither at ``low`` nor on
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
-def _weno_correction(a, b, c, d):
+def _weno_correction(a, b, c, d, eps):
     """Jiang–Peng Φ^WENO(a, b, c, d) of second differences (SIAM J. Sci. Comput. 2000).
 
-    The weights ``αk = γk / (ε + ISk)²`` are normalized with a single division.
+    The weights ``αk = γk / (ε + ISk)²`` are normalized with a single division. Φ is linear
+    in the differences and the weights are ratios of products of four ``(ε + ISk)²``, so
+    undivided differences with ``ε·h²`` give Φ times ``h``.
     """
     is0 = F(13.0) * (a - b) * (a - b) + F(3.0) * (a - F(3.0) * b) * (a - F(3.0) * b)
     is1 = F(13.0) * (b - c) * (b - c) + F(3.0) * (b + c) * (b + c)
     is2 = F(13.0) * (c - d) * (c - d) + F(3.0) * (F(3.0) * c - d) * (F(3.0) * c - d)
-    e0 = F(EPS_WENO) + is0
-    e1 = F(EPS_WENO) + is1
-    e2 = F(EPS_WENO) + is2
+    e0 = eps + is0
+    e1 = eps + is1
+    e2 = eps + is2
     q0, q1, q2 = e0 * e0, e1 * e1, e2 * e2
-    inv = F(1.0) / (q1 * q2 + F(6.0) * q0 * q2 + F(3.0) * q0 * q1)
-    w0 = q1 * q2 * inv
-    w2 = F(3.0) * q0 * q1 * inv
+    q12, q1x3 = q1 * q2, F(3.0) * q1
+    inv = F(1.0) / (q12 + q0 * (F(6.0) * q2 + q1x3))
+    w0 = q12 * inv
+    w2 = q0 * q1x3 * inv
     return w0 * (a - F(2.0) * b + c) * (F(1.0) / F(3.0)) + (w2 - F(0.5)) * (b - F(2.0) * c + d) * (
         F(1.0) / F(6.0)
     )
@@ -151,18 +154,23 @@ def _weno_correction(a, b, c, d):
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _weno_pair(fm3, fm2, fm1, f0, fp1, fp2, fp3, inv_h):
-    """Left- and right-biased fifth-order derivatives at the centre of seven samples."""
+    """Left- and right-biased fifth-order derivatives at the centre of seven samples.
+
+    The differences stay undivided up to the end (see :func:`_weno_correction`): ten
+    multiplications fewer per cell and axis.
+    """
     central = (-(fm1 - fm2) + F(7.0) * (f0 - fm1) + F(7.0) * (fp1 - f0) - (fp2 - fp1)) * (
-        inv_h * (F(1.0) / F(12.0))
+        F(1.0) / F(12.0)
     )
-    sm2 = (fm1 - F(2.0) * fm2 + fm3) * inv_h
-    sm1 = (f0 - F(2.0) * fm1 + fm2) * inv_h
-    s0 = (fp1 - F(2.0) * f0 + fm1) * inv_h
-    sp1 = (fp2 - F(2.0) * fp1 + f0) * inv_h
-    sp2 = (fp3 - F(2.0) * fp2 + fp1) * inv_h
-    return central - _weno_correction(sm2, sm1, s0, sp1), central + _weno_correction(
-        sp2, sp1, s0, sm1
-    )
+    sm2 = fm1 - F(2.0) * fm2 + fm3
+    sm1 = f0 - F(2.0) * fm1 + fm2
+    s0 = fp1 - F(2.0) * f0 + fm1
+    sp1 = fp2 - F(2.0) * fp1 + f0
+    sp2 = fp3 - F(2.0) * fp2 + fp1
+    eps = F(EPS_WENO) / (inv_h * inv_h)  # ε·h², hoisted out of the loops
+    minus = central - _weno_correction(sm2, sm1, s0, sp1, eps)
+    plus = central + _weno_correction(sp2, sp1, s0, sm1, eps)
+    return minus * inv_h, plus * inv_h
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
@@ -546,6 +554,24 @@ def band_tiles(active, fixed, nty, ntx, tiles):
 
 
 @njit(cache=True)
+def _release_tiles(A, B, C, tiles, n, next_tiles, n_next, listed, ntx, ny, nx):
+    """Bring the stage buffers of the tiles that leave the band back to ``A``.
+
+    Only those: a tile that stays is rewritten whole by the next step's stages before any
+    stencil reads it. Copying every band tile after every step (the rule before this one)
+    took 2.7 ns per cell, on one thread, of a step's ~20 ns on two (2026-12-22).
+    """
+    for k in range(n_next):
+        listed[next_tiles[k]] = True
+    for k in range(n):
+        if not listed[tiles[k]]:
+            _copy_tile(A, B, tiles[k], ntx, ny, nx)
+            _copy_tile(A, C, tiles[k], ntx, ny, nx)
+    for k in range(n_next):
+        listed[next_tiles[k]] = False
+
+
+@njit(cache=True)
 def _copy_tile(src, dst, tile, ntx, ny, nx):
     r0 = (tile // ntx) * TILE_ROWS + GHOST
     c0 = (tile % ntx) * TILE_COLS + GHOST
@@ -575,8 +601,8 @@ def advance(
     """Advance the level set from time ``t`` by up to ``max_steps`` CFL-limited steps.
 
     ``fields = (A, B, C, R, Q)``, padded: ``A`` holds φ; ``B`` and ``C`` are stage buffers
-    equal to ``A`` between steps (``A`` itself for forward Euler), their ghost cells all at
-    ``high``; ``R`` and ``Q`` are scratch (rates, CFL sums). ``active`` holds each tile's
+    equal to ``A`` between steps outside the next step's band (:func:`_release_tiles`;
+    ``A`` itself for forward Euler), their ghost cells all at ``high``; ``R`` and ``Q`` are scratch (rates, CFL sums). ``active`` holds each tile's
     activity bits (:data:`MOVED`: where a cell fell by more than ``stall_rate·dt`` at the last
     step) and ``fixed`` marks the tiles that can no longer change (both tile-major, updated
     here); ``params = (hx, hy, speed, low, high, cfl, stall_rate)``, ``cfl`` the Courant
@@ -601,6 +627,8 @@ def advance(
     n_all = nty * ntx
     Qbits = Q.view(np.int32)
     tiles = np.empty(n_all, dtype=np.int64)
+    next_tiles = np.empty(n_all, dtype=np.int64)
+    listed = np.zeros(n_all, dtype=np.bool_)
     tile_alpha = np.empty(n_all, dtype=np.float32)
     alpha_bits = tile_alpha.view(np.int32)
     tile_activity = np.zeros(n_all, dtype=np.int64)
@@ -613,11 +641,9 @@ def advance(
     weights = np.array([1.0, 1.0, 1.0 / 3.0, 1.0]) if weno else np.array([1.0])
     stage_dt = 0.5 if weno else 1.0
     n_stages = weights.size
+    n = band_tiles(active, fixed, nty, ntx, tiles)
     for _ in range(max_steps):
-        if t >= t_end:
-            return t, crossed_total, calm, True, work
-        n = band_tiles(active, fixed, nty, ntx, tiles)
-        if n == 0:
+        if t >= t_end or n == 0:
             return t, crossed_total, calm, True, work
         dt = 0.0
         src = A
@@ -639,10 +665,6 @@ def advance(
                 tile_fixed,
             )  # fmt: skip
             src = dst
-        if n_stages > 1:
-            for k in range(n):
-                _copy_tile(A, B, tiles[k], ntx, ny, nx)
-                _copy_tile(A, C, tiles[k], ntx, ny, nx)
         t += dt
         crossed_total += tile_crossed[:n].sum()
         if not (tile_activity[:n] & MOVED).any():
@@ -657,4 +679,8 @@ def advance(
         for k in range(n):
             if tile_fixed[k]:
                 fixed[tiles[k]] = True
+        n_next = band_tiles(active, fixed, nty, ntx, next_tiles)
+        if n_stages > 1:
+            _release_tiles(A, B, C, tiles, n, next_tiles, n_next, listed, ntx, ny, nx)
+        tiles, next_tiles, n = next_tiles, tiles, n_next
     return t, crossed_total, calm, t >= t_end, work
