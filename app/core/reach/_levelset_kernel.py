@@ -30,7 +30,7 @@ the hot functions is a ``float32`` so that numba does not promote the arithmetic
 The column loops are branch-free so LLVM vectorizes them: ``error_model="numpy"`` drops the
 zero-division branch, indices are unsigned (no wraparound select), float extrema, which
 numba does not vectorize, are replaced by integer maxima and an or-reduction of bits, and
-the crossing times are a select rather than a conditional store. The two parallel passes are
+the crossing times are a select rather than a conditional store. The parallel passes are
 not cached themselves: a cached parfor pulled into another cached function crashed on reload
 (numba 0.68); they are compiled into ``advance``, which is cached.
 """
@@ -310,6 +310,32 @@ def _edge_rates(P, R, Q, U, V, r0, r1, c0, c1, ny, nx, speed, weno, inv_hx, inv_
             Q[i, j] = asum
 
 
+@njit(cache=True, inline="always")
+def _tile_box(tile, ntx, ny, nx):
+    """``(r0, c0, r1, c1)``: the rows and columns of a tile, cut at the grid's edge."""
+    r0 = (tile // ntx) * TILE_ROWS
+    c0 = (tile % ntx) * TILE_COLS
+    return r0, c0, min(r0 + TILE_ROWS, ny), min(c0 + TILE_COLS, nx)
+
+
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _tile_rates(P, R, Q, U, V, tile, ntx, ny, nx, speed, weno, inv_hx, inv_hy):
+    """``R = −max(0, Ĥ)`` and ``Q`` the CFL sum on one tile's cells (see :func:`_rate_pass`)."""
+    r0, c0, r1, c1 = _tile_box(tile, ntx, ny, nx)
+    for r in range(r0, r1):
+        # Unsigned indices: numba adds a wraparound select to every signed index, which
+        # keeps LLVM from vectorizing the column loop. All offsets stay non-negative.
+        i, ri = np.uint64(r + GHOST), np.uint64(r)
+        for c in range(c0, c1):
+            j, cj = np.uint64(c + GHOST), np.uint64(c)
+            pxm, pxp, pym, pyp = _slopes(P, i, j, weno, inv_hx, inv_hy)
+            rate, asum = _llf_rate(pxm, pxp, pym, pyp, speed, U[ri, cj], V[ri, cj], inv_hx, inv_hy)
+            R[i, j] = rate
+            Q[i, j] = asum
+    if r0 == 0 or c0 == 0 or r1 == ny or c1 == nx:
+        _edge_rates(P, R, Q, U, V, r0, r1, c0, c1, ny, nx, speed, weno, inv_hx, inv_hy)
+
+
 @njit(cache=False, parallel=True, fastmath=True, error_model="numpy")
 def _rate_pass(P, R, Q, Qbits, U, V, tiles, n_tiles, ntx, ny, nx, hx, hy, speed, weno, alpha_bits):
     """``R = −max(0, Ĥ)`` on the listed tiles; ``alpha_bits`` gets each tile's CFL sum.
@@ -323,27 +349,10 @@ def _rate_pass(P, R, Q, Qbits, U, V, tiles, n_tiles, ntx, ny, nx, hx, hy, speed,
     inside them.
     """
     inv_hx, inv_hy = F(1.0 / hx), F(1.0 / hy)
-    speed32 = F(speed)
     for k in prange(n_tiles):
         tile = tiles[k]
-        r0 = (tile // ntx) * TILE_ROWS
-        c0 = (tile % ntx) * TILE_COLS
-        r1 = min(r0 + TILE_ROWS, ny)
-        c1 = min(c0 + TILE_COLS, nx)
-        for r in range(r0, r1):
-            # Unsigned indices: numba adds a wraparound select to every signed index, which
-            # keeps LLVM from vectorizing the column loop. All offsets stay non-negative.
-            i, ri = np.uint64(r + GHOST), np.uint64(r)
-            for c in range(c0, c1):
-                j, cj = np.uint64(c + GHOST), np.uint64(c)
-                pxm, pxp, pym, pyp = _slopes(P, i, j, weno, inv_hx, inv_hy)
-                rate, asum = _llf_rate(
-                    pxm, pxp, pym, pyp, speed32, U[ri, cj], V[ri, cj], inv_hx, inv_hy
-                )
-                R[i, j] = rate
-                Q[i, j] = asum
-        if r0 == 0 or c0 == 0 or r1 == ny or c1 == nx:
-            _edge_rates(P, R, Q, U, V, r0, r1, c0, c1, ny, nx, speed32, weno, inv_hx, inv_hy)
+        _tile_rates(P, R, Q, U, V, tile, ntx, ny, nx, F(speed), weno, inv_hx, inv_hy)
+        r0, c0, r1, c1 = _tile_box(tile, ntx, ny, nx)
         bits = 0
         for r in range(r0, r1):
             i = np.uint64(r + GHOST)
@@ -355,7 +364,7 @@ def _rate_pass(P, R, Q, Qbits, U, V, tiles, n_tiles, ntx, ny, nx, hx, hy, speed,
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _stage_value(old, uk, rate, floor, has_floor, ri, cj, levels):
     """``old + weight·(uk − old + h·rate)`` clipped to the levels and raised to the floor."""
-    weight, h, low, high, _, _ = levels
+    weight, h, low, high = levels[0], levels[1], levels[2], levels[3]
     new = min(max(old + weight * (uk - old + h * rate), low), high)
     return max(new, floor[ri, cj]) if has_floor else new
 
@@ -363,37 +372,91 @@ def _stage_value(old, uk, rate, floor, has_floor, ri, cj, levels):
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _snapped(new, floor, has_floor, ri, cj, levels):
     """``new`` snapped to a clip level within :data:`SNAP` of it, the floor snapped alike."""
-    _, _, low, high, snap_low, snap_high = levels
+    low, high, snap_low, snap_high = levels[2], levels[3], levels[4], levels[5]
     new = low if new < snap_low else (high if new > snap_high else new)
     return max(new, floor[ri, cj]) if has_floor else new
 
 
+@njit(cache=True, inline="always")
+def _stage_constants(h, weight, low, high, still):
+    """The ``float32`` levels of :func:`_tile_combine`: ``(weight, h, low, high, snap_low,
+    snap_high, tail_low, tail_high, still)`` (one flat tuple: numba's array analysis fails
+    on nested ones through inlined calls)."""
+    snap_low, snap_high = snap_levels(low, high)
+    tail_low, tail_high = (1.0 - TAIL_FRACTION) * low, (1.0 - TAIL_FRACTION) * high
+    return (
+        F(weight), F(h), F(low), F(high), F(snap_low), F(snap_high), F(tail_low), F(tail_high),
+        F(still),
+    )  # fmt: skip
+
+
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _tile_combine(
+    k, tile, U0, UK, R, OUT, ntx, ny, nx, levels, floor, has_floor, final, T, t, dt,
+    tile_activity, tile_crossed, tile_fixed,
+):  # fmt: skip
+    """:func:`_combine_pass` on the ``k``-th listed tile (``levels``: :func:`_stage_constants`)."""
+    low, tail_low, tail_high, still = levels[2], levels[6], levels[7], levels[8]
+    r0, c0, r1, c1 = _tile_box(tile, ntx, ny, nx)
+    if not final:  # the value alone: the bookkeeping is the final stage's
+        for r in range(r0, r1):
+            i, ri = np.uint64(r + GHOST), np.uint64(r)  # unsigned, as in _tile_rates
+            for c in range(c0, c1):
+                j, cj = np.uint64(c + GHOST), np.uint64(c)
+                old = U0[i, j]
+                new = _stage_value(old, UK[i, j], R[i, j], floor, has_floor, ri, cj, levels)
+                OUT[i, j] = _snapped(new, floor, has_floor, ri, cj, levels)
+        return
+    west_end, east_start = c0 + GHOST, c0 + TILE_COLS - GHOST
+    seen = np.int32(0)  # _FELL_* bits, or-ed over the tile
+    top = np.int32(0)
+    bottom = np.int32(0)
+    crossed = 0
+    for r in range(r0, r1):
+        row = np.int32(0)
+        i, ri = np.uint64(r + GHOST), np.uint64(r)
+        for c in range(c0, c1):
+            j, cj = np.uint64(c + GHOST), np.uint64(c)
+            old = U0[i, j]
+            new = _stage_value(old, UK[i, j], R[i, j], floor, has_floor, ri, cj, levels)
+            drop = old - new
+            hit = (old > F(0.0)) & (new <= F(0.0))  # branch-free, so the loop vectorizes
+            when = t + dt * np.float64(old) / max(np.float64(drop), 1e-300)
+            T[ri, cj] = when if hit else T[ri, cj]
+            crossed += hit
+            new = _snapped(new, floor, has_floor, ri, cj, levels)
+            # Motion is a real fall, not a snap: the snap down is not the scheme's, and
+            # a wisp snapped back up has not moved. A fall within the lower tail is no
+            # motion, one within the upper tail only reaches neighbours (TAIL_FRACTION).
+            moved = (drop > still) & (new != old) & (old > tail_low)
+            at_rest = (new == low) | (has_floor & (new == floor[ri, cj]))
+            row |= (
+                (_FELL if moved else np.int32(0))
+                | (_FELL_CORE if moved & (new < tail_high) else np.int32(0))
+                | (_FELL_WEST if moved & (c < west_end) else np.int32(0))
+                | (_FELL_EAST if moved & (c >= east_start) else np.int32(0))
+                | (np.int32(0) if at_rest else _ASTIR)
+            )
+            OUT[i, j] = new
+        seen |= row
+        top |= row if r < r0 + GHOST else np.int32(0)
+        bottom |= row if r >= r0 + TILE_ROWS - GHOST else np.int32(0)
+    tile_activity[k] = (
+        (MOVED if seen & _FELL_CORE else 0)
+        | (NEAR_TOP if top & _FELL else 0)
+        | (NEAR_BOTTOM if bottom & _FELL else 0)
+        | (NEAR_WEST if seen & _FELL_WEST else 0)
+        | (NEAR_EAST if seen & _FELL_EAST else 0)
+    )
+    tile_crossed[k] = crossed
+    tile_fixed[k] = (seen & _ASTIR) == 0
+
+
 @njit(cache=False, parallel=True, fastmath=True, error_model="numpy")
 def _combine_pass(
-    U0,
-    UK,
-    R,
-    OUT,
-    tiles,
-    n_tiles,
-    ntx,
-    ny,
-    nx,
-    h,
-    dt,
-    weight,
-    low,
-    high,
-    floor,
-    has_floor,
-    final,
-    T,
-    t,
-    still,
-    tile_activity,
-    tile_crossed,
-    tile_fixed,
-):
+    U0, UK, R, OUT, tiles, n_tiles, ntx, ny, nx, h, dt, weight, low, high, floor, has_floor,
+    final, T, t, still, tile_activity, tile_crossed, tile_fixed,
+):  # fmt: skip
     """One Shu–Osher stage ``OUT = U0 + weight·(UK − U0 + h·R)``, clipped and constrained.
 
     The result is clipped to ``[low, high]`` and raised to ``floor`` (the clipped
@@ -409,68 +472,35 @@ def _combine_pass(
     against 0.5 ns per cell on the dense pass, 2026-12-22). An or-reduction of bits rather
     than float extrema keeps the final loop vectorizable.
     """
-    snap_low, snap_high = snap_levels(low, high)
-    low32, high32, still32 = F(low), F(high), F(still)
-    levels = (F(weight), F(h), low32, high32, F(snap_low), F(snap_high))
-    tail_low, tail_high = F((1.0 - TAIL_FRACTION) * low), F((1.0 - TAIL_FRACTION) * high)
+    levels = _stage_constants(h, weight, low, high, still)
+    for k in prange(n_tiles):
+        _tile_combine(
+            k, tiles[k], U0, UK, R, OUT, ntx, ny, nx, levels, floor, has_floor, final, T, t,
+            dt, tile_activity, tile_crossed, tile_fixed,
+        )  # fmt: skip
+
+
+@njit(cache=False, parallel=True, fastmath=True, error_model="numpy")
+def _fused_pass(
+    P, U0, R, Q, OUT, U, V, tiles, n_tiles, ntx, ny, nx, hx, hy, speed, weno, h, dt, weight,
+    low, high, floor, has_floor, final, T, t, still, tile_activity, tile_crossed, tile_fixed,
+):  # fmt: skip
+    """A stage after the first: each tile's rates from ``P``, then its combination, in one pass.
+
+    The step's ``dt`` is known once the first stage's CFL sums are, and a combination reads
+    only its own cells' rates, so a tile can combine as soon as its rates are done: one
+    parallel pass and barrier per stage instead of two, and no reduction of the CFL sums.
+    ``OUT`` must not be ``P``, which the other tiles' stencils read.
+    """
+    inv_hx, inv_hy = F(1.0 / hx), F(1.0 / hy)
+    levels = _stage_constants(h, weight, low, high, still)
     for k in prange(n_tiles):
         tile = tiles[k]
-        r0 = (tile // ntx) * TILE_ROWS
-        c0 = (tile % ntx) * TILE_COLS
-        c1 = min(c0 + TILE_COLS, nx)
-        r1 = min(r0 + TILE_ROWS, ny)
-        if not final:  # the value alone: the bookkeeping is the final stage's
-            for r in range(r0, r1):
-                i, ri = np.uint64(r + GHOST), np.uint64(r)  # unsigned, as in _rate_pass
-                for c in range(c0, c1):
-                    j, cj = np.uint64(c + GHOST), np.uint64(c)
-                    old = U0[i, j]
-                    new = _stage_value(old, UK[i, j], R[i, j], floor, has_floor, ri, cj, levels)
-                    OUT[i, j] = _snapped(new, floor, has_floor, ri, cj, levels)
-            continue
-        west_end, east_start = c0 + GHOST, c0 + TILE_COLS - GHOST
-        seen = np.int32(0)  # _FELL_* bits, or-ed over the tile
-        top = np.int32(0)
-        bottom = np.int32(0)
-        crossed = 0
-        for r in range(r0, r1):
-            row = np.int32(0)
-            i, ri = np.uint64(r + GHOST), np.uint64(r)
-            for c in range(c0, c1):
-                j, cj = np.uint64(c + GHOST), np.uint64(c)
-                old = U0[i, j]
-                new = _stage_value(old, UK[i, j], R[i, j], floor, has_floor, ri, cj, levels)
-                drop = old - new
-                hit = (old > F(0.0)) & (new <= F(0.0))  # branch-free, so the loop vectorizes
-                when = t + dt * np.float64(old) / max(np.float64(drop), 1e-300)
-                T[ri, cj] = when if hit else T[ri, cj]
-                crossed += hit
-                new = _snapped(new, floor, has_floor, ri, cj, levels)
-                # Motion is a real fall, not a snap: the snap down is not the scheme's, and
-                # a wisp snapped back up has not moved. A fall within the lower tail is no
-                # motion, one within the upper tail only reaches neighbours (TAIL_FRACTION).
-                moved = (drop > still32) & (new != old) & (old > tail_low)
-                at_rest = (new == low32) | (has_floor & (new == floor[ri, cj]))
-                row |= (
-                    (_FELL if moved else np.int32(0))
-                    | (_FELL_CORE if moved & (new < tail_high) else np.int32(0))
-                    | (_FELL_WEST if moved & (c < west_end) else np.int32(0))
-                    | (_FELL_EAST if moved & (c >= east_start) else np.int32(0))
-                    | (np.int32(0) if at_rest else _ASTIR)
-                )
-                OUT[i, j] = new
-            seen |= row
-            top |= row if r < r0 + GHOST else np.int32(0)
-            bottom |= row if r >= r0 + TILE_ROWS - GHOST else np.int32(0)
-        tile_activity[k] = (
-            (MOVED if seen & _FELL_CORE else 0)
-            | (NEAR_TOP if top & _FELL else 0)
-            | (NEAR_BOTTOM if bottom & _FELL else 0)
-            | (NEAR_WEST if seen & _FELL_WEST else 0)
-            | (NEAR_EAST if seen & _FELL_EAST else 0)
-        )
-        tile_crossed[k] = crossed
-        tile_fixed[k] = (seen & _ASTIR) == 0
+        _tile_rates(P, R, Q, U, V, tile, ntx, ny, nx, F(speed), weno, inv_hx, inv_hy)
+        _tile_combine(
+            k, tile, U0, P, R, OUT, ntx, ny, nx, levels, floor, has_floor, final, T, t, dt,
+            tile_activity, tile_crossed, tile_fixed,
+        )  # fmt: skip
 
 
 @njit(cache=True)
@@ -602,16 +632,18 @@ def advance(
 
     ``fields = (A, B, C, R, Q)``, padded: ``A`` holds φ; ``B`` and ``C`` are stage buffers
     equal to ``A`` between steps outside the next step's band (:func:`_release_tiles`;
-    ``A`` itself for forward Euler), their ghost cells all at ``high``; ``R`` and ``Q`` are scratch (rates, CFL sums). ``active`` holds each tile's
-    activity bits (:data:`MOVED`: where a cell fell by more than ``stall_rate·dt`` at the last
-    step) and ``fixed`` marks the tiles that can no longer change (both tile-major, updated
-    here); ``params = (hx, hy, speed, low, high, cfl, stall_rate)``, ``cfl`` the Courant
-    number of one forward Euler stage. WENO5
-    uses the four-stage, third-order strong-stability-preserving Runge–Kutta scheme
-    SSPRK(4,3) (Spiteri & Ruuth 2002), whose stages are forward Euler steps of ``dt/2``: at
-    the same Courant number per stage it takes four rate passes per ``2·Δ`` where the
-    three-stage TVD scheme of Shu & Osher (1988) takes six. First order is one forward Euler
-    stage. Every stage of a step computes the band of :func:`band_tiles`.
+    ``A`` itself for forward Euler), their ghost cells all at ``high``; ``R`` and ``Q`` are
+    scratch (rates, CFL sums). ``active`` holds each tile's activity bits (:data:`MOVED`:
+    where a cell fell by more than ``stall_rate·dt`` at the last step) and ``fixed`` marks
+    the tiles that can no longer change (both tile-major, updated here); ``params = (hx, hy,
+    speed, low, high, cfl, stall_rate)``, ``cfl`` the Courant number of one forward Euler
+    stage. WENO5 uses the four-stage, third-order strong-stability-preserving Runge–Kutta
+    scheme SSPRK(4,3) (Spiteri & Ruuth 2002), whose stages are forward Euler steps of
+    ``dt/2``: at the same Courant number per stage it takes four rate passes per ``2·Δ``
+    where the three-stage TVD scheme of Shu & Osher (1988) takes six. First order is one
+    forward Euler stage. Every stage of a step computes the band of :func:`band_tiles`; the
+    first one's CFL sums set ``dt``, and the later ones combine each tile as soon as its
+    rates are done (:func:`_fused_pass`).
 
     Returns ``(t, crossed, calm, done, work)``: the time reached, cells newly crossed, the
     count of consecutive steps in which no value fell faster than ``stall_rate`` (m/s; the
@@ -647,23 +679,28 @@ def advance(
             return t, crossed_total, calm, True, work
         dt = 0.0
         src = A
+        work += n * n_stages
+        _rate_pass(A, R, Q, Qbits, U, V, tiles, n, ntx, ny, nx, hx, hy, speed, weno, alpha_bits)
+        amax = np.float64(tile_alpha[:n].max())
+        if amax == 0.0:
+            return t, crossed_total, calm, True, work
+        dt = min(cfl / amax / stage_dt, t_end - t)
+        src = A
         for stage in range(n_stages):
             final = stage == n_stages - 1
-            work += n
-            _rate_pass(
-                src, R, Q, Qbits, U, V, tiles, n, ntx, ny, nx, hx, hy, speed, weno, alpha_bits
-            )
-            if stage == 0:
-                amax = np.float64(tile_alpha[:n].max())
-                if amax == 0.0:
-                    return t, crossed_total, calm, True, work
-                dt = min(cfl / amax / stage_dt, t_end - t)
             dst = A if final else (B if stage % 2 == 0 else C)
-            _combine_pass(
-                A, src, R, dst, tiles, n, ntx, ny, nx, dt * stage_dt, dt, weights[stage], low, high,
-                floor, has_floor, final, T, t, stall_rate * dt, tile_activity, tile_crossed,
-                tile_fixed,
-            )  # fmt: skip
+            if stage == 0:
+                _combine_pass(
+                    A, src, R, dst, tiles, n, ntx, ny, nx, dt * stage_dt, dt, weights[stage], low,
+                    high, floor, has_floor, final, T, t, stall_rate * dt, tile_activity,
+                    tile_crossed, tile_fixed,
+                )  # fmt: skip
+            else:
+                _fused_pass(
+                    src, A, R, Q, dst, U, V, tiles, n, ntx, ny, nx, hx, hy, speed, weno,
+                    dt * stage_dt, dt, weights[stage], low, high, floor, has_floor, final, T, t,
+                    stall_rate * dt, tile_activity, tile_crossed, tile_fixed,
+                )  # fmt: skip
             src = dst
         t += dt
         crossed_total += tile_crossed[:n].sum()
