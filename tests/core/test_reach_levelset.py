@@ -129,9 +129,10 @@ def test_narrow_band_clipping_barely_moves_the_result(name):
         T = levelset.solve(problem, band=band)
         np.testing.assert_array_equal(np.isfinite(T), np.isfinite(full))
         change[band] = time_errors(T, full).mean()
-    assert change[12.0] < 0.1 * scheme_error  # measured 0.048 (still), 0.055 (strong)
+    assert change[12.0] < 0.1 * scheme_error  # measured 0.050 (still), 0.014 (strong)
     if name == "still":
-        assert change[18.0] < 0.3 * change[12.0]  # measured 0.06
+        # measured 0.11; 4.0 where the clip's upper tail lists no neighbour (see the kernel)
+        assert change[18.0] < 0.3 * change[12.0]
 
 
 def test_result_does_not_depend_on_the_thread_count():

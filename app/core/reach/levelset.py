@@ -69,20 +69,23 @@ cases at 401² (2.5 m cells) ``β`` = 6 cells moves the MTTR by 5e-3 s on averag
 a few ``(ny, nx)`` arrays; no time frames are kept.
 
 Accuracy and cost (``bench/reach.py``: 1 km square, 50 m disk, ``s = 1`` m/s, currents 0 /
-0.5 / 1.5 m/s; warm wall seconds on the 2-core machine, measured 2026-12-21 with nothing
-else running, though its speed drifted during the run: a 1500² ``float32`` matrix product
-took 39 ms before and 66 ms after it): WENO5 at 401² has mean errors of 2.7e-4 / 2.7e-4 /
-2.3e-3 s in 0.27 / 0.46 / 0.12 s, at 201² 6.0e-4 / 8.0e-4 / 9.9e-3 s in 0.11 / 0.15 /
-0.06 s: 40–126× (201²) and 99–325× (401², against its first call) less time than
-hj_reachability WENO5 in the same run, at 0.06–0.7 of its error. The work is 48 / 82 / 27
-million cell-stages at 401², 3.7–6 ns each on two threads; with tiles of 4 × 8 cells and the
-eight-neighbour band it was 47 / 79 / 28 million at 8–11 ns (0.63 / 1.23 / 0.43 s on a quiet
-machine), the rate loop then running scalar (:data:`._levelset_kernel.TILE_COLS`). Before
-the activity band, SSPRK(4,3) and ``float32`` the same cases took 0.71 / 1.27 / 1.00 s at
-401² on a quiet machine (errors 2.2e-4 / 2.3e-4 / 1.7e-3 s). First order errs by 1.3 /
-1.7 / 1.7 s at 401² (0.2–0.3 s, measured with the earlier tiles). Peak RSS growth of a warm
-call is 8 MiB at 401² (about 55 MiB more on the first call of a process: numba loading the
-kernel). Compiling the kernel on a fresh checkout takes
+0.5 / 1.5 m/s; warm wall seconds, best of 5, on the 2-core machine, measured 2026-12-22 at
+01:15 with nothing else running): WENO5 at 401² has mean errors of 2.9e-4 / 2.9e-4 /
+2.3e-3 s in 0.20 / 0.27 / 0.10 s, at 201² 5.9e-4 / 7.9e-4 / 9.9e-3 s in 0.05 / 0.10 /
+0.03 s: 88–314× (201²) and 137–446× (401², against its first call) less time than
+hj_reachability WENO5 in the same run, at 0.06–0.7 of its error. The machine's speed
+varies: five minutes earlier the same code, best of 3, took 0.20 / 0.31 / 0.10 s.
+The work is 38 / 65 / 20 million cell-stages at 401² (the clip's tails left out of the band,
+:data:`._levelset_kernel.TAIL_FRACTION`; 48 / 82 / 27 million with them). On 2026-12-21,
+before the tails were left out, the later stages fused with their combination
+(:func:`._levelset_kernel._fused_pass`) and the stage buffers copied back only where tiles
+leave the band, the same cases took 0.27 / 0.46 / 0.12 s; with tiles of 4 × 8 cells and an
+eight-neighbour band, 0.63 / 1.23 / 0.43 s on a quiet machine, the rate loop then running
+scalar (:data:`._levelset_kernel.TILE_COLS`). Before the activity band, SSPRK(4,3) and
+``float32`` they took 0.71 / 1.27 / 1.00 s at 401² (errors 2.2e-4 / 2.3e-4 / 1.7e-3 s).
+First order errs by 1.3 / 1.7 / 1.7 s at 401² (0.2–0.3 s, measured with the earlier tiles).
+Peak RSS growth of a warm call is 8 MiB at 401² (about 55 MiB more on the first call of a
+process: numba loading the kernel). Compiling the kernel on a fresh checkout takes
 about 20 s. Two threads ran a 401² solve 1.6× faster than one while the other core was
 free and 14× slower while another process held it, hence the measured choice in
 :class:`_Threads`. Behind convex obstacle corners arrivals are about one cell-crossing time
