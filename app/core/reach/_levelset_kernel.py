@@ -318,6 +318,13 @@ def _tile_box(tile, ntx, ny, nx):
     return r0, c0, min(r0 + TILE_ROWS, ny), min(c0 + TILE_COLS, nx)
 
 
+@njit(cache=True)
+def _padded_block(P, tile, ntx, ny, nx):
+    """The view of a tile's cells in the padded array ``P``."""
+    r0, c0, r1, c1 = _tile_box(tile, ntx, ny, nx)
+    return P[r0 + GHOST : r1 + GHOST, c0 + GHOST : c1 + GHOST]
+
+
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _tile_rates(P, R, Q, U, V, tile, ntx, ny, nx, speed, weno, inv_hx, inv_hy):
     """``R = −max(0, Ĥ)`` and ``Q`` the CFL sum on one tile's cells (see :func:`_rate_pass`)."""
@@ -508,9 +515,7 @@ def tile_states(P, ny, nx, low, high, state):
     """Flatness state of every tile of the padded field ``P`` into ``state`` (tile-major)."""
     ntx = -(-nx // TILE_COLS)
     for tile in range(state.size):
-        r0 = (tile // ntx) * TILE_ROWS + GHOST
-        c0 = (tile % ntx) * TILE_COLS + GHOST
-        block = P[r0 : min(r0 + TILE_ROWS, ny + GHOST), c0 : min(c0 + TILE_COLS, nx + GHOST)]
+        block = _padded_block(P, tile, ntx, ny, nx)
         lo, hi = block.min(), block.max()
         state[tile] = LOW if hi == low else (HIGH if lo == high else MIXED)
 
@@ -603,11 +608,7 @@ def _release_tiles(A, B, C, tiles, n, next_tiles, n_next, listed, ntx, ny, nx):
 
 @njit(cache=True)
 def _copy_tile(src, dst, tile, ntx, ny, nx):
-    r0 = (tile // ntx) * TILE_ROWS + GHOST
-    c0 = (tile % ntx) * TILE_COLS + GHOST
-    r1 = min(r0 + TILE_ROWS, ny + GHOST)
-    c1 = min(c0 + TILE_COLS, nx + GHOST)
-    dst[r0:r1, c0:c1] = src[r0:r1, c0:c1]
+    _padded_block(dst, tile, ntx, ny, nx)[:] = _padded_block(src, tile, ntx, ny, nx)
 
 
 @njit(cache=True)
