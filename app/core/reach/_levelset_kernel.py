@@ -678,8 +678,6 @@ def advance(
     for _ in range(max_steps):
         if t >= t_end or n == 0:
             return t, crossed_total, calm, True, work
-        dt = 0.0
-        src = A
         work += n * n_stages
         _rate_pass(A, R, Q, Qbits, U, V, tiles, n, ntx, ny, nx, hx, hy, speed, weno, alpha_bits)
         amax = np.float64(tile_alpha[:n].max())

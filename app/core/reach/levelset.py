@@ -58,15 +58,16 @@ Narrow band: a nondecreasing ``g`` commutes with the min over trajectories and t
 the obstacle max, so clipping ``φ`` to ``[−β, β]`` leaves its zero sublevel set, hence the
 MTTR, unchanged; where a cell's whole stencil is clipped flat ``∇φ = 0`` and nothing changes,
 so only tiles near the front are computed: those a stencil of which holds a cell that moved
-at the last step (:mod:`._levelset_kernel`), which also leaves out the stalled flanks of a
-strong current's cone. No value of the exact ``φ`` lies below the least of ``φ0`` either, so
-where the target is shallower than ``β`` the lower clip is its deepest value (see
-:func:`_lowest_level`). That is exact for the PDE, not for the scheme:
-WENO5 stencils and the Lax–Friedrichs flux reach a few cells downwind, so the smeared kinks
+at the last step outside the tails into which the scheme rounds the clip's kinks
+(:mod:`._levelset_kernel`), which also leaves out the stalled flanks of a strong current's
+cone. No value of the exact ``φ`` lies below the least of ``φ0`` either, so where the target
+is shallower than ``β`` the lower clip is its deepest value (see :func:`_lowest_level`).
+That is exact for the PDE, not for the scheme: WENO5 stencils and the Lax–Friedrichs flux reach a few cells downwind, so the smeared kinks
 at ``±β`` leak into the front with a weight that falls geometrically with ``β``. On the disk
 cases at 401² (2.5 m cells) ``β`` = 6 cells moves the MTTR by 5e-3 s on average, 12 cells by
-2e-4 s (the default; the unclipped WENO5 error is 2e-5 s), 18 cells by 1e-5 s. Memory is
-a few ``(ny, nx)`` arrays; no time frames are kept.
+2e-4 s (the default; the unclipped WENO5 error is 2e-5 s), 18 cells by 1e-5 s, measured
+before the tails were left out (at 101² the 18-cell change is now 0.11 of the 12-cell one,
+against 0.06 before). Memory is a few ``(ny, nx)`` arrays; no time frames are kept.
 
 Accuracy and cost (``bench/reach.py``: 1 km square, 50 m disk, ``s = 1`` m/s, currents 0 /
 0.5 / 1.5 m/s; warm wall seconds, best of 5, on the 2-core machine, measured 2026-12-22 at
